@@ -1,0 +1,115 @@
+"""Input validation shared by every public entry point.
+
+One small helper family, one message shape: ``'field' must be <rule> (got <value>)``.
+Errors subclass ValueError/TypeError so callers can catch them with the builtins.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+__all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real"]
+
+
+class NfsimValueError(ValueError):
+    """A value broke a documented rule. The message names the field, the rule and the value."""
+
+
+class NfsimTypeError(TypeError):
+    """A value had the wrong type. The message names the field, the expected type and the value."""
+
+
+def _shown(value) -> str:
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        return repr(value.item() if isinstance(value, np.generic) else value)
+    return f"array with shape {arr.shape}"
+
+
+def _fail(name: str, rule: str, value, offending=None) -> None:
+    scalar = np.ndim(value) == 0
+    got = _shown(value) if offending is None or scalar else f"{offending!r} in {_shown(value)}"
+    raise NfsimValueError(f"'{name}' must be {rule} (got {got})")
+
+
+def as_float_array(name: str, value) -> np.ndarray:
+    """Convert ``value`` to a float64 array, refusing non-numeric, complex and boolean input."""
+    if isinstance(value, (str, bytes)) or value is None or isinstance(value, bool):
+        raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})")
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and friends
+        raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})") from exc
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise NfsimTypeError(f"'{name}' must be a real number or array (got {_shown(value)} of dtype {arr.dtype})")
+    return arr.astype(np.float64, copy=False)
+
+
+def check_real(
+    name: str,
+    value,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    finite: bool = True,
+) -> np.ndarray:
+    """Validate a real scalar or array against bounds and return it as float64.
+
+    NaN is always refused; infinities are refused unless ``finite=False``.
+    """
+    arr = as_float_array(name, value)
+    bad = np.isnan(arr)
+    if bad.any():
+        _fail(name, "a number, not NaN", value, float(arr[bad].flat[0]))
+    if finite:
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            _fail(name, "finite", value, float(arr[bad].flat[0]))
+    parts = []
+    mask = np.zeros(arr.shape, dtype=bool)
+    if gt is not None:
+        parts.append(f"> {gt:g}")
+        mask |= ~(arr > gt)
+    if ge is not None:
+        parts.append(f">= {ge:g}")
+        mask |= ~(arr >= ge)
+    if lt is not None:
+        parts.append(f"< {lt:g}")
+        mask |= ~(arr < lt)
+    if le is not None:
+        parts.append(f"<= {le:g}")
+        mask |= ~(arr <= le)
+    if mask.any():
+        rule = " and ".join(parts)
+        if lt is not None and gt is not None:
+            rule = f"in the open interval ({gt:g}, {lt:g})"
+        _fail(name, rule, value, float(arr[mask].flat[0]))
+    return arr
+
+
+def check_int(name: str, value, *, ge: int | None = None, le: int | None = None) -> int:
+    """Validate an integer scalar (numpy integers accepted, bools and floats refused)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise NfsimTypeError(f"'{name}' must be an integer (got {value!r})")
+    value = int(value)
+    if ge is not None and value < ge:
+        _fail(name, f">= {ge}", value)
+    if le is not None and value > le:
+        _fail(name, f"<= {le}", value)
+    return value
+
+
+def check_fraction(name: str, value) -> np.ndarray:
+    """A fraction in the open interval (0, 1), e.g. kappa or delta (the chapter's percentages / 100)."""
+    return check_real(name, value, gt=0.0, lt=1.0)
+
+
+def check_rng(name: str, rng) -> np.random.Generator:
+    """Require an explicit numpy Generator: no global random state anywhere in nfsim."""
+    if not isinstance(rng, np.random.Generator):
+        raise NfsimTypeError(f"'{name}' must be a numpy.random.Generator (got {type(rng).__name__})")
+    return rng

@@ -1,0 +1,45 @@
+"""Physics layer: pure, vectorised functions on numpy arrays (SI units, radians). No state, no clock, no I/O."""
+
+from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch, zeta_kappa
+from .channel import (
+    analog_weights,
+    beamforming_gain,
+    channel,
+    element_distances,
+    focusing_vector,
+    fresnel_distances,
+    hybrid_beamformer,
+    lorentzian_weight,
+    los_channel,
+    microstrip_propagation,
+    optimal_gain,
+    relative_gain,
+    scatterer_channel,
+)
+from .coherence import (
+    beam_coherence_time,
+    circle_correlation,
+    coherence_distance,
+    coherence_distance_exact,
+    fastest_deterioration,
+    joint_correlation,
+    radial_samples_bound,
+    sampling_ratio,
+)
+from .depth import (
+    a_kappa,
+    depth_limits,
+    depth_limits_exact,
+    focus_limit_range,
+    mismatch_argument,
+    range_correlation,
+    range_correlation_factor,
+)
+from .dma import DMA
+from .link import dbm_to_watt, path_loss, snr_db
+
+import types as _types
+
+__all__ = sorted(
+    name for name, value in dict(globals()).items() if not name.startswith("_") and not isinstance(value, _types.ModuleType)
+)

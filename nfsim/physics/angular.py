@@ -1,0 +1,105 @@
+"""Beam width in azimuth: L(x), zeta and Delta_kappa(phi) (Statement 2, eq. Dphi) and the exact limits.
+
+With the Fresnel approximation and r_hat = r, the correlation factorises and its azimuth part is
+a Dirichlet kernel over the N_m strips: L(zeta) = |sin zeta| / |N_m sin(zeta / N_m)|, with
+zeta(Delta phi) = N_m pi d_m / lambda (cos phi - cos(phi + Delta phi)).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import optimize
+
+from .._validate import NfsimValueError, check_fraction, check_real
+from .dma import DMA
+
+__all__ = [
+    "array_factor",
+    "azimuth_mismatch",
+    "zeta_kappa",
+    "angular_width",
+    "angular_limits",
+]
+
+
+def _check_phi(phi):
+    return check_real("phi", phi, ge=0.0, le=np.pi)
+
+
+def array_factor(x, n_microstrips: int, *, form: str = "dirichlet") -> np.ndarray:
+    """L(x) of Statement 2: |sin x| / |N_m sin(x / N_m)| (``"dirichlet"``, exact) or |sin x| / |x| (``"sinc"``)."""
+    x = np.abs(check_real("x", x))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if form == "dirichlet":
+            val = np.abs(np.sin(x)) / np.abs(n_microstrips * np.sin(x / n_microstrips))
+        elif form == "sinc":
+            val = np.abs(np.sin(x)) / x
+        else:
+            raise NfsimValueError(f"'form' must be 'dirichlet' or 'sinc' (got {form!r})")
+    return np.where(x == 0, 1.0, val)
+
+
+def azimuth_mismatch(dma: DMA, phi, delta_phi) -> np.ndarray:
+    """zeta(Delta phi) = N_m pi d_m / lambda (cos phi - cos(phi + Delta phi)), Statement 2."""
+    phi = check_real("phi", phi)
+    delta_phi = check_real("delta_phi", delta_phi)
+    return dma.n_microstrips * np.pi * dma.microstrip_spacing / dma.wavelength * (np.cos(phi) - np.cos(phi + delta_phi))
+
+
+@lru_cache(maxsize=4096)
+def _zeta_kappa(n_microstrips: int, kappa: float, form: str) -> float:
+    if form == "dirichlet" and n_microstrips == 1:
+        return np.inf  # one strip: no azimuth resolution at all, L == 1
+
+    def f(x):
+        return float(array_factor(x, n_microstrips, form=form)) ** 2 - kappa
+
+    # L falls monotonically from 1 at 0 to its first zero at pi (both forms).
+    return float(optimize.brentq(f, 0.0, np.pi, xtol=1e-15))
+
+
+def zeta_kappa(dma: DMA, kappa, *, form: str = "dirichlet") -> np.ndarray:
+    """zeta_kappa: the smallest positive root of L^2(zeta) = kappa (below Statement 2). +inf if N_m = 1."""
+    kappa = check_fraction("kappa", kappa)
+    if form not in ("dirichlet", "sinc"):
+        raise NfsimValueError(f"'form' must be 'dirichlet' or 'sinc' (got {form!r})")
+    vals = [_zeta_kappa(dma.n_microstrips, float(k), form) for k in kappa.ravel()]
+    return np.asarray(vals).reshape(kappa.shape)
+
+
+def _cos_step(dma: DMA, kappa, form: str) -> np.ndarray:
+    """zeta_kappa lambda / (pi N_m d_m): the change of cos(phi) at which the gain falls to kappa."""
+    return zeta_kappa(dma, kappa, form=form) * dma.wavelength / (np.pi * dma.n_microstrips * dma.microstrip_spacing)
+
+
+def angular_width(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> np.ndarray:
+    """Delta_kappa(phi) = |zeta_kappa lambda / (pi N_m d_m sin phi)|, eq. (Dphi) [rad].
+
+    The published closed form: tight near broadside, too wide towards the array's sides (it uses
+    sin(phi) as the slope of cos), +inf at phi = 0 and pi. See :func:`angular_limits` for the
+    exact solution. ``phi`` in [0, pi] and ``kappa`` in (0, 1) broadcast.
+    """
+    phi = _check_phi(phi)
+    step = _cos_step(dma, kappa, form)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        width = np.abs(step / np.sin(phi))
+    return np.where(np.sin(phi) == 0, np.inf, width)
+
+
+def angular_limits(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> tuple[np.ndarray, np.ndarray]:
+    """Exact azimuth limits (Delta^-, Delta^+) from |cos phi - cos(phi -+ Delta)| = zeta_kappa lambda / (pi N_m d_m).
+
+    The chapter's remedy below eq. (Dphi), solved in closed form with arccos. Where no solution
+    exists in a direction (the gain stays above kappa all the way to the array's side, phi = 0 or
+    pi), the limit is the distance to that side: phi for Delta^-, pi - phi for Delta^+. Both are
+    finite everywhere in [0, pi] and non-negative.
+    """
+    phi = _check_phi(phi)
+    step = _cos_step(dma, kappa, form)
+    phi, step = np.broadcast_arrays(phi, step)
+    c = np.cos(phi)
+    plus = np.where(c - step >= -1.0, np.arccos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
+    minus = np.where(c + step <= 1.0, phi - np.arccos(np.clip(c + step, -1.0, 1.0)), phi)
+    return np.maximum(minus, 0.0), np.maximum(plus, 0.0)

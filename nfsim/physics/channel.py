@@ -1,0 +1,222 @@
+"""Exact near-field channel, focusing vectors and the DMA's hybrid beamformer (chapter Secs. 2-3.1).
+
+Every function here is pure and vectorised: positions broadcast against each other and the
+element axis (length N, flat index i N_e + n) comes last.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import NfsimValueError, check_real, check_rng
+from .dma import DMA
+
+__all__ = [
+    "element_distances",
+    "fresnel_distances",
+    "focusing_vector",
+    "los_channel",
+    "scatterer_channel",
+    "channel",
+    "microstrip_propagation",
+    "lorentzian_weight",
+    "analog_weights",
+    "hybrid_beamformer",
+    "beamforming_gain",
+    "optimal_gain",
+    "relative_gain",
+]
+
+# Rows of (points x elements) processed at once by the correlation: ~32 MB of complex128.
+_CHUNK_ELEMENTS = 2**21
+
+
+def _points(r, phi, *, r_name="r", phi_name="phi"):
+    r = check_real(r_name, r, gt=0.0)
+    phi = check_real(phi_name, phi)
+    return np.broadcast_arrays(r, phi)
+
+
+def _squared_distances(dma: DMA, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """|p - e_{i,n}|^2 for p = [r cos phi, r sin phi, 0], shape (..., N)."""
+    x = dma.strip_offsets  # (Nm,)
+    h2 = dma.element_heights**2  # (Ne,)
+    r = r[..., None, None]
+    c = np.cos(phi)[..., None, None]
+    # (r cos phi - x)^2 + r^2 sin^2 phi + h^2 = r^2 - 2 r cos(phi) x + x^2 + h^2
+    d2 = (r * r - 2.0 * r * c * x[:, None] + (x * x)[:, None]) + h2
+    return d2.reshape(d2.shape[:-2] + (dma.n_total,))
+
+
+def element_distances(dma: DMA, r, phi) -> np.ndarray:
+    """Exact distances r_{i,n} from a UE at polar (r, phi) to every element, eq. (Dist_approx) first line.
+
+    Returns an array of shape ``broadcast(r, phi).shape + (N,)`` in metres.
+    """
+    r, phi = _points(r, phi)
+    return np.sqrt(_squared_distances(dma, r, phi))
+
+
+def fresnel_distances(dma: DMA, r, phi) -> np.ndarray:
+    """The Fresnel approximation of r_{i,n}, eq. (Dist_approx) second line with the NOTES.md erratum.
+
+    r + i_x^2 d_m^2 sin^2(phi) / (2r) - cos(phi) i_x d_m + n^2 d_e^2 / (2r) + z0 n d_e / r + z0^2 / (2r).
+    """
+    r, phi = _points(r, phi)
+    x = dma.strip_offsets[:, None]
+    n_de = (np.arange(dma.n_elements) * dma.element_spacing)[None, :]
+    z0 = dma.height
+    rr = r[..., None, None]
+    c = np.cos(phi)[..., None, None]
+    d = (
+        rr
+        + x**2 * (1.0 - c**2) / (2 * rr)
+        - c * x
+        + n_de**2 / (2 * rr)
+        + z0 * n_de / rr
+        + z0**2 / (2 * rr)
+    )
+    return d.reshape(d.shape[:-2] + (dma.n_total,))
+
+
+def focusing_vector(dma: DMA, r, phi, *, approximation: str = "exact") -> np.ndarray:
+    """The focusing vector [a(r, phi)]_{i N_e + n} = exp(-j 2 pi r_{i,n} / lambda), Sec. 2.2.
+
+    ``approximation="fresnel"`` uses the Fresnel distances instead of the exact ones.
+    """
+    dist = _distances(dma, r, phi, approximation)
+    return np.exp(-1j * dma.wavenumber * dist)
+
+
+def _distances(dma, r, phi, approximation):
+    if approximation == "exact":
+        return element_distances(dma, r, phi)
+    if approximation == "fresnel":
+        return fresnel_distances(dma, r, phi)
+    raise NfsimValueError(f"'approximation' must be 'exact' or 'fresnel' (got {approximation!r})")
+
+
+def los_channel(dma: DMA, r, phi) -> np.ndarray:
+    """LoS channel with per-element path loss, eq. (LoS_TX_to_UE_channel): lambda/(4 pi r_{i,n}) e^{-jk r_{i,n}}."""
+    dist = element_distances(dma, r, phi)
+    return dma.wavelength / (4 * np.pi * dist) * np.exp(-1j * dma.wavenumber * dist)
+
+
+def scatterer_channel(dma: DMA, r, phi, scatterer_r, scatterer_phi, *, rng: np.random.Generator) -> np.ndarray:
+    """One NLoS term h_NLoS,l of eq. (TX_to_UE_channel) for a point scatterer in the UE plane.
+
+    [h_NLoS]_{iN_e+n} = g lambda / (4 pi r_{l,i,n}) e^{-jk r_{l,i,n}} with
+    g = e^{-jw} e^{-jk d_l} lambda / (4 pi d_l), w ~ U(-pi, pi) drawn from ``rng`` (one draw per
+    scatterer position in the broadcast shape), d_l the UE-scatterer distance.
+    """
+    rng = check_rng("rng", rng)
+    r, phi, sr, sphi = np.broadcast_arrays(
+        check_real("r", r, gt=0.0),
+        check_real("phi", phi),
+        check_real("scatterer_r", scatterer_r, gt=0.0),
+        check_real("scatterer_phi", scatterer_phi),
+    )
+    d = np.hypot(r * np.cos(phi) - sr * np.cos(sphi), r * np.sin(phi) - sr * np.sin(sphi))
+    if np.any(d <= 0):
+        raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
+    w = rng.uniform(-np.pi, np.pi, size=d.shape)
+    k, lam = dma.wavenumber, dma.wavelength
+    g = np.exp(-1j * w) * np.exp(-1j * k * d) * lam / (4 * np.pi * d)
+    return g[..., None] * los_channel(dma, sr, sphi)
+
+
+def channel(dma: DMA, r, phi, scatterers=(), *, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Full channel h = h_LoS + sum_l h_NLoS,l, eq. (TX_to_UE_channel), for one UE position.
+
+    ``scatterers`` is a sequence of (r_l, phi_l) polar positions in the UE plane; ``rng`` draws
+    their random reflection phases and is required when there are scatterers.
+    """
+    h = los_channel(dma, r, phi)
+    for sr, sphi in scatterers:
+        if rng is None:
+            raise NfsimValueError("'rng' must be a numpy.random.Generator when scatterers are given (got None)")
+        h = h + scatterer_channel(dma, r, phi, sr, sphi, rng=rng)
+    return h
+
+
+def microstrip_propagation(dma: DMA, *, lossy: bool = True) -> np.ndarray:
+    """Diagonal of P_m, eq. (P_matrix): exp(-(alpha + j beta) rho_{i,n}); alpha = 0 when ``lossy=False``.
+
+    P_m is diagonal, so its N entries are returned as a vector (``np.diag`` gives the matrix).
+    """
+    alpha = dma.attenuation if lossy else 0.0
+    return np.exp(-(alpha + 1j * dma.microstrip_wavenumber) * dma.feed_distance)
+
+
+def lorentzian_weight(theta, n_elements: int | None = None) -> np.ndarray:
+    """A member of the Lorentzian-constrained set Q = {0.5 (j + e^{j theta}) / sqrt(N_e)}, eq. (Q_matrix).
+
+    Without ``n_elements`` the 1/sqrt(N_e) transmit normalisation is left out (reception, Sec. 4.2).
+    """
+    theta = check_real("theta", theta)
+    q = 0.5 * (1j + np.exp(1j * theta))
+    return q if n_elements is None else q / np.sqrt(n_elements)
+
+
+def analog_weights(dma: DMA, r, phi) -> np.ndarray:
+    """Optimal Lorentzian analog weights q_{i,n} = 0.5 (j + e^{j(angle a_{i,n} + beta rho_{i,n})}) / sqrt(N_e), Sec. 3.1."""
+    a = focusing_vector(dma, r, phi)
+    theta = np.angle(a) + dma.microstrip_wavenumber * dma.feed_distance
+    return lorentzian_weight(theta, dma.n_elements)
+
+
+def hybrid_beamformer(dma: DMA, r, phi, *, power: float = 1.0) -> np.ndarray:
+    """The transmitted beamformer Qbar v = P_m Q v focused at (r, phi), eq. (Hybrid Analog and Digital Config).
+
+    v = sqrt(P_b / N_m) 1 (the optimal digital weights), so for a lossless DMA the result equals
+    0.5 sqrt(P_b / N) (a(r, phi) + j e^{-j beta rho}); losses taper it by exp(-alpha rho).
+    """
+    power = float(check_real("power", power, gt=0.0))
+    q = analog_weights(dma, r, phi)
+    v = np.sqrt(power / dma.n_microstrips)
+    return microstrip_propagation(dma) * q * v
+
+
+def beamforming_gain(dma: DMA, beamformer, r, phi) -> np.ndarray:
+    """G = |a^H(r, phi) x|^2 for a transmitted vector x (Sec. 3.1), broadcasting over positions."""
+    a = focusing_vector(dma, r, phi)
+    return np.abs(np.sum(np.conj(a) * np.asarray(beamformer), axis=-1)) ** 2
+
+
+def optimal_gain(dma: DMA, *, power: float = 1.0) -> float:
+    """G_opt = 0.25 (P_b / N) (sum_n e^{-alpha rho})^2; lossless: 0.25 P_b N_m N_e (Sec. 3.1)."""
+    power = float(check_real("power", power, gt=0.0))
+    return 0.25 * power / dma.n_total * float(np.sum(dma.amplitude_taper)) ** 2
+
+
+def relative_gain(dma: DMA, r, phi, r_hat, phi_hat) -> np.ndarray:
+    """Exact relative beamforming gain G_{r_hat,phi_hat} / G_opt = |a^H(r,phi) a(r_hat,phi_hat)|^2 / N^2 (Sec. 3.1).
+
+    True positions (r, phi) and focus points (r_hat, phi_hat) broadcast against each other, so
+    many UE positions can be tested against many beams in one call (e.g. ``r[:, None]`` against
+    ``r_hat[None, :]``). With microstrip losses the correlation is tapered by exp(-alpha rho) and
+    normalised by G_opt(alpha) (Sec. 3.2): |sum w a* a_hat|^2 / (sum w)^2. Values lie in [0, 1].
+    """
+    r, phi, r_hat, phi_hat = np.broadcast_arrays(
+        check_real("r", r, gt=0.0),
+        check_real("phi", phi),
+        check_real("r_hat", r_hat, gt=0.0),
+        check_real("phi_hat", phi_hat),
+    )
+    shape = r.shape
+    flat = [np.ravel(v) for v in (r, phi, r_hat, phi_hat)]
+    out = np.empty(flat[0].size)
+    weights = dma.amplitude_taper if dma.attenuation > 0 else None
+    norm = dma.n_total if weights is None else float(np.sum(weights))
+    step = max(1, _CHUNK_ELEMENTS // dma.n_total)
+    k = dma.wavenumber
+    for start in range(0, out.size, step):
+        sl = slice(start, start + step)
+        # float64 distances of ~50 m differ with ~1e-14 m error: phases good to ~1e-11 rad.
+        dtrue = np.sqrt(_squared_distances(dma, flat[0][sl], flat[1][sl]))
+        dbeam = np.sqrt(_squared_distances(dma, flat[2][sl], flat[3][sl]))
+        terms = np.exp(1j * (k * (dtrue - dbeam)))
+        if weights is not None:
+            terms *= weights
+        out[sl] = np.abs(terms.sum(axis=-1)) ** 2
+    return np.minimum(out / norm**2, 1.0).reshape(shape)

@@ -1,0 +1,182 @@
+"""Effective beam coherence (chapter Sec. 3.3, Statement 3, Statement 4).
+
+How far the UE can move before the beam focused at its last position loses 1 - kappa of G_opt:
+the joint correlation M(x, y) = I(x) L(y), the direction of fastest deterioration on a circle of
+radius c, the distance c_min,kappa (exact, numeric; and the chapter's approximation) and the
+effective beam coherence time T_c = c_min / u. Statement 4 bounds the radial samples of Alg. 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize
+
+from .._validate import check_fraction, check_real
+from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch
+from .channel import relative_gain
+from .depth import a_kappa, depth_limits, mismatch_argument, range_correlation
+from .dma import DMA
+
+__all__ = [
+    "joint_correlation",
+    "circle_correlation",
+    "fastest_deterioration",
+    "coherence_distance",
+    "coherence_distance_exact",
+    "beam_coherence_time",
+    "sampling_ratio",
+    "radial_samples_bound",
+]
+
+
+def joint_correlation(dma: DMA, x, y) -> np.ndarray:
+    """M(x, y) = I(x) L(y), Statement 3: range and azimuth mismatch together (M^2 ~ relative gain)."""
+    return range_correlation(dma, x) * array_factor(y, dma.n_microstrips)
+
+
+def _circle_angle(r, c, d):
+    """y(d) = arccos(1 - (c^2 - d^2) / (2 r^2 + 2 r d)): the azimuth step on the circle (cosine law)."""
+    arg = 1.0 - (c * c - d * d) / (2 * r * r + 2 * r * d)
+    return np.arccos(np.clip(arg, -1.0, 1.0))
+
+
+def circle_correlation(dma: DMA, r, phi, c, d, *, side: float = 1.0) -> np.ndarray:
+    """M(d) of eq. (BF_gain_for_movement_d): I(a(d)) L(zeta(+-y(d))) for a move of length c.
+
+    The UE leaves (r, phi) for [r + d, phi + side * y(d)], |d| <= c < r. Both branches of the
+    published equation are this one expression: they differ only through the sign of d in a(d).
+    """
+    r = check_real("r", r, gt=0.0)
+    c = check_real("c", c, ge=0.0)
+    d = check_real("d", d)
+    y = _circle_angle(r, c, d)
+    x = mismatch_argument(dma, r, d)
+    return range_correlation(dma, x) * array_factor(azimuth_mismatch(dma, phi, side * y), dma.n_microstrips)
+
+
+def fastest_deterioration(dma: DMA, r: float, phi: float, c: float):
+    """The direction of fastest gain deterioration (Sec. 3.3.1) for a move of length c from (r, phi).
+
+    Minimises M(d) over d in [-c, c] and both azimuth sides (a dense scan refined by a bounded
+    scalar search). The minimum lies on d in [-c, 0] (NOTES.md erratum).
+
+    Returns
+    -------
+    d_min : float
+        The radial part of the worst move [m].
+    p_min : tuple of float
+        p_t,min = (r + d_min, phi +- y(d_min)) [m, rad].
+    m_min : float
+        M(d_min), the predicted correlation there (its square approximates the gain).
+    """
+    r = float(check_real("r", r, gt=0.0))
+    phi = float(check_real("phi", phi, ge=0.0, le=np.pi))
+    c = float(check_real("c", c, ge=0.0, lt=r))
+    if c == 0.0:
+        return 0.0, (r, phi), 1.0
+    best = (np.inf, 0.0, 1.0)
+    grid = np.linspace(-c, c, 2001)
+    for side in (1.0, -1.0):
+        vals = circle_correlation(dma, r, phi, c, grid, side=side)
+        j = int(np.argmin(vals))
+        lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+        res = optimize.minimize_scalar(
+            lambda v: float(circle_correlation(dma, r, phi, c, v, side=side)), bounds=(lo, hi), method="bounded",
+            options={"xatol": 1e-12 * c},
+        )
+        cand = (float(res.fun), float(res.x), side) if res.fun < vals[j] else (float(vals[j]), float(grid[j]), side)
+        best = min(best, cand)
+    m_min, d_min, side = best
+    return d_min, (r + d_min, phi + side * float(_circle_angle(r, c, d_min))), m_min
+
+
+def coherence_distance(dma: DMA, r, phi, kappa, *, angular: str = "closed") -> np.ndarray:
+    """c_min,kappa ~ min{Delta^-_kappa(r), 2 r sin(Delta_kappa(phi) / 2)}, the chapter's approximation (Sec. 3.3.1).
+
+    ``angular="closed"`` uses eq. (Dphi) as published (Alg. 2, step 13); ``"exact"`` uses the
+    smaller of the exact azimuth limits (:func:`angular_limits`). Arguments broadcast [m].
+    """
+    r = check_real("r", r, gt=0.0)
+    minus, _ = depth_limits(dma, r, kappa)
+    if angular == "closed":
+        width = angular_width(dma, phi, kappa)
+    elif angular == "exact":
+        width = np.minimum(*angular_limits(dma, phi, kappa))
+    else:
+        from .._validate import NfsimValueError
+
+        raise NfsimValueError(f"'angular' must be 'closed' or 'exact' (got {angular!r})")
+    chord = 2 * r * np.sin(0.5 * np.minimum(width, np.pi))
+    return np.minimum(minus, np.abs(chord))
+
+
+def coherence_distance_exact(dma: DMA, r: float, phi: float, kappa: float, *, n_directions: int = 72) -> float:
+    """c_min,kappa from the exact correlation: the shortest move after which the gain falls to kappa.
+
+    The beam stays focused at (r, phi); the UE moves along straight rays in the UE plane. For each
+    of ``n_directions`` directions the first crossing of the exact relative gain with kappa is
+    bracketed and solved; the best direction is then refined by a bounded search over the angle.
+    """
+    r = float(check_real("r", r, gt=0.0))
+    phi = float(check_real("phi", phi, ge=0.0, le=np.pi))
+    kappa = float(check_fraction("kappa", kappa))
+    x0, y0 = r * np.cos(phi), r * np.sin(phi)
+
+    def gain_along(theta, s):
+        x = x0 + s * np.cos(theta)
+        y = y0 + s * np.sin(theta)
+        rr = np.maximum(np.hypot(x, y), 1e-9)
+        return relative_gain(dma, rr, np.arctan2(np.abs(y), x), r, phi)
+
+    s_max = 2.0 * max(float(coherence_distance(dma, r, phi, kappa)), 1e-6)
+    s_max = min(s_max, 0.999 * r)  # rays never pass through the array's axis
+    fractions = np.linspace(0.0, 1.0, 65)[1:]
+
+    def crossing(theta, s_hi):
+        s = s_hi * fractions
+        g = gain_along(theta, s)
+        below = np.nonzero(g <= kappa)[0]
+        if below.size == 0:
+            return np.inf
+        j = below[0]
+        lo = 0.0 if j == 0 else s[j - 1]
+        return float(optimize.brentq(lambda v: float(gain_along(theta, v)) - kappa, lo, s[j], xtol=1e-12 * r))
+
+    thetas = np.linspace(0, 2 * np.pi, n_directions, endpoint=False)
+    while True:
+        cross = np.array([crossing(t, s_max) for t in thetas])
+        if np.isfinite(cross).any() or s_max >= 0.999 * r:
+            break
+        s_max = min(2 * s_max, 0.999 * r)
+    if not np.isfinite(cross).any():
+        return np.inf
+    j = int(np.argmin(cross))
+    step = 2 * np.pi / n_directions
+    res = optimize.minimize_scalar(
+        lambda t: min(crossing(t, s_max), 10 * s_max), bounds=(thetas[j] - step, thetas[j] + step), method="bounded",
+        options={"xatol": 1e-6},
+    )
+    return float(min(cross[j], res.fun))
+
+
+def beam_coherence_time(dma: DMA, r, phi, speed, kappa, *, speed_margin: float = 0.0, angular: str = "closed"):
+    """Effective beam coherence time T_c,kappa = c_min,kappa / (u (1 + e_u)) [s] (Sec. 3.3, Alg. 2 step 14).
+
+    ``speed`` u in m/s (> 0); ``speed_margin`` e_u >= 0 (0 by default: the plain T_c = c / u).
+    Uses the chapter's approximation of c_min,kappa (:func:`coherence_distance`).
+    """
+    speed = check_real("speed", speed, gt=0.0)
+    e_u = check_real("speed_margin", speed_margin, ge=0.0)
+    return coherence_distance(dma, r, phi, kappa, angular=angular) / (speed * (1.0 + e_u))
+
+
+def sampling_ratio(dma: DMA, kappa, delta) -> np.ndarray:
+    """eta_{kappa,delta} = a_kappa^2 / a_delta^2 (Statement 4)."""
+    return a_kappa(dma, kappa) ** 2 / a_kappa(dma, delta) ** 2
+
+
+def radial_samples_bound(dma: DMA, r, kappa, delta) -> np.ndarray:
+    """S_r,UB = eta + r a_kappa^2 / (2 r_RD) (eta - 1) + 1, Statement 4: radial samples of Alg. 1 on C(p, c_kappa)."""
+    r = check_real("r", r, gt=0.0)
+    eta = sampling_ratio(dma, kappa, delta)
+    return eta + r * a_kappa(dma, kappa) ** 2 / (2 * dma.rayleigh_distance) * (eta - 1) + 1

@@ -1,0 +1,229 @@
+"""Depth of focus: the range-mismatch correlation I(x) and the limits Delta^{+-}_kappa(r) (Statement 1).
+
+With the Fresnel approximation the range part of a^H(r, phi) a(r_hat, phi) is an integral of a
+chirp along the microstrip; its magnitude is I(a(Delta r)) with
+
+    a(x) = sqrt(2 |x| / (r^2 + r x)) (N_e - 1) d_e / sqrt(lambda)
+    I(x) = |[C(x + x q) - C(x q)] + j [S(x + x q) - S(x q)]| / x,   q = z0 / ((N_e - 1) d_e).
+
+With microstrip losses the chirp is tapered by exp(-alpha (h - z0)) and the integral becomes an
+error function of complex argument (erfi); it is evaluated here through the Faddeeva function
+w(z) = exp(-z^2) erfc(-j z), the numerically stable form of erfi, and normalised by G_opt(alpha).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import optimize, special
+
+from .._validate import check_fraction, check_real
+from .channel import relative_gain
+from .dma import DMA
+
+__all__ = [
+    "range_correlation",
+    "range_correlation_factor",
+    "mismatch_argument",
+    "a_kappa",
+    "focus_limit_range",
+    "depth_limits",
+    "depth_limits_exact",
+]
+
+
+def _correlation(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.ndarray:
+    """|int_{u0}^{u1} e^{-w u} e^{j pi/2 (x (u + q))^2} du| / int_{u0}^{u1} e^{-w u} du, u = (h - z0) / L.
+
+    [u0, u1] = [0, 1] is the chapter's continuous strip; the element sum is matched to O(1/N_e^2)
+    by the midpoint limits [-1/(2(N_e-1)), 1 + 1/(2(N_e-1))] (``discrete=True`` below).
+    """
+    x = np.asarray(x, dtype=float)
+    out = np.ones_like(x)
+    m = x > 0
+    xm = x[m]
+    t0, t1 = xm * (q + u0), xm * (q + u1)
+    if w == 0.0:
+        s1, c1 = special.fresnel(t1)  # scipy returns (S, C)
+        s0, c0 = special.fresnel(t0)
+        out[m] = np.hypot(c1 - c0, s1 - s0) / (xm * (u1 - u0))
+        return out
+    b = w / xm  # the taper exp(-w u) in the chirp variable t = x (u + q) is e^{w q} e^{-b t}
+    ref = xm * q
+    f1, s1 = _tapered_antiderivative(t1, b, ref)
+    f0, s0 = _tapered_antiderivative(t0, b, ref)
+    const = np.exp(b * ref + 1j * b * b / (2 * np.pi)) * (s1 - s0)  # e^{w q} e^{b^2/(4p)}
+    integral = np.sqrt(np.pi) / (2 * _SQRT_P) * (const - (s1 * f1 - s0 * f0))
+    norm = (np.exp(-w * u0) - np.exp(-w * u1)) / w
+    out[m] = np.abs(integral) / (xm * norm)
+    return out
+
+
+_SQRT_P = np.sqrt(np.pi / 2) * np.exp(-0.25j * np.pi)  # sqrt(p), p = -j pi / 2
+
+
+def _tapered_antiderivative(t: np.ndarray, b: np.ndarray, ref: np.ndarray):
+    """e^{b ref} * A(t) for A' = exp(j pi t^2 / 2 - b t), split into a bounded part and a sign.
+
+    With z = sqrt(p) t + b / (2 sqrt(p)): erf(z) = 1 - e^{-z^2} w(jz) if t + b/pi >= 0, else
+    -1 + e^{-z^2} w(-jz); and e^{b^2/(4p)} e^{-z^2} = e^{j pi t^2/2 - b t}, so every factor stays
+    bounded (|w| <= 1 in the upper half plane). Returns (bounded, sign) with
+    A = sqrt(pi) / (2 sqrt p) * (sign e^{b^2/(4p)} - sign e^{j pi t^2/2 - b t} w(sign j z)).
+    """
+    sign = np.where(t + b / np.pi >= 0, 1.0, -1.0)
+    z = _SQRT_P * t + b / (2 * _SQRT_P)
+    bounded = np.exp(1j * np.pi * t * t / 2 - b * (t - ref)) * special.wofz(sign * 1j * z)
+    return bounded, sign
+
+
+def _limits(dma: DMA, discrete: bool) -> tuple[float, float]:
+    if not discrete:
+        return 0.0, 1.0
+    half = 0.5 / (dma.n_elements - 1)
+    return -half, 1.0 + half
+
+
+def range_correlation(dma: DMA, x, *, attenuation: float | None = None, discrete: bool = False) -> np.ndarray:
+    """I(x) of Statement 1, eq. (prop_Dr); with microstrip losses I(x, alpha) (Sec. 3.2, erfi form).
+
+    Parameters
+    ----------
+    dma : DMA
+    x : array_like, >= 0
+        The mismatch argument a(Delta r) (see :func:`mismatch_argument`).
+    attenuation : float, optional
+        alpha in 1/m; default the DMA's own. alpha = 0 uses the Fresnel-integral form exactly.
+    discrete : bool
+        False (default): the chapter's continuous strip of length (N_e - 1) d_e, which differs
+        from the element-by-element sum by O(1/N_e) (about 7e-3 at N_e = 200). True: the
+        midpoint-corrected strip, within O(1/N_e^2) of the element sum.
+
+    Returns
+    -------
+    ndarray
+        The range correlation in [0, 1] (I(0) = 1); its square approximates the relative gain.
+    """
+    x = check_real("x", x, ge=0.0)
+    alpha = dma.attenuation if attenuation is None else float(check_real("attenuation", attenuation, ge=0.0))
+    u0, u1 = _limits(dma, discrete)
+    return np.minimum(_correlation(x, dma.height / dma.strip_length, alpha * dma.strip_length, u0, u1), 1.0)
+
+
+def range_correlation_factor(dma: DMA, x, phi) -> np.ndarray:
+    """K(x, phi) = I(x) (1 - pi^2/90 (x (N_m - 1) d_m / (2 (N_e - 1) d_e) |sin phi|)^4), Statement 1."""
+    x = check_real("x", x, ge=0.0)
+    phi = check_real("phi", phi)
+    ratio = dma.width / (2 * dma.strip_length)
+    return range_correlation(dma, x) * (1 - np.pi**2 / 90 * (x * ratio * np.abs(np.sin(phi))) ** 4)
+
+
+def mismatch_argument(dma: DMA, r, delta_r) -> np.ndarray:
+    """a(x) = sqrt(2 |x| / (r^2 + r x)) (N_e - 1) d_e / sqrt(lambda), Statement 1; x = r_hat - r > -r."""
+    r = check_real("r", r, gt=0.0)
+    x = check_real("delta_r", delta_r)
+    if np.any(r + x <= 0):
+        check_real("r + delta_r", r + x, gt=0.0)
+    return np.sqrt(2 * np.abs(x) / (r * r + r * x)) * dma.strip_length / np.sqrt(dma.wavelength)
+
+
+@lru_cache(maxsize=4096)
+def _a_kappa(q: float, w: float, kappa: float) -> float:
+    def corr(x):
+        return _correlation(np.atleast_1d(x), q, w)
+
+    target = np.sqrt(kappa)
+    # Step the scan finer than the chirp's oscillation in x (phase pi/2 x^2 (1+|q|)^2) so the
+    # first crossing of I = sqrt(kappa) is never stepped over.
+    spread = (1.0 + abs(q)) ** 2
+    # Beyond x_max even the largest possible |integral| (< 2.2, the Cornu spiral's chord) is too
+    # small: I(x) <= 2.2 / (x norm).
+    norm = 1.0 if w == 0.0 else -np.expm1(-w) / w
+    x_max = 2.2 / (norm * target) + 1.0
+    lo = 0.0
+    while lo < x_max:
+        step = 0.02 / (1.0 + lo * spread)
+        grid = lo + step * np.arange(1, 2049)
+        vals = np.asarray(corr(grid))
+        below = np.nonzero(vals <= target)[0]
+        if below.size:
+            j = below[0]
+            a, b = (lo if j == 0 else grid[j - 1]), grid[j]
+            return float(optimize.brentq(lambda v: float(np.asarray(corr(np.array([v])))[0]) - target, a, b, xtol=1e-14))
+        lo = grid[-1]
+    raise RuntimeError("no crossing of I(x) = sqrt(kappa) found")  # unreachable: I(x) <= 2.2 / (x norm)
+
+
+def a_kappa(dma: DMA, kappa, *, attenuation: float | None = None) -> np.ndarray:
+    """a_kappa: the smallest positive root of I^2(a) = kappa (below Statement 1); lossy: I^2(a, alpha) = kappa."""
+    kappa = check_fraction("kappa", kappa)
+    alpha = dma.attenuation if attenuation is None else float(check_real("attenuation", attenuation, ge=0.0))
+    q, w = dma.height / dma.strip_length, alpha * dma.strip_length
+    flat = [_a_kappa(q, w, float(k)) for k in kappa.ravel()]
+    return np.asarray(flat).reshape(kappa.shape)
+
+
+def focus_limit_range(dma: DMA, kappa, *, attenuation: float | None = None) -> np.ndarray:
+    """r_lim,kappa = 2 d_e^2 (N_e - 1)^2 / (lambda a_kappa^2): beyond it Delta^+_kappa is infinite (eq. Dr)."""
+    return dma.focus_constant / a_kappa(dma, kappa, attenuation=attenuation) ** 2
+
+
+def depth_limits(dma: DMA, r, kappa, *, attenuation: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Depth-of-focus limits (Delta^-_kappa(r), Delta^+_kappa(r)), eq. (Dr), as non-negative magnitudes.
+
+    Delta^{+-}_kappa(r) = r^2 / (r_lim,kappa -+ r): the beam focused at r keeps at least kappa of
+    G_opt for r_hat in [r - Delta^-, r + Delta^+]. Delta^+ is +inf for r >= r_lim,kappa. With
+    microstrip losses a_kappa solves I^2(a, alpha) = kappa (Delta^{+-}_kappa(r, alpha)).
+    Arguments broadcast; r is the polar range in the UE plane.
+    """
+    r = check_real("r", r, gt=0.0)
+    r_lim = focus_limit_range(dma, kappa, attenuation=attenuation)
+    r, r_lim = np.broadcast_arrays(r, r_lim)
+    minus = r * r / (r_lim + r)
+    with np.errstate(divide="ignore"):
+        plus = np.where(r < r_lim, r * r / np.where(r < r_lim, r_lim - r, 1.0), np.inf)
+    return minus, plus
+
+
+def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    """Brute-force depth limits: where the exact correlation (lossy if the DMA is) first falls to kappa.
+
+    Walks out from the focus along r_hat at fixed phi and solves |a^H(r,phi) a(r_hat,phi)|^2/N^2 =
+    kappa by bracketing and Brent's method. Delta^+ is +inf when the gain stays above kappa up to
+    ``r_max_factor`` times the Rayleigh distance. This is the reference the closed forms are tested
+    against; it costs a few hundred correlations per point.
+    """
+    r = check_real("r", r, gt=0.0)
+    phi = check_real("phi", phi)
+    kappa = check_fraction("kappa", kappa)
+    r, phi, kappa = np.broadcast_arrays(r, phi, kappa)
+    minus = np.empty(r.shape)
+    plus = np.empty(r.shape)
+    r_far = r_max_factor * dma.rayleigh_distance
+    for idx in np.ndindex(r.shape):
+        rr, pp, kk = float(r[idx]), float(phi[idx]), float(kappa[idx])
+
+        def excess(r_hat):
+            return relative_gain(dma, rr, pp, r_hat, pp) - kk
+
+        # towards the array: r_hat in (0, r); geometric grid so small ranges are resolved
+        grid = rr * (1 - np.geomspace(1e-6, 1 - 1e-6, 400))
+        minus[idx] = rr - _first_root(excess, rr, grid)
+        grid = rr + (r_far - rr) * np.geomspace(1e-8, 1.0, 600) if r_far > rr else np.array([])
+        root = _first_root(excess, rr, grid)
+        plus[idx] = np.inf if np.isnan(root) else root - rr
+    return minus, plus
+
+
+def _first_root(f, start: float, grid: np.ndarray) -> float:
+    """First sign change of f along ``grid`` (walking away from ``start``), refined by Brent; NaN if none."""
+    if grid.size == 0:
+        return np.nan
+    vals = f(grid)
+    neg = np.nonzero(vals <= 0)[0]
+    if neg.size == 0:
+        return np.nan
+    j = neg[0]
+    a = start if j == 0 else grid[j - 1]
+    b = grid[j]
+    return float(optimize.brentq(lambda v: float(f(v)), a, b, xtol=1e-10 * max(1.0, abs(b))))
