@@ -28,6 +28,7 @@ from .coherence import (
 )
 from .depth import (
     a_kappa,
+    attenuation_onset_elements,
     depth_limits,
     depth_limits_exact,
     focus_limit_range,

@@ -172,6 +172,8 @@ def beam_coherence_time(dma: DMA, r, phi, speed, kappa, *, speed_margin: float =
 
 def sampling_ratio(dma: DMA, kappa, delta) -> np.ndarray:
     """eta_{kappa,delta} = a_kappa^2 / a_delta^2 (Statement 4)."""
+    check_fraction("kappa", kappa)
+    check_fraction("delta", delta)
     return a_kappa(dma, kappa) ** 2 / a_kappa(dma, delta) ** 2
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "focus_limit_range",
     "depth_limits",
     "depth_limits_exact",
+    "attenuation_onset_elements",
 ]
 
 
@@ -41,7 +42,11 @@ def _correlation(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.
     """
     x = np.asarray(x, dtype=float)
     out = np.ones_like(x)
-    m = x > 0
+    # Below a chirp phase of 1e-8 rad over the whole strip I = 1 - O(1e-16): skip the formula,
+    # which would divide by x -> 0. Tiny losses (w < 1e-12) change I by less than w: lossless.
+    m = x * max(abs(q + u0), abs(q + u1)) > 1e-4
+    if w < 1e-12:
+        w = 0.0
     xm = x[m]
     t0, t1 = xm * (q + u0), xm * (q + u1)
     if w == 0.0:
@@ -55,7 +60,7 @@ def _correlation(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.
     f0, s0 = _tapered_antiderivative(t0, b, ref)
     const = np.exp(b * ref + 1j * b * b / (2 * np.pi)) * (s1 - s0)  # e^{w q} e^{b^2/(4p)}
     integral = np.sqrt(np.pi) / (2 * _SQRT_P) * (const - (s1 * f1 - s0 * f0))
-    norm = (np.exp(-w * u0) - np.exp(-w * u1)) / w
+    norm = (np.expm1(-w * u0) - np.expm1(-w * u1)) / w
     out[m] = np.abs(integral) / (xm * norm)
     return out
 
@@ -227,3 +232,11 @@ def _first_root(f, start: float, grid: np.ndarray) -> float:
     a = start if j == 0 else grid[j - 1]
     b = grid[j]
     return float(optimize.brentq(lambda v: float(f(v)), a, b, xtol=1e-10 * max(1.0, abs(b))))
+
+
+def attenuation_onset_elements(attenuation: float, element_spacing: float, *, w: float = 3.1) -> int:
+    """Elements per strip, rounded, at which w = 0.5 N_e d_e alpha reaches ``w`` (3.1: losses start to matter, Sec. 3.2)."""
+    alpha = float(check_real("attenuation", attenuation, gt=0.0))
+    d_e = float(check_real("element_spacing", element_spacing, gt=0.0))
+    w = float(check_real("w", w, gt=0.0))
+    return int(round(2 * w / (d_e * alpha)))
