@@ -1,4 +1,5 @@
-"""Command line: ``nfsim [report]`` prints the beam analysis of a DMA."""
+"""Command line: ``nfsim`` (= ``nfsim compare``) compares the tracking schemes; ``nfsim report`` prints the
+beam analysis of a DMA; ``nfsim simulate`` runs one link."""
 
 from __future__ import annotations
 
@@ -39,20 +40,28 @@ def _report(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nfsim", description=__doc__)
     sub = parser.add_subparsers(dest="command")
-    rep = sub.add_parser("report", help="beam analysis of a DMA (the default command)")
+    rep = sub.add_parser("report", help="beam analysis of a DMA (the default with options only)")
     _add_dma_args(rep)
     rep.add_argument("--kappa", type=float, default=0.5, help="QoS gain fraction in (0, 1)")
     rep.add_argument("--delta", type=float, default=0.99, help="grid resolution fraction in (0, 1)")
     rep.add_argument("--phi-deg", type=float, default=90.0, help="azimuth [deg]")
     rep.add_argument("--speed", type=float, default=10.0, help="UE speed [m/s]")
     rep.set_defaults(func=_report)
+    from .study.commands import add_study_commands
+
+    add_study_commands(sub)
+    from .sim.commands import add_sim_commands
+
+    add_sim_commands(sub, _add_dma_args, _dma)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+    if not argv:
+        argv = ["compare"]
+    elif argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["report", *argv]
     args = parser.parse_args(argv)
     try:

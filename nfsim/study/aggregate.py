@@ -1,0 +1,88 @@
+"""From part files to the study's tables: summary.csv, aggregate.csv and the derived benchmark."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .scenario import Scenario
+from .tasks import GAIN_BINS
+
+__all__ = ["summary_table", "aggregate", "derive_fixed", "hist_quantile"]
+
+_INTERNAL = ("point", "gain_hist", "wall_time_s", "slots_n", "slots_sum_t_c_s", "slots_n_depth", "slots_sum_depth_m",
+             "slots_sum_width_rad")
+
+
+def _sorted(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    order = {s: i for i, s in enumerate(scenario.schemes)}
+    key = frame.scheme.map(order)
+    return frame.assign(_k=key).sort_values(["point", "_k", "trajectory_index"], kind="stable").drop(columns="_k")
+
+
+def summary_table(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """One row per trajectory and scheme: the run summary plus every swept parameter."""
+    out = _sorted(frame, scenario)
+    return out.drop(columns=[c for c in _INTERNAL if c in out.columns]).reset_index(drop=True)
+
+
+def hist_quantile(counts: np.ndarray, q: float) -> float:
+    """Quantile of per-TTI gains pooled in a [0, 1] histogram (linear inside the bin)."""
+    total = counts.sum()
+    if total == 0:
+        return float("nan")
+    cdf = np.cumsum(counts) / total
+    j = int(np.searchsorted(cdf, q))
+    j = min(j, len(counts) - 1)
+    lo = cdf[j - 1] if j else 0.0
+    frac = (q - lo) / (cdf[j] - lo) if cdf[j] > lo else 0.0
+    return float((j + frac) / len(counts))
+
+
+def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """One row per scheme and parameter point: means, percentile bands of the per-TTI gain, counts."""
+    rows = []
+    frame = _sorted(frame, scenario)
+    for (point, scheme), grp in frame.groupby(["point", "scheme"], sort=False):
+        hist = np.sum(np.stack(grp.gain_hist.to_numpy()), axis=0) if len(grp) else np.zeros(GAIN_BINS)
+        n_slots = grp.slots_n.sum()
+        row = {"scheme": scheme, **{k: grp[k].iloc[0] for k in scenario.swept}, "n_trajectories": len(grp),
+               "n_tti": int(grp.n_tti.sum()), "n_estimations": int(grp.n_estimations.sum())}
+        row["mean_gain"] = float(np.average(grp.mean_gain, weights=grp.n_tti))  # per-TTI mean over all TTIs
+        for q, name in ((0.025, "gain_p025"), (0.05, "gain_p05"), (0.5, "gain_p50"), (0.95, "gain_p95"),
+                        (0.975, "gain_p975")):
+            row[name] = hist_quantile(hist, q)
+        row["traj_mean_gain_p05"] = float(grp.mean_gain.quantile(0.05))
+        row["traj_mean_gain_p95"] = float(grp.mean_gain.quantile(0.95))
+        row["mean_p05_gain"] = float(grp.p05_gain.mean())
+        row["min_gain"] = float(grp.min_gain.min())
+        row["frac_below_kappa"] = float(np.average(grp.frac_below_kappa, weights=grp.n_tti))
+        row["mean_t_c_s"] = float(grp.slots_sum_t_c_s.sum() / n_slots) if n_slots else float("nan")
+        row["mean_interval_s"] = float(grp.mean_interval_s.mean())
+        row["estimations_per_s"] = float(grp.n_estimations.sum() / grp.duration_s.sum())
+        for col in ("pilot_overhead", "spectral_efficiency", "mean_radial_levels", "mean_points",
+                    "mean_position_error_m", "n_outage_requests"):
+            row[f"mean_{col}" if not col.startswith("mean_") else col] = float(grp[col].mean())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def derive_fixed(adaptive: pd.DataFrame, how: str) -> dict[int, dict]:
+    """T_fix = E[T_c], Dr_fix = E[(Delta^- + Delta^+)_99 / 2], Dphi_fix = E[Delta_99] over adaptive slots.
+
+    ``how="per_point"``: the expectation at each parameter point (the fixed benchmark of point P
+    uses only the adaptive slots of P); ``"pooled"``: one set over every slot of the study (NOTES.md:
+    dominated by the short ranges, where slots are dense). Returns {point index: LinkConfig fields}.
+    """
+    def one(grp):
+        n = grp.slots_n.sum()
+        nd = grp.slots_n_depth.sum()
+        if n == 0 or nd == 0:
+            raise ValueError("the adaptive runs have no estimation slot to derive the fixed benchmark from")
+        return dict(t_fix=float(grp.slots_sum_t_c_s.sum() / n), dr_fix=float(grp.slots_sum_depth_m.sum() / nd),
+                    dphi_fix=float(grp.slots_sum_width_rad.sum() / n))
+
+    if how == "pooled":
+        values = one(adaptive)
+        return {int(p): dict(values) for p in adaptive.point.unique()}
+    return {int(p): one(grp) for p, grp in adaptive.groupby("point")}

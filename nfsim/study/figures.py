@@ -1,0 +1,144 @@
+"""Figures of a finished study, drawn from its aggregate.csv (chapter Figs. 7-8 and the overhead study)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from .storage import StudyError
+
+__all__ = ["draw_figures"]
+
+_STYLE = {"adaptive": ("k", "-"), "fixed": ("tab:blue", "--"), "every_tti": ("tab:green", "-."), "genie": ("tab:gray", ":")}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _load(folder: Path):
+    try:
+        manifest = json.loads((folder / "study.json").read_text())
+        agg = pd.read_csv(folder / "aggregate.csv")
+    except FileNotFoundError as exc:
+        raise StudyError(f"{folder} holds no finished study ({Path(exc.filename).name} is missing): run `nfsim run` first") from None
+    except (OSError, ValueError) as exc:
+        raise StudyError(f"cannot read the study in {folder}: {exc}") from None
+    return manifest, agg
+
+
+def _gain_vs(ax, agg, x, band, schemes):
+    lo, hi = band
+    for scheme in schemes:
+        sub = agg[agg.scheme == scheme].sort_values(x)
+        if sub.empty:
+            continue
+        color, ls = _STYLE.get(scheme, ("tab:purple", "-"))
+        ax.plot(sub[x], sub.mean_gain, color=color, ls=ls, marker="o", ms=4, label=f"{scheme}: mean gain")
+        ax.fill_between(sub[x], sub[lo], sub[hi], color=color, alpha=0.15, lw=0)
+    ax.set_ylabel("relative gain G / G_opt")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+
+
+def _kappa(agg, manifest, plt):
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    _gain_vs(ax, agg, "kappa", ("gain_p025", "gain_p975"), ["adaptive"])
+    ax.plot(agg.kappa, agg.kappa, color="0.5", lw=0.8, ls=":", label="kappa")
+    ax.set_xlabel("kappa (QoS gain fraction)")
+    ax2 = ax.twinx()
+    sub = agg[agg.scheme == "adaptive"].sort_values("kappa")
+    ax2.plot(sub.kappa, 1e3 * sub.mean_t_c_s, color="tab:red", marker="s", ms=4, label="mean T_c")
+    ax2.set_ylabel("mean T_c over estimation slots [ms]", color="tab:red")
+    ax.set_title(f"{manifest['name']}: mean gain with its 95 % band, and mean T_c")
+    _legend(ax, ax2)
+    return {"gain_vs_kappa.png": fig}
+
+
+def _r0(agg, manifest, plt):
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    schemes = [s for s in manifest["schemes"] if s in set(agg.scheme)]
+    _gain_vs(ax, agg, "r0", ("gain_p05", "gain_p95"), schemes)
+    ax.set_xlabel("r0, distance from the array centre [m]")
+    ax2 = ax.twinx()
+    for scheme in schemes:
+        sub = agg[agg.scheme == scheme].sort_values("r0")
+        ax2.plot(sub.r0, 1e3 * sub.mean_interval_s, color="tab:red", ls=_STYLE.get(scheme, ("", "-"))[1], marker="^",
+                 ms=4, label=f"{scheme}: mean interval")
+    ax2.set_ylabel("mean estimation interval [ms]", color="tab:red")
+    ax2.set_yscale("log")
+    ax.set_title(f"{manifest['name']}: mean gain with its 90 % band, and estimation intervals")
+    _legend(ax, ax2)
+    return {"gain_vs_r0.png": fig}
+
+
+def _overhead(agg, manifest, plt):
+    swept = [k for k in manifest["swept"] if k in agg.columns]
+    x = "r0" if "r0" in swept else swept[0]
+    others = [k for k in swept if k != x]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    groups = agg.groupby(others) if others else [((), agg)]
+    for key, grp in groups:
+        key = key if isinstance(key, tuple) else (key,)
+        tag = ", ".join(f"{k}={v:g}" for k, v in zip(others, key))
+        for scheme in manifest["schemes"]:
+            sub = grp[grp.scheme == scheme].sort_values(x)
+            if sub.empty:
+                continue
+            color, ls = _STYLE.get(scheme, ("tab:purple", "-"))
+            label = f"{scheme} {tag}".strip()
+            axes[0].plot(sub[x], 100 * sub.mean_pilot_overhead, color=color, ls=ls, marker="o", ms=3, label=label)
+            axes[1].plot(sub[x], sub.spectral_efficiency if "spectral_efficiency" in sub else sub.mean_spectral_efficiency,
+                         color=color, ls=ls, marker="o", ms=3, label=label)
+            axes[2].scatter(100 * sub.mean_pilot_overhead, sub.gain_p05, color=color, s=14, label=label)
+    axes[0].set_ylabel("pilot overhead [% of air time]")
+    axes[0].set_yscale("symlog", linthresh=0.1)
+    axes[1].set_ylabel("spectral efficiency after overhead [bit/s/Hz]")
+    axes[2].set_xlabel("pilot overhead [%]")
+    axes[2].set_xscale("symlog", linthresh=0.1)
+    axes[2].set_ylabel("5th percentile of the per-TTI gain")
+    for ax in axes[:2]:
+        ax.set_xlabel(x)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{manifest['name']}: protocol overhead trade-off")
+    fig.tight_layout()
+    return {"overhead_tradeoff.png": fig}
+
+
+def _legend(ax, ax2):
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower right")
+    ax.figure.tight_layout()
+
+
+def draw_figures(folder) -> list[Path]:
+    """Draw the figure(s) the study's scenario names into ``folder``; returns the PNG paths."""
+    folder = Path(folder)
+    manifest, agg = _load(folder)
+    kind = manifest.get("figure", "none")
+    plt = _plt()
+    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead}
+    if kind not in makers:
+        raise StudyError(f"the study in {folder} names no figure (study.figure = {kind!r})")
+    need = {"kappa": "kappa", "r0": "r0"}.get(kind)
+    if need and need not in agg.columns:
+        raise StudyError(f"figure {kind!r} needs '{need}' in the study's sweep (swept: {manifest['swept']})")
+    paths = []
+    for name, fig in makers[kind](agg, manifest, plt).items():
+        path = folder / name
+        tmp = path.with_name(f".tmp-{name}")
+        fig.savefig(tmp, dpi=110, format="png")
+        tmp.replace(path)
+        plt.close(fig)
+        paths.append(path)
+    return paths

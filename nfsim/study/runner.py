@@ -1,0 +1,188 @@
+"""Run a study: plan tasks, execute them serially or on Dask, stream parts, resume, aggregate.
+
+Re-running the same command after an interruption resumes: tasks whose part file exists are
+not redone, and because seeds depend only on (study seed, point, trajectory), the final files
+equal those of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .aggregate import aggregate, derive_fixed, summary_table
+from .scenario import Scenario
+from .storage import StudyDir, StudyError
+from .tasks import Task, plan_tasks, run_task
+
+__all__ = ["run_study", "StudyError"]
+
+
+class Progress:
+    """Progress with an ETA on stderr: one rewritten line on a terminal, sparse lines otherwise."""
+
+    def __init__(self, total: int, done: int, stream=None) -> None:
+        self.total, self.done, self.start_done = total, done, done
+        self.t0 = time.monotonic()
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last = -1.0
+
+    def step(self, label: str = "") -> None:
+        self.done += 1
+        frac = self.done / self.total if self.total else 1.0
+        elapsed = time.monotonic() - self.t0
+        ran = self.done - self.start_done
+        eta = elapsed / ran * (self.total - self.done) if ran else float("nan")
+        line = f"[{self.done:>5}/{self.total}] {100 * frac:5.1f}%  elapsed {_hms(elapsed)}  eta {_hms(eta)}  {label}"
+        if self.tty:
+            self.stream.write("\r" + line.ljust(100))
+            if self.done == self.total:
+                self.stream.write("\n")
+        elif frac - self._last >= 0.05 or self.done == self.total:
+            self.stream.write(line + "\n")
+            self._last = frac
+        self.stream.flush()
+
+
+def _hms(seconds: float) -> str:
+    if not np.isfinite(seconds):
+        return "--:--:--"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _execute(scenario: Scenario, task: Task, fixed, record_dir, record_first) -> pd.DataFrame:
+    """What a worker runs (module level, so Dask can pickle it)."""
+    return run_task(scenario, task, fixed=fixed, record_dir=record_dir, record_first=record_first)
+
+
+class _Serial:
+    def run(self, jobs, on_done, on_error):
+        for task, args in jobs:
+            try:
+                frame = _execute(*args)
+            except Exception as exc:  # reported per task, the study goes on
+                on_error(task, exc)
+            else:
+                on_done(task, frame)
+
+    def close(self):
+        pass
+
+
+class _Dask:
+    def __init__(self, workers: int | None, scheduler: str | None) -> None:
+        from dask.distributed import Client, LocalCluster
+
+        if scheduler:
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise StudyError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+            self.cluster = None
+        else:
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        dashboard_address="127.0.0.1:0", silence_logs=50)  # errors reach the user once, as one line
+            self.client = Client(self.cluster)
+
+    def run(self, jobs, on_done, on_error):
+        from dask.distributed import as_completed
+
+        futures = {}
+        for task, args in jobs:
+            # retries: a worker killed mid-task is rescheduled elsewhere by the scheduler anyway;
+            # these cover exceptions from a dying process.
+            fut = self.client.submit(_execute, *args, key=f"nfsim-{args[0].fingerprint()}-{task.task_id}",
+                                     pure=False, retries=1)
+            futures[fut] = task
+        for fut in as_completed(futures):
+            task = futures[fut]
+            try:
+                frame = fut.result()
+            except Exception as exc:
+                on_error(task, exc)
+            else:
+                on_done(task, frame)
+
+    def close(self):
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: str | None = None,
+              record_first: int = 0, progress: bool = True, order: str = "forward") -> dict:
+    """Run (or resume) a study into ``out``; returns counts. ``workers=0`` runs serially in-process.
+
+    ``order="reverse"`` submits tasks in reverse (to show results do not depend on order).
+    """
+    study = StudyDir(out)
+    tasks = plan_tasks(scenario)
+    if order == "reverse":
+        tasks = tasks[::-1]
+    manifest = dict(name=scenario.name, source=scenario.source, fingerprint=scenario.fingerprint(),
+                    seed=scenario.seed, trajectories=scenario.trajectories, batch=scenario.batch,
+                    schemes=list(scenario.schemes), swept=list(scenario.swept), figure=scenario.figure,
+                    description=scenario.description, n_tasks=len(tasks))
+    study.open(manifest)
+    backend = None
+    failures: list[tuple[Task, BaseException]] = []
+    try:
+        done = study.done()
+        todo = [t for t in tasks if t.task_id not in done]
+        meter = Progress(len(tasks), len(tasks) - len(todo)) if progress else None
+        record_dir = None
+        if record_first > 0:
+            record_dir = str(study.path / "recordings")
+            Path(record_dir).mkdir(exist_ok=True)
+
+        def on_done(task, frame):
+            study.write_part(task.task_id, frame)
+            if meter:
+                meter.step(task.task_id)
+
+        def on_error(task, exc):
+            failures.append((task, exc))
+            if meter:
+                meter.step(f"{task.task_id} FAILED: {type(exc).__name__}: {exc}")
+
+        if todo:
+            backend = _Serial() if (workers == 0 and not scheduler) else _Dask(workers, scheduler)
+        for stage in (0, 1):
+            stage_tasks = [t for t in todo if t.stage == stage]
+            if not stage_tasks:
+                continue
+            fixed_by_point = {}
+            if stage == 1 and scenario.derive != "given":
+                if failures:
+                    break  # the benchmark needs every adaptive result
+                adaptive = study.read_parts([t.task_id for t in tasks if t.scheme == "adaptive"])
+                fixed_by_point = derive_fixed(adaptive, scenario.derive)
+            jobs = [(t, (scenario, t, fixed_by_point.get(t.point_index), record_dir, record_first)) for t in stage_tasks]
+            backend.run(jobs, on_done, on_error)
+        if failures:
+            task, exc = failures[0]
+            raise StudyError(
+                f"{len(failures)} task(s) failed (first {task.task_id}: {type(exc).__name__}: {exc}); "
+                f"finished parts are kept in {study.parts}: re-run the same command to retry the rest"
+            )
+        frame = study.read_parts([t.task_id for t in plan_tasks(scenario)])
+        if "fixed" in scenario.schemes and scenario.derive != "given":
+            adaptive = frame[frame.scheme == "adaptive"]
+            fixed = derive_fixed(adaptive, scenario.derive)
+            rows = [dict(point=p, **v) for p, v in sorted(fixed.items())]
+            study.write_csv("fixed_parameters.csv", pd.DataFrame(rows))
+        study.write_csv("summary.csv", summary_table(frame, scenario))
+        study.write_csv("aggregate.csv", aggregate(frame, scenario))
+        return dict(tasks=len(tasks), ran=len(todo), reused=len(tasks) - len(todo))
+    finally:
+        if backend is not None:
+            backend.close()
+        study.close()

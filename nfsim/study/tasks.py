@@ -1,0 +1,119 @@
+"""A study's tasks: which (parameter point, scheme, trajectories) each one runs, and its seeds.
+
+Seeds derive from the study seed and the identity of the trajectory alone, never from the
+order, the batching or the number of workers: trajectory j of the point with parameters P gets
+``SeedSequence(seed, spawn_key=(hash(P), j))``. Every scheme at that point sees the same tracks,
+scatterers and noise streams (common random numbers), which sharpens scheme comparisons.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .scenario import Scenario
+
+__all__ = ["Task", "plan_tasks", "run_task", "point_key", "GAIN_BINS"]
+
+# Per-TTI gains are pooled across trajectories through fixed histograms (memory flat in the
+# number of trajectories): 400 bins on [0, 1] put percentiles within 0.0025.
+GAIN_BINS = 400
+
+
+def point_key(point: dict) -> int:
+    """A stable 32-bit identity of a parameter point (independent of sweep order)."""
+    text = json.dumps({k: point[k] for k in sorted(point)}, sort_keys=True, default=repr)
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``trajectories`` of one scheme at one parameter point."""
+
+    point_index: int
+    point: dict
+    scheme: str
+    batch: int
+    trajectories: tuple[int, ...]
+
+    @property
+    def task_id(self) -> str:
+        return f"p{self.point_index:04d}-{self.scheme}-b{self.batch:05d}"
+
+    @property
+    def stage(self) -> int:
+        """0: runs first; 1: the fixed benchmark that needs the adaptive results of stage 0."""
+        return 1 if self.scheme == "fixed" else 0
+
+
+def plan_tasks(scenario: Scenario) -> list[Task]:
+    """All tasks of a study, points in sweep order, then schemes, then batches."""
+    tasks = []
+    n, b = scenario.trajectories, scenario.batch
+    for i, point in enumerate(scenario.points()):
+        for scheme in scenario.schemes:
+            for k, start in enumerate(range(0, n, b)):
+                tasks.append(Task(i, point, scheme, k, tuple(range(start, min(start + b, n)))))
+    return tasks
+
+
+def trajectory_seed(seed: int, point: dict, trajectory: int) -> np.random.SeedSequence:
+    """The seed of one trajectory (module docstring)."""
+    return np.random.SeedSequence(seed, spawn_key=(point_key(point), trajectory))
+
+
+def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, record_dir: str | None = None,
+             record_first: int = 0) -> pd.DataFrame:
+    """Simulate a task's trajectories; one row per trajectory (summary + swept params + pooled stats).
+
+    ``fixed`` carries the derived T_fix / Dr_fix / Dphi_fix for the fixed benchmark. Runs of the
+    first ``record_first`` trajectories are recorded to ``record_dir`` as Rerun files.
+    """
+    import os
+
+    from ..sim import simulate
+
+    fault = os.environ.get("NFSIM_FAULT_TASKS", "")  # fault injection for the resume tests
+    if task.task_id in fault.split(","):
+        raise RuntimeError(f"injected fault in task {task.task_id}")
+    config = scenario.link_config(task.point, task.scheme)
+    if task.scheme == "fixed" and fixed:
+        config = config.replace(**fixed)
+    rows = []
+    for j in task.trajectories:
+        record = None
+        if record_dir is not None and j < record_first:
+            record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-t{j:06d}.rrd")
+        run = simulate(config, seed=trajectory_seed(scenario.seed, task.point, j), record=record)
+        rows.append(_row(scenario, task, j, run))
+    return pd.DataFrame(rows)
+
+
+def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
+    s = dict(run.summary)
+    s["seed"] = scenario.seed  # with (point, trajectory_index) this names the run's SeedSequence
+    wall = s.pop("wall_time_s", float("nan"))
+    est = run.slots[run.slots.trigger != "initial"]
+    half = 0.5 * (est.depth_minus_m + est.depth_plus_m)
+    finite = np.isfinite(half)
+    counts, _ = np.histogram(run.tti.gain.to_numpy(), bins=GAIN_BINS, range=(0.0, 1.0))
+    row = {
+        "point": task.point_index,
+        **{k: task.point[k] for k in scenario.swept},
+        "scheme": task.scheme,
+        "trajectory_index": j,
+        **s,
+        # pooled per-slot statistics (fixed-benchmark derivation, mean T_c over all slots)
+        "slots_n": int(len(est)),
+        "slots_sum_t_c_s": float(est.t_c_s.sum()),
+        "slots_n_depth": int(finite.sum()),
+        "slots_sum_depth_m": float(half[finite].sum()),
+        "slots_sum_width_rad": float(est.width_rad.sum()),
+        "gain_hist": counts.astype(np.int64),
+        "wall_time_s": wall,
+    }
+    return row
