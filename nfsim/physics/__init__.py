@@ -37,6 +37,7 @@ from .depth import (
     range_correlation_factor,
 )
 from .dma import DMA
+from .kernel import BeamGain
 from .link import dbm_to_watt, path_loss, snr_db
 
 import types as _types
