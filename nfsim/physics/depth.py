@@ -196,7 +196,7 @@ def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) 
     Walks out from the focus along r_hat at fixed phi and solves |a^H(r,phi) a(r_hat,phi)|^2/N^2 =
     kappa by bracketing and Brent's method. Delta^+ is +inf when the gain stays above kappa up to
     ``r_max_factor`` times the Rayleigh distance. This is the reference the closed forms are tested
-    against; it costs a few hundred correlations per point.
+    against; it costs about a hundred correlations per point (a thousand where the closed form is far off).
     """
     r = check_real("r", r, gt=0.0)
     phi = check_real("phi", phi)
@@ -211,11 +211,18 @@ def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) 
         def excess(r_hat):
             return relative_gain(dma, rr, pp, r_hat, pp) - kk
 
-        # towards the array: r_hat in (0, r); geometric grid so small ranges are resolved
-        grid = rr * (1 - np.geomspace(1e-6, 1 - 1e-6, 400))
-        minus[idx] = rr - _first_root(excess, rr, grid)
-        grid = rr + (r_far - rr) * np.geomspace(1e-8, 1.0, 600) if r_far > rr else np.array([])
+        # First a short scan in steps of 1/20 of the closed-form limit (the correlation varies on
+        # that scale), then, if no crossing is there, the full geometric walk.
+        guess_m, guess_p = (float(v) for v in depth_limits(dma, rr, kk))
+        steps = np.linspace(0.0, 3.0, 61)[1:]
+        grid = rr - np.minimum(guess_m * steps, rr * (1 - 1e-6))
         root = _first_root(excess, rr, grid)
+        if np.isnan(root):  # towards the array: r_hat in (0, r), geometric so small ranges resolve
+            root = _first_root(excess, rr, rr * (1 - np.geomspace(1e-6, 1 - 1e-6, 400)))
+        minus[idx] = rr - root
+        root = _first_root(excess, rr, rr + guess_p * steps) if np.isfinite(guess_p) else np.nan
+        if np.isnan(root) and r_far > rr:
+            root = _first_root(excess, rr, rr + (r_far - rr) * np.geomspace(1e-8, 1.0, 600))
         plus[idx] = np.inf if np.isnan(root) else root - rr
     return minus, plus
 
