@@ -6,8 +6,9 @@ import pytest
 import nfsim
 
 
+@pytest.mark.parametrize("backend", nfsim.physics.kernel.BACKENDS)
 @pytest.mark.parametrize("seed", range(6))
-def test_beam_gain_matches_the_exact_reference(seed):
+def test_beam_gain_matches_the_exact_reference(seed, backend):
     rng = np.random.default_rng(seed)
     dma = nfsim.DMA(n_elements=int(rng.integers(50, 400)), n_microstrips=int(rng.integers(1, 16)),
                     height=float(rng.uniform(-2, 2)), attenuation=float(rng.choice([0.0, 0.8])))
@@ -15,17 +16,19 @@ def test_beam_gain_matches_the_exact_reference(seed):
     # a track through the focus plus random points: the coherent (gain ~ 1) case is the hardest
     r = np.concatenate([r_hat + rng.normal(0, 0.05, 300), rng.uniform(1, 80, 300)])
     phi = np.concatenate([phi_hat + rng.normal(0, 0.01, 300), rng.uniform(0.01, 3.13, 300)])
-    fast = nfsim.BeamGain(dma, r_hat, phi_hat)(r, phi)
+    fast = nfsim.BeamGain(dma, r_hat, phi_hat, backend=backend)(r, phi)
     ref = nfsim.relative_gain(dma, r, phi, r_hat, phi_hat)
-    assert np.max(np.abs(fast - ref)) < 1e-6
+    # numba: float64 throughout (measured <= 4e-11); numpy: float32 trig (measured <= 4.5e-7)
+    assert np.max(np.abs(fast - ref)) < (1e-9 if backend == "numba" else 1e-6)
     assert fast.shape == r.shape and np.all((fast >= 0) & (fast <= 1))
 
 
-def test_beam_gain_default_array_4000_tti_track():
+@pytest.mark.parametrize("backend", nfsim.physics.kernel.BACKENDS)
+def test_beam_gain_default_array_4000_tti_track(backend):
     dma = nfsim.DMA()
     k = np.arange(4000)
     r, phi = 4.7 + 5e-4 * k, 1.2 + 2e-5 * k  # the bench workload: r0 ~ 5 m, beam fixed
-    fast = nfsim.BeamGain(dma, 4.9, 1.23)(r, phi)
+    fast = nfsim.BeamGain(dma, 4.9, 1.23, backend=backend)(r, phi)
     assert np.max(np.abs(fast - nfsim.relative_gain(dma, r, phi, 4.9, 1.23))) < 1e-6
     assert float(nfsim.BeamGain(dma, 4.9, 1.23)(4.9, 1.23)) == pytest.approx(1.0, abs=1e-6)
 
@@ -37,3 +40,8 @@ def test_beam_gain_broadcasts_and_validates(dma):
         beam(-1.0, 1.0)
     with pytest.raises(ValueError, match="'r_hat' must be > 0"):
         nfsim.BeamGain(dma, 0.0, 1.0)
+
+
+def test_unknown_backend_is_refused(dma):
+    with pytest.raises(ValueError, match="'backend' must be one of"):
+        nfsim.BeamGain(dma, 10.0, 1.0, backend="cuda")

@@ -1,28 +1,69 @@
 """Fast exact relative gain of one fixed beam at many UE positions (the simulator's per-TTI path).
 
 The same quantity as :func:`nfsim.relative_gain`, |sum_n w_n e^{jk(r_n(p) - r_n(p_hat))}|^2 /
-(sum w)^2 with the exact distances, organised for speed (see docs/performance.md):
+(sum w)^2 with the exact distances, organised for speed (docs/performance.md). The beam's
+distances, the element constants and the weights are computed once (a plan object, like
+scipy.signal's chirp-z plan). Two back-ends:
 
-- the beam's distances, the element constants x_i^2 + h_n^2 and the weights are computed once
-  (a plan object, like scipy.signal's chirp-z "plan");
-- distances and phase differences stay in float64 (they reach k r ~ 3e4 rad); the phase is
-  reduced to [-pi, pi) in float64 and only then handed to float32 sin/cos, which numpy
-  vectorises (~1 ns per element instead of ~17 ns for float64 here). The float32 rounding of a
-  reduced phase is < 1.2e-7 rad and float32 sin/cos add < 7e-8, so each term is within ~2e-7
-  and, with float64 accumulation, the gain within ~1e-6 of the complex128 reference (tested);
-- points are processed in blocks that stay in the L2 cache, the element axis last.
+- ``"numba"`` (default): one fused float64 loop per point: squared distance as a*1 + b*x_n + c_n,
+  sqrt, phase reduced to [-1/2, 1/2] cycles, sin/cos by quarter-angle Taylor polynomials and two
+  double-angle steps (no libm call, so LLVM vectorises it), weighted accumulation. Within ~1e-10
+  of the complex128 reference (tested).
+- ``"numpy"``: blocks of points in the L2 cache; distances and phases in float64, the reduced phase
+  handed to numpy's vectorised float32 sin/cos (float64 trig is scalar here). The float32 rounding
+  of a reduced phase is < 1.2e-7 rad and float32 sin/cos add < 7e-8: within ~1e-6 (tested).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .._validate import check_real
+from .._validate import NfsimValueError, check_real
 from .dma import DMA
 
-__all__ = ["BeamGain"]
+__all__ = ["BeamGain", "BACKENDS"]
 
 _TWO_PI = 2.0 * np.pi
+
+
+try:  # numba is a dependency; the numpy path stays as the fallback and as a second reference
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _numba = None
+
+
+def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by numba
+    """sum_n w_n e^{j 2 pi (d_n/lambda - d_hat_n/lambda)} per point, fused in one pass, float64.
+
+    (d/lambda)^2 = a + b x_n + c_n; the phase is reduced to [-1/2, 1/2] cycles, the quarter
+    angle y in [-pi/4, pi/4] gets Taylor polynomials (errors < 1e-11) and two double-angle
+    steps give sin and cos of the full angle: no libm call, so LLVM vectorises the loop.
+    """
+    n = bx.shape[0]
+    for p in range(a.shape[0]):
+        ap, bp = a[p], b[p]
+        sr = 0.0
+        si = 0.0
+        for i in range(n):
+            cyc = np.sqrt(ap + bp * bx[i] + bc[i]) - beam[i]
+            cyc -= np.floor(cyc + 0.5)
+            y = cyc * 1.5707963267948966  # (2 pi cyc) / 4
+            y2 = y * y
+            sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
+                -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
+            cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
+                2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
+            s2 = 2.0 * sn * cs
+            c2 = cs * cs - sn * sn
+            sr += w[i] * (c2 * c2 - s2 * s2)
+            si += w[i] * (2.0 * s2 * c2)
+        out[p] = sr * sr + si * si
+
+
+if _numba is not None:
+    _fused_gains = _numba.njit(fastmath=True, cache=True, nogil=True)(_fused_gains)
+
+BACKENDS = ("numba", "numpy") if _numba is not None else ("numpy",)
 
 
 class BeamGain:
@@ -42,7 +83,12 @@ class BeamGain:
     >>> g = beam(r_track, phi_track)   # same as relative_gain(dma, r_track, phi_track, 25.0, 1.2)
     """
 
-    def __init__(self, dma: DMA, r_hat: float, phi_hat: float, *, block_elements: int = 65536) -> None:
+    def __init__(self, dma: DMA, r_hat: float, phi_hat: float, *, block_elements: int = 65536,
+                 backend: str | None = None) -> None:
+        backend = BACKENDS[0] if backend is None else backend
+        if backend not in BACKENDS:
+            raise NfsimValueError(f"'backend' must be one of {', '.join(BACKENDS)} (got {backend!r})")
+        self.backend = backend
         r_hat = float(check_real("r_hat", r_hat, gt=0.0))
         phi_hat = float(check_real("phi_hat", phi_hat))
         self.dma = dma
@@ -62,6 +108,7 @@ class BeamGain:
             self._w = None
             self._norm = float(dma.n_total) ** 2
         self._block = max(1, block_elements // dma.n_total)
+        self._w64 = dma.amplitude_taper if dma.attenuation > 0 else np.ones(dma.n_total)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (broadcast together), in [0, 1]."""
@@ -69,6 +116,11 @@ class BeamGain:
         shape = r.shape
         r, phi = r.ravel(), phi.ravel()
         out = np.empty(r.size)
+        if self.backend == "numba":
+            inv_lam2 = self._basis[0, 0]
+            _fused_gains(r * r * inv_lam2, -2.0 * r * np.cos(phi), self._basis[1], self._basis[2], self._beam_cycles,
+                         self._w64, out)
+            return np.minimum(out / self._norm, 1.0).reshape(shape)
         n, blk = self.dma.n_total, self._block
         cyc = np.empty((blk, n))
         tmp = np.empty((blk, n))

@@ -1,0 +1,261 @@
+#!/usr/bin/env python3
+"""nfsim benchmark: the per-TTI gain kernel against a naive reference and the machine's floor,
+the cost of an estimation slot, of a simulated second, and a study's throughput with 1 and 2
+Dask workers. Prints a table and writes JSON (``--json out.json``). Plain timing, best of a few
+repeats; run it on an otherwise idle machine.
+
+    python tools/bench.py --json out.json [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import nfsim  # noqa: E402
+
+TARGETS = {"kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "study_speedup": 1.7}
+
+
+def best(fn, repeats=5):
+    fn()  # warm-up (allocations, caches, lazy imports)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def workload(dma, n_tti=4000):
+    """A 4000-TTI track near r0 = 5 m (10 m/s, 0.5 ms TTIs) and a fixed beam near its start."""
+    t = np.arange(n_tti) * 0.5e-3
+    r0 = 5.0
+    r_start = float(dma.r_from_r0(r0))
+    x = r_start * np.cos(1.2) + 10.0 * t * np.cos(0.3)
+    y = r_start * np.sin(1.2) + 10.0 * t * np.sin(0.3)
+    return np.hypot(x, y), np.arctan2(y, x), (r_start, 1.2)
+
+
+def naive_gains(dma, r, phi, focus):
+    """The straightforward reference: one complex128 evaluation per TTI, Python loop over TTIs."""
+    pos = dma.element_positions
+    k = dma.wavenumber
+    ue_hat = np.array([focus[0] * np.cos(focus[1]), focus[0] * np.sin(focus[1]), 0.0])
+    a_hat = np.exp(-1j * k * np.linalg.norm(pos - ue_hat, axis=1))
+    out = np.empty(r.size)
+    for t in range(r.size):
+        ue = np.array([r[t] * np.cos(phi[t]), r[t] * np.sin(phi[t]), 0.0])
+        a = np.exp(-1j * k * np.sqrt(np.sum((pos - ue) ** 2, axis=1)))
+        out[t] = abs(np.vdot(a, a_hat)) ** 2 / dma.n_total**2
+    return out
+
+
+def fused_floor(n_elements, n_tti):
+    """The machine's limit for the unavoidable arithmetic, fused and vectorised: one float64 sqrt
+    and one sin/cos pair (the same vectorisable polynomials the kernel uses) per element and TTI,
+    streaming over precomputed inputs, accumulated so nothing is optimised away."""
+    import numba
+
+    @numba.njit(fastmath=True)
+    def floor_loop(d2, reps, out):
+        n = d2.shape[0]
+        for p in range(reps):
+            sr = 0.0
+            si = 0.0
+            for i in range(n):
+                y = np.sqrt(d2[i] + p)  # in [1, ~1.6]: a phase-sized argument
+                y2 = y * y
+                sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
+                    -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
+                cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
+                    2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
+                s2 = 2.0 * sn * cs
+                c2 = cs * cs - sn * sn
+                sr += c2 * c2 - s2 * s2
+                si += 2.0 * s2 * c2
+            out[p] = sr + si
+
+    d2 = np.random.default_rng(0).uniform(1.0, 2.5, n_elements)
+    out = np.empty(n_tti)
+    return best(lambda: floor_loop(d2, n_tti, out), 7) / (n_tti * n_elements) * 1e9
+
+
+def floor_cost(n_elements, n_tti, block=32):
+    """One float64 sqrt and one float32 sin/cos pair per element and TTI, cache-resident blocks.
+
+    Also returns the same with float64 sin/cos (numpy's float64 trig is scalar here).
+    """
+    rng = np.random.default_rng(0)
+    d2 = rng.uniform(1e6, 1e8, (block, n_elements))
+    buf = np.empty_like(d2)
+    ang = rng.uniform(-np.pi, np.pi, (block, n_elements)).astype(np.float32)
+    out32 = np.empty_like(ang)
+    ang64 = ang.astype(np.float64)
+    reps = max(1, n_tti // block)
+
+    def f32():
+        for _ in range(reps):
+            np.sqrt(d2, out=buf)
+            np.sin(ang, out=out32)
+            np.cos(ang, out=out32)
+
+    def f64():
+        for _ in range(reps):
+            np.sqrt(d2, out=buf)
+            np.sin(ang64, out=buf)
+            np.cos(ang64, out=buf)
+
+    per = reps * block * n_elements
+    return best(f32) / per * 1e9, best(f64, 3) / per * 1e9
+
+
+def bench_kernel(results, quick):
+    dma = nfsim.DMA()
+    r, phi, focus = workload(dma)
+    n = dma.n_total
+    n_naive = 400 if quick else 4000
+    t_naive = best(lambda: naive_gains(dma, r[:n_naive], phi[:n_naive], focus), 2 if quick else 3)
+    ref = naive_gains(dma, r, phi, focus)
+    beam = nfsim.BeamGain(dma, *focus)
+    t_kernel = best(lambda: beam(r, phi), 7)
+    diff = float(np.max(np.abs(beam(r, phi) - ref)))
+    floor32, floor64 = floor_cost(n, r.size)
+    fused = fused_floor(n, r.size)
+    beam_np = nfsim.BeamGain(dma, *focus, backend="numpy")
+    t_np = best(lambda: beam_np(r, phi), 5)
+    results.update(
+        naive_ns_per_element_tti=t_naive / (n_naive * n) * 1e9,
+        kernel_ns_per_element_tti=t_kernel / (r.size * n) * 1e9,
+        kernel_backend=beam.backend,
+        kernel_max_abs_diff=diff,
+        kernel_numpy_ns_per_element_tti=t_np / (r.size * n) * 1e9,
+        kernel_numpy_max_abs_diff=float(np.max(np.abs(beam_np(r, phi) - ref))),
+        floor_ns_per_element_tti=fused,
+        floor_numpy_f32_trig_ns_per_element_tti=floor32,
+        floor_numpy_f64_trig_ns_per_element_tti=floor64,
+    )
+    results["kernel_speedup_vs_naive"] = results["naive_ns_per_element_tti"] / results["kernel_ns_per_element_tti"]
+    results["kernel_over_floor"] = results["kernel_ns_per_element_tti"] / fused
+
+
+def bench_slot(results, quick):
+    from nfsim.algorithms import SweepCodebook, polar_grid, sweep
+
+    dma = nfsim.DMA()
+    out = {}
+    for r0 in (5.0, 45.0):
+        r = float(dma.r_from_r0(r0))
+        phi = 1.2
+        c = float(nfsim.coherence_distance(dma, r, phi, 0.5)) * 2.5  # c_hat = c_50 (1 + e_c)
+        rng = np.random.default_rng(1)
+        true = (r + 0.3 * c, phi + 0.2 * c / r)
+        h = nfsim.channel(dma, *true, [(r + 0.5 * c, phi)], rng=rng)
+
+        def slot():
+            grid = polar_grid(dma, r, phi, c, 0.99)
+            return sweep(dma, SweepCodebook(dma, grid), h, pilots=200, rng=rng)
+
+        n = 20 if quick else 100
+        t = best(lambda: [slot() for _ in range(n)], 3) / n
+        out[f"r0_{int(r0)}m"] = t * 1e6
+    results["slot_us"] = out
+
+
+def bench_trajectory(results, quick):
+    out = {}
+    for scheme in ("adaptive", "every_tti"):
+        config = nfsim.LinkConfig(scheme=scheme, r0=25.0, duration=0.25 if quick else 1.0)
+        t0 = time.perf_counter()
+        run = nfsim.simulate(config, seed=3)
+        out[scheme] = (time.perf_counter() - t0) / run.summary["duration_s"]
+    results["trajectory_s_per_simulated_s"] = out
+
+
+def bench_study(results, quick):
+    from nfsim.study import load_scenario, run_study
+
+    root = Path(__file__).resolve().parents[1]
+    n = 8 if quick else 24
+    scenario = load_scenario(root / "scenarios" / "paper_r0.toml").with_overrides(trajectories=n)
+    raw = scenario._raw()
+    raw["sweep"] = {"r0": [15.0, 35.0]}
+    raw["study"]["batch"] = 4
+    from nfsim.study import scenario_from_dict
+
+    scenario = scenario_from_dict(raw, source="bench")
+    out = {}
+    for workers in (1, 2):
+        tmp = tempfile.mkdtemp(prefix="nfsim-bench-")
+        try:
+            t0 = time.perf_counter()
+            run_study(scenario, tmp, workers=workers, progress=False)
+            out[f"workers_{workers}"] = 2 * 2 * n / (time.perf_counter() - t0)  # points x schemes x n
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    out["ratio"] = out["workers_2"] / out["workers_1"]
+    results["study_trajectories_per_s"] = out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", help="write the results here")
+    p.add_argument("--quick", action="store_true", help="smaller workloads (a smoke run, not a measurement)")
+    p.add_argument("--skip-study", action="store_true", help="leave out the Dask study throughput")
+    args = p.parse_args(argv)
+    results = {"machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count(),
+                           "platform": platform.platform()}}
+    t0 = time.perf_counter()
+    bench_kernel(results, args.quick)
+    bench_slot(results, args.quick)
+    bench_trajectory(results, args.quick)
+    if not args.skip_study:
+        bench_study(results, args.quick)
+    results["bench_wall_s"] = time.perf_counter() - t0
+    checks = {
+        "kernel >= 25x below naive": results["kernel_speedup_vs_naive"] >= TARGETS["kernel_vs_naive"],
+        "kernel within 3x of floor": results["kernel_over_floor"] <= TARGETS["kernel_vs_floor"],
+        "kernel max abs diff < 1e-6": results["kernel_max_abs_diff"] < 1e-6,
+    }
+    if "study_trajectories_per_s" in results:
+        checks["2 workers >= 1.7x 1 worker"] = results["study_trajectories_per_s"]["ratio"] >= TARGETS["study_speedup"]
+    results["targets_met"] = checks
+    rows = [
+        ("naive reference [ns / element / TTI]", results["naive_ns_per_element_tti"]),
+        ("nfsim kernel [ns / element / TTI]", results["kernel_ns_per_element_tti"]),
+        ("floor: fused sqrt + sincos, vectorised [ns]", results["floor_ns_per_element_tti"]),
+        ("numpy primitives: sqrt f64 + sincos f32 [ns]", results["floor_numpy_f32_trig_ns_per_element_tti"]),
+        ("numpy primitives: sqrt f64 + sincos f64 [ns]", results["floor_numpy_f64_trig_ns_per_element_tti"]),
+        ("numpy-backend kernel [ns / element / TTI]", results["kernel_numpy_ns_per_element_tti"]),
+        ("kernel speed-up over naive", results["kernel_speedup_vs_naive"]),
+        ("kernel / floor", results["kernel_over_floor"]),
+        ("kernel max |diff| to reference", results["kernel_max_abs_diff"]),
+        *[(f"slot cost {k} [us]", v) for k, v in results["slot_us"].items()],
+        *[(f"{k} [s wall / s simulated]", v) for k, v in results["trajectory_s_per_simulated_s"].items()],
+        *[(f"study {k} [trajectories / s]" if k != "ratio" else "study 2 / 1 workers", v)
+          for k, v in results.get("study_trajectories_per_s", {}).items()],
+        ("bench wall time [s]", results["bench_wall_s"]),
+    ]
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        print(f"{name:<{width}}  {value:.4g}")
+    for name, ok in checks.items():
+        print(f"{'PASS' if ok else 'MISS'}  {name}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
