@@ -18,7 +18,7 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize, special
 
-from .._validate import check_fraction, check_real
+from .._validate import NfsimValueError, check_fraction, check_real
 from .channel import relative_gain
 from .dma import DMA
 
@@ -146,7 +146,9 @@ def _a_kappa(q: float, w: float, kappa: float) -> float:
     norm = 1.0 if w == 0.0 else -np.expm1(-w) / w
     x_max = 2.2 / (norm * target) + 1.0
     lo = 0.0
-    while lo < x_max:
+    budget = 2048 * 1500  # ~0.3 s of Fresnel integrals; only tiny kappa on tall chirps get near it
+    while lo < x_max and budget > 0:
+        budget -= 2048
         step = 0.02 / (1.0 + lo * spread)
         grid = lo + step * np.arange(1, 2049)
         vals = np.asarray(corr(grid))
@@ -156,7 +158,10 @@ def _a_kappa(q: float, w: float, kappa: float) -> float:
             a, b = (lo if j == 0 else grid[j - 1]), grid[j]
             return float(optimize.brentq(lambda v: float(np.asarray(corr(np.array([v])))[0]) - target, a, b, xtol=1e-14))
         lo = grid[-1]
-    raise RuntimeError("no crossing of I(x) = sqrt(kappa) found")  # unreachable: I(x) <= 2.2 / (x norm)
+    raise NfsimValueError(
+        f"'kappa' must be large enough for I^2(a) = kappa to be solved within the scan (got {kappa:g}; "
+        f"the gain falls that low only deep in the oscillating tail of I for z0/L = {q:g})"
+    )
 
 
 def a_kappa(dma: DMA, kappa, *, attenuation: float | None = None) -> np.ndarray:
