@@ -5,8 +5,32 @@ cli -> study -> sim -> algorithms -> physics.
 """
 
 from ._validate import NfsimTypeError, NfsimValueError
-from .physics import *  # noqa: F401,F403
+from .algorithms import *  # noqa: F401,F403  (Alg. 1 grid, Alg. 2 hybrid sweep)
+from .algorithms import __all__ as _algorithms_all
+from .physics import *  # noqa: F401,F403  (geometry, channel, closed-form beam analysis)
 from .physics import __all__ as _physics_all
+from .sim import (  # the event-driven TDD link simulator and its trajectories
+    LinkConfig,
+    RunResult,
+    bezier_trajectory,
+    circle_trajectory,
+    sampled_trajectory,
+    simulate,
+    straight_trajectory,
+)
 
 __version__ = "0.1.0"
-__all__ = ["NfsimValueError", "NfsimTypeError", "__version__", *_physics_all]
+__all__ = [
+    "NfsimValueError",
+    "NfsimTypeError",
+    "__version__",
+    *_physics_all,
+    *_algorithms_all,
+    "LinkConfig",
+    "RunResult",
+    "simulate",
+    "bezier_trajectory",
+    "straight_trajectory",
+    "circle_trajectory",
+    "sampled_trajectory",
+]

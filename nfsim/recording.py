@@ -1,0 +1,242 @@
+"""Recordings of simulated runs behind one small protocol: a Rerun ``.rrd`` file, in memory, or none.
+
+A recorder has one method, ``record(run)``, called with a finished :class:`nfsim.sim.RunResult`.
+Everything is logged from the run's tables in columns (``send_columns``), so a run of thousands
+of TTIs costs a few calls, not one per TTI.
+
+What a recording holds (timelines ``tti``, a sequence, and ``time``, a duration in seconds)
+    world/array           static: the DMA's element positions (Points3D)
+    world/track           static: the true track in the UE plane z = 0 (LineStrips3D)
+    world/ue              the UE's true position, one per TTI (Points3D)
+    world/beam            the DL beam focus, one per beam change (Points3D; per TTI for genie)
+    world/grid            the search grid of each estimation slot (Points3D, one batch per slot)
+    world/search_circle   the search circle C(p_hat, c_hat) of each slot (LineStrips3D)
+    metrics/gain          relative gain G/G_opt, one per TTI (Scalars)
+    metrics/kappa         the QoS threshold kappa (Scalars, first and last TTI)
+    metrics/snr_db        DL SNR [dB], one per TTI (Scalars)
+    metrics/t_c_ms        T_c scheduled after each slot [ms] (Scalars)
+    events                estimation slots, UE requests and blockage edges (TextLog)
+plus a saved default blueprint: the 3D scene beside the gain / SNR / T_c time series and the log.
+
+Rerun is imported only here, and only when a :class:`RerunRecorder` records: saving to a file
+opens no socket. (The ``rerun`` viewer CLI sends analytics unless the environment sets ``CI``.)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES"]
+
+ENTITIES = (
+    "world/array", "world/track", "world/ue", "world/beam", "world/grid", "world/search_circle",
+    "metrics/gain", "metrics/kappa", "metrics/snr_db", "metrics/t_c_ms", "events",
+)
+
+
+@runtime_checkable
+class Recorder(Protocol):
+    """Anything that can record a finished run."""
+
+    def record(self, run) -> None:  # pragma: no cover - protocol
+        ...
+
+
+class NullRecorder:
+    """Records nothing."""
+
+    def record(self, run) -> None:
+        return None
+
+
+def _xyz(r, phi) -> np.ndarray:
+    r, phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), np.zeros_like(r)], axis=-1)
+
+
+def _circle(r_hat, phi_hat, radius, n=64) -> np.ndarray:
+    a = np.linspace(0.0, 2 * np.pi, n)
+    xc, yc = r_hat * np.cos(phi_hat), r_hat * np.sin(phi_hat)
+    return np.stack([xc + radius * np.cos(a), yc + radius * np.sin(a), np.zeros(n)], axis=1)
+
+
+def _log_run(run, sink) -> None:
+    """Everything a recording holds (module docstring), through a sink with a few column methods."""
+    cfg = run.config
+    tti = run.tti
+    k = tti.tti.to_numpy()
+    tti_s = cfg.tti
+    sink.static_points("world/array", cfg.dma.element_positions, radius=0.002, color=(120, 120, 120))
+    track = np.column_stack([tti.x_m.to_numpy(), tti.y_m.to_numpy(), np.zeros(len(tti))])
+    sink.static_strip("world/track", track, color=(90, 160, 255))
+    sink.points("world/ue", k, tti_s, track, radius=0.05, color=(40, 200, 80))
+
+    seg = tti.segment.to_numpy()
+    starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]) if cfg.scheme != "genie" else np.arange(len(tti))
+    focus = _xyz(tti.focus_r_m.to_numpy()[starts], tti.focus_phi_rad.to_numpy()[starts])
+    sink.points("world/beam", k[starts], tti_s, focus, radius=0.07, color=(255, 80, 60))
+
+    slots = run.slots
+    est = slots[slots.trigger != "initial"] if len(slots) else slots
+    if len(est):
+        grids = [np.asarray(g) for g in run.grids]
+        lengths = [len(g) for g in grids]
+        pts = _xyz(*np.concatenate(grids).T) if sum(lengths) else np.zeros((0, 3))
+        sink.points("world/grid", est.tti.to_numpy(), tti_s, pts, lengths=lengths, radius=0.01,
+                    color=(250, 200, 40))
+        prev = slots.shift(1)[slots.trigger != "initial"]
+        circles = [_circle(r, p, c) for r, p, c in zip(prev.r_hat_m, prev.phi_hat_rad, est.radius_m)]
+        sink.strips("world/search_circle", est.tti.to_numpy(), tti_s, circles, color=(250, 200, 40))
+
+    sink.scalars("metrics/gain", k, tti_s, tti.gain.to_numpy())
+    sink.scalars("metrics/kappa", np.array([k[0], k[-1]]), tti_s, np.array([cfg.kappa, cfg.kappa]))
+    sink.scalars("metrics/snr_db", k, tti_s, tti.snr_db.to_numpy())
+    timed = slots[np.isfinite(slots.t_c_s.to_numpy(dtype=float))] if len(slots) else slots
+    if len(timed):
+        sink.scalars("metrics/t_c_ms", timed.tti.to_numpy(), tti_s, 1e3 * timed.t_c_s.to_numpy(dtype=float))
+
+    events = []
+    for row in slots.itertuples(index=False):
+        text = (f"slot {row.slot} [{row.trigger}] estimate r={row.r_hat_m:.3f} m phi={row.phi_hat_rad:.4f} rad, "
+                f"error {row.position_error_m:.3f} m, S_r={row.S_r}, points={row.points}, pilots={row.pilots_used}")
+        if np.isfinite(row.t_c_s):
+            text += f", T_c={1e3 * row.t_c_s:.2f} ms, u_hat={row.u_hat_mps:.2f} m/s"
+        events.append((row.tti, text, "WARN" if row.trigger == "outage" else "INFO"))
+    for q in run.requests.itertuples(index=False):
+        events.append((q.detect_tti, f"UE request ({q.reason}), reaches the BS at TTI {q.arrive_tti}"
+                       + ("" if q.served else " (moot: dropped)"), "WARN"))
+    los = tti.los.to_numpy()
+    for edge in np.flatnonzero(los[1:] != los[:-1]) + 1:
+        events.append((int(k[edge]), "LoS blocked" if not los[edge] else "LoS restored", "WARN"))
+    events.sort(key=lambda e: e[0])
+    if events:
+        sink.texts("events", np.array([e[0] for e in events]), tti_s, [e[1] for e in events],
+                   [e[2] for e in events])
+
+
+class MemoryRecorder:
+    """Keeps what a recording would hold, in memory: ``entities[name]`` is a dict of arrays.
+
+    Each entry has ``kind`` and, for time-varying entities, ``tti`` (one index per row) and the
+    row payload (``positions`` with ``lengths``, ``values`` or ``texts``). ``runs`` lists the runs.
+    """
+
+    def __init__(self) -> None:
+        self.entities: dict[str, dict] = {}
+        self.runs: list = []
+
+    def record(self, run) -> None:
+        self.runs.append(run)
+        self.entities = {}
+        _log_run(run, self)
+
+    # the sink interface -------------------------------------------------------------------
+    def static_points(self, entity, positions, **_):
+        self.entities[entity] = dict(kind="points", static=True, positions=np.asarray(positions))
+
+    def static_strip(self, entity, points, **_):
+        self.entities[entity] = dict(kind="strip", static=True, positions=np.asarray(points))
+
+    def points(self, entity, ttis, tti_s, positions, lengths=None, **_):
+        ttis = np.asarray(ttis)
+        lengths = np.ones(ttis.size, dtype=int) if lengths is None else np.asarray(lengths)
+        self.entities[entity] = dict(kind="points", static=False, tti=ttis, positions=np.asarray(positions),
+                                     lengths=lengths)
+
+    def strips(self, entity, ttis, tti_s, strips, **_):
+        self.entities[entity] = dict(kind="strips", static=False, tti=np.asarray(ttis), strips=list(strips))
+
+    def scalars(self, entity, ttis, tti_s, values):
+        self.entities[entity] = dict(kind="scalars", static=False, tti=np.asarray(ttis), values=np.asarray(values))
+
+    def texts(self, entity, ttis, tti_s, texts, levels):
+        self.entities[entity] = dict(kind="texts", static=False, tti=np.asarray(ttis), texts=list(texts),
+                                     levels=list(levels))
+
+
+class RerunRecorder:
+    """Writes a run to a Rerun ``.rrd`` file (headless), with a default blueprint saved in it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.rrd`` file to write (overwritten).
+    application_id : str
+        Rerun application id (the viewer groups recordings by it).
+    """
+
+    def __init__(self, path, *, application_id: str = "nfsim") -> None:
+        self.path = Path(path)
+        self.application_id = application_id
+
+    def record(self, run) -> None:
+        import rerun as rr
+
+        s = run.summary
+        rec = rr.RecordingStream(self.application_id,
+                                 recording_id=f"{s['scheme']}-r0_{s['r0_m']:g}-seed_{s['seed']}")
+        rec.save(self.path, default_blueprint=_blueprint())
+        self._rec, self._rr = rec, rr
+        try:
+            _log_run(run, self)
+            rec.flush()
+        finally:
+            rec.disconnect()
+            self._rec = self._rr = None
+
+    # the sink interface -------------------------------------------------------------------
+    def _index(self, ttis, tti_s):
+        rr = self._rr
+        ttis = np.asarray(ttis, dtype=np.int64)
+        return [rr.TimeColumn("tti", sequence=ttis), rr.TimeColumn("time", duration=ttis * tti_s)]
+
+    def static_points(self, entity, positions, *, radius, color):
+        self._rec.log(entity, self._rr.Points3D(positions, radii=radius, colors=color), static=True)
+
+    def static_strip(self, entity, points, *, color):
+        self._rec.log(entity, self._rr.LineStrips3D([points], colors=color), static=True)
+
+    def points(self, entity, ttis, tti_s, positions, lengths=None, *, radius, color):
+        rr = self._rr
+        positions = np.asarray(positions, dtype=np.float32)
+        n = len(positions)
+        cols = rr.Points3D.columns(positions=positions, radii=np.full(n, radius, dtype=np.float32),
+                                   colors=np.tile(np.asarray(color, dtype=np.uint8), (n, 1)))
+        if lengths is not None:
+            cols = cols.partition(lengths)
+        self._rec.send_columns(entity, indexes=self._index(ttis, tti_s), columns=cols)
+
+    def strips(self, entity, ttis, tti_s, strips, *, color):
+        rr = self._rr
+        strips = [np.asarray(s, dtype=np.float32) for s in strips]
+        cols = rr.LineStrips3D.columns(strips=strips, colors=np.tile(np.asarray(color, dtype=np.uint8), (len(strips), 1)))
+        self._rec.send_columns(entity, indexes=self._index(ttis, tti_s), columns=cols)
+
+    def scalars(self, entity, ttis, tti_s, values):
+        self._rec.send_columns(entity, indexes=self._index(ttis, tti_s),
+                               columns=self._rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+    def texts(self, entity, ttis, tti_s, texts, levels):
+        self._rec.send_columns(entity, indexes=self._index(ttis, tti_s),
+                               columns=self._rr.TextLog.columns(text=list(texts), level=list(levels)))
+
+
+def _blueprint():
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="array, track, UE, beam focus, search grid"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="metrics", contents=["metrics/gain", "metrics/kappa"], name="gain G/G_opt"),
+                rrb.TimeSeriesView(origin="metrics/snr_db", name="DL SNR [dB]"),
+                rrb.TimeSeriesView(origin="metrics/t_c_ms", name="T_c [ms]"),
+                rrb.TextLogView(origin="events", name="events"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )

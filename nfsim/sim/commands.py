@@ -1,0 +1,113 @@
+"""The simulator's CLI commands: ``nfsim simulate ...`` (one run, prints its summary) and ``nfsim compare``.
+
+``nfsim compare`` (the default command of ``nfsim`` without arguments) runs the four schemes on
+the default DMA over the same seeded Bezier track and prints one line per scheme.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import pandas as pd
+
+from .config import TRAJECTORIES, LinkConfig
+from .engine import simulate
+
+__all__ = ["add_sim_commands", "compare_schemes", "format_summary", "COMPARE_COLUMNS"]
+
+COMPARE_COLUMNS = ("mean_gain", "p05_gain", "frac_below_kappa", "n_estimations", "mean_interval_s",
+                   "pilot_overhead", "spectral_efficiency", "mean_position_error_m", "wall_time_s")
+
+
+def _link_args(p: argparse.ArgumentParser, *, duration: float | None) -> None:
+    g = p.add_argument_group("link (defaults: the chapter's)")
+    g.add_argument("--r0", type=float, default=25.0, help="scenario distance from the array centre [m]")
+    g.add_argument("--kappa", type=float, default=0.5, help="QoS gain fraction in (0, 1)")
+    g.add_argument("--delta", type=float, default=0.99, help="grid resolution fraction in (0, 1)")
+    g.add_argument("--pilots", type=int, default=200, help="N_p pilots per burst")
+    g.add_argument("--seed", type=int, default=1, help="run seed (trajectory, scatterers, noise, blockage)")
+    g.add_argument("--trajectory", choices=TRAJECTORIES, default="bezier", help="track kind")
+    g.add_argument("--speed", type=float, default=10.0, help="mean (bezier) or constant speed [m/s]")
+    g.add_argument("--duration", type=float, default=duration, help="simulated time [s] (default: the whole track)")
+    g.add_argument("--tti", type=float, default=0.5e-3, help="TTI [s]")
+
+
+def _config(args, scheme: str) -> LinkConfig:
+    return LinkConfig(scheme=scheme, dma=args.make_dma(args), r0=args.r0, kappa=args.kappa, delta=args.delta,
+                      pilots=args.pilots, trajectory=args.trajectory, speed=args.speed, duration=args.duration,
+                      tti=args.tti, **({"blockages": tuple(args.block)} if getattr(args, "block", None) else {}))
+
+
+def format_summary(summary: dict) -> str:
+    """The summary of a run as aligned ``name  value`` lines."""
+    width = max(len(k) for k in summary)
+    lines = []
+    for key, value in summary.items():
+        if isinstance(value, float):
+            text = "nan" if math.isnan(value) else f"{value:.6g}"
+        else:
+            text = str(value)
+        lines.append(f"{key:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+def _simulate(args) -> int:
+    run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record)
+    print(format_summary(run.summary))
+    if args.record:
+        print(f"recording written to {args.record}")
+    return 0
+
+
+def compare_schemes(config: LinkConfig | None = None, seed: int = 1, schemes=("adaptive", "fixed", "every_tti", "genie")):
+    """Run each scheme on the same seeded track; one summary row per scheme (a DataFrame)."""
+    config = LinkConfig(duration=0.5) if config is None else config
+    rows = []
+    for scheme in schemes:
+        rows.append(simulate(config.replace(scheme=scheme), seed=seed).summary)
+    return pd.DataFrame(rows).set_index("scheme")
+
+
+def _compare(args) -> int:
+    start = time.perf_counter()
+    config = _config(args, "adaptive")
+    table = compare_schemes(config, seed=args.seed)
+    print(f"Four schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
+          f"kappa = {config.kappa:g}, delta = {config.delta:g}, {table.n_tti.iloc[0]} TTIs of {config.tti * 1e3:g} ms "
+          f"on the default DMA ({config.dma.n_microstrips} x {config.dma.n_elements} elements):")
+    with pd.option_context("display.width", 200, "display.max_columns", 20, "display.float_format", "{:.4g}".format):
+        print(table[list(COMPARE_COLUMNS)].to_string())
+    print("gain = G/G_opt per TTI; pilot_overhead = share of air time spent on UL pilot bursts; "
+          "spectral_efficiency = (1 - overhead) E[log2(1 + SNR_DL)] [bit/s/Hz].")
+    print(f"({time.perf_counter() - start:.1f} s; `nfsim simulate --help` for one run, `nfsim report` for the beam analysis)")
+    return 0
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        start, length = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START,DURATION in seconds (got {text!r})") from None
+    return start, length
+
+
+def add_sim_commands(sub, add_dma_args, make_dma) -> None:
+    """Register ``simulate`` and ``compare`` on an argparse sub-parser collection.
+
+    ``add_dma_args(parser)`` adds the DMA options and ``make_dma(args)`` builds the DMA from them
+    (both from :mod:`nfsim.cli`, so every command spells the array the same way).
+    """
+    sim = sub.add_parser("simulate", help="simulate one TDD link with beam tracking and print its summary")
+    add_dma_args(sim)
+    _link_args(sim, duration=None)
+    sim.add_argument("--scheme", choices=("adaptive", "fixed", "every_tti", "genie"), default="adaptive")
+    sim.add_argument("--record", default=None, metavar="FILE.rrd", help="write a Rerun recording of the run")
+    sim.add_argument("--block", type=_pair, action="append", metavar="START,DURATION",
+                     help="force a LoS blockage [s] (repeatable)")
+    sim.set_defaults(func=_simulate, make_dma=make_dma)
+    cmp_ = sub.add_parser("compare", help="the four schemes on one track, as a table (the default command)")
+    add_dma_args(cmp_)
+    _link_args(cmp_, duration=0.5)
+    cmp_.set_defaults(func=_compare, make_dma=make_dma)

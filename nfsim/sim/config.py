@@ -1,0 +1,282 @@
+"""The configuration of one simulated link: a frozen, validated :class:`LinkConfig`.
+
+Every choice the chapter leaves open is a field here, with its default and the place it is
+documented. Times are given in seconds at this boundary and converted once to whole TTIs by
+the engine (the SimPy clock counts TTIs; see :mod:`nfsim.sim.engine`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from .._validate import NfsimTypeError, NfsimValueError, check_fraction, check_int, check_real
+from ..algorithms.codebook import COMBINERS
+from ..algorithms.tracking import SCHEMES
+from ..physics import DMA
+
+__all__ = ["LinkConfig", "TRAJECTORIES"]
+
+TRAJECTORIES = ("bezier", "straight", "circle")
+
+
+def _scalar(name: str, value, **bounds) -> float:
+    arr = check_real(name, value, **bounds)
+    if arr.ndim != 0:
+        raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
+    return float(arr)
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """One TDD link: the array, the scheme, the UE's track, the frame timing, outages and blockage.
+
+    Scheme and Algorithm 2 (defaults: the chapter's Sec. 5)
+    -------------------------------------------------------
+    scheme : {"adaptive", "fixed", "every_tti", "genie"}
+        See :mod:`nfsim.algorithms.tracking`.
+    dma : DMA
+        The BS array (default: the chapter's Nm = 10, Ne = 200, lambda = 1 cm, z0 = 1 m).
+    r0 : float
+        Scenario distance from the array centre [m]: where the track starts (straight, circle) or
+        where the Bezier control box is centred.
+    kappa, delta : float
+        QoS gain fraction (0.5) and grid resolution (0.99), in (0, 1).
+    pilots : int
+        N_p, UL pilots per estimation burst (200); each of the S_r analog configurations gets
+        M = floor(N_p / S_r) of them.
+    gamma, speed_threshold, radius_margin, speed_margin : float
+        gamma (2), u_th (2.5 m/s), e_c (1.5), e_u (0.5) of Alg. 2.
+    angular : {"closed", "exact"}
+        Azimuth limit used for c_kappa and the grid: eq. (Dphi) as published, or the exact one.
+    combiner : {"exact", "fresnel"} or None
+        Analog combiner of the sweep (None: the sweep's default, "exact"; NOTES.md).
+    grid_rule : {"covering", "published"}
+        Algorithm 1 variant (:func:`nfsim.polar_grid`): "covering" (default of the grid module,
+        fixes the gaps the published steps 1, 5-6, 14-15 can leave) or "published" (literal).
+
+    Link budget
+    -----------
+    tx_power_dbm, noise_dbm : float
+        UE pilot power P_u (5 dBm) and noise power sigma^2 (-94 dBm) of the UL sweep.
+    dl_power_dbm : float
+        BS transmit power P_b for the DL SNR model (5 dBm): SNR_DL = P_b PL(r0) (G_opt/P_b) g / sigma^2,
+        with PL = (lambda / (4 pi r0))^2 at the true distance and g the relative gain (and the
+        blockage loss when the LoS is blocked). G_opt / P_b = N/4 for a lossless DMA.
+
+    Frame timing
+    ------------
+    tti : float
+        One TTI [s] (0.5 ms, the chapter's time step). The SimPy clock counts TTIs.
+    pilot_symbol_time, reconfiguration_time : float
+        Air time of one pilot and of one analog reconfiguration [s] (1 us each: a full burst of
+        200 pilots and a few reconfigurations fits the UL part of one 0.5 ms TTI). A burst lasts
+        S_r reconfigurations + pilots_used pilots, rounded up to whole TTIs.
+    initial_gap_ttis : int
+        TTIs between the two exactly known initial positions (1).
+
+    Trajectory (:mod:`nfsim.sim.mobility`)
+    --------------------------------------
+    trajectory : {"bezier", "straight", "circle"}
+        The track kind (``simulate(..., trajectory=...)`` accepts any sampled track instead).
+    speed : float
+        Mean speed of a Bezier track, constant speed of a straight or circular one (10 m/s).
+    spread, min_range, phi0 : float
+        Bezier control box half-width (10 m) and minimum distance from the array axis (2 m);
+        phi0 the scenario azimuth (pi/2, broadside).
+    n_control, n_steps : int
+        Bezier control points (6) and parameter steps (100).
+    heading, direction, track_duration : float
+        Straight-track direction [rad from the x axis], circle direction (+1: phi grows), and the
+        length of straight and circular tracks [s].
+    duration : float or None
+        Simulated time [s]; None: the whole track. Must not exceed the track.
+
+    Outages and blockage
+    --------------------
+    outage_gain : float
+        The UE requests an estimation when its relative gain falls below this (0.1; 0 disables).
+    request_delay : float
+        UL request delay [s] between the UE noticing the outage and the request reaching the BS
+        (1 ms), rounded up to whole TTIs, at least one.
+    outage_growth, max_radius_fraction : float
+        The search radius of the k-th consecutive outage-triggered slot is multiplied by
+        outage_growth**k (2), capped at max_radius_fraction * r_hat (0.5).
+    blockage_rate, blockage_mean_duration : float
+        Random LoS blockages: Poisson starts at this rate [1/s] (0: off) with exponential durations
+        of this mean [s] (50 ms).
+    blockages : tuple of (start_s, duration_s)
+        Forced blockages at known times (in addition to the random ones).
+    blockage_loss_db : float
+        LoS attenuation while blocked (30 dB), in the DL SNR and in the UL channel of a burst.
+
+    Fixed benchmark
+    ---------------
+    t_fix, dr_fix, dphi_fix : float or None
+        T_fix [s], Dr_fix [m], Dphi_fix [rad] of the ``fixed`` scheme. None: derived from an
+        ``adaptive`` run with the same configuration and seed (NOTES.md "Benchmark": the mean of
+        T_c, of (Delta^- + Delta^+)/2 at delta and of Delta_delta(phi) over its estimation slots).
+    """
+
+    scheme: str = "adaptive"
+    dma: DMA = field(default_factory=DMA)
+    r0: float = 25.0
+    kappa: float = 0.5
+    delta: float = 0.99
+    pilots: int = 200
+    gamma: float = 2.0
+    speed_threshold: float = 2.5
+    radius_margin: float = 1.5
+    speed_margin: float = 0.5
+    angular: str = "closed"
+    combiner: str | None = None
+    grid_rule: str = "covering"
+    tx_power_dbm: float = 5.0
+    noise_dbm: float = -94.0
+    dl_power_dbm: float = 5.0
+    tti: float = 0.5e-3
+    pilot_symbol_time: float = 1e-6
+    reconfiguration_time: float = 1e-6
+    initial_gap_ttis: int = 1
+    trajectory: str = "bezier"
+    speed: float = 10.0
+    spread: float = 10.0
+    min_range: float = 2.0
+    phi0: float = float(np.pi / 2)
+    n_control: int = 6
+    n_steps: int = 100
+    heading: float = 0.0
+    direction: float = 1.0
+    track_duration: float = 2.0
+    duration: float | None = None
+    outage_gain: float = 0.1
+    request_delay: float = 1e-3
+    outage_growth: float = 2.0
+    max_radius_fraction: float = 0.5
+    blockage_rate: float = 0.0
+    blockage_mean_duration: float = 0.05
+    blockages: tuple = ()
+    blockage_loss_db: float = 30.0
+    t_fix: float | None = None
+    dr_fix: float | None = None
+    dphi_fix: float | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if self.scheme not in SCHEMES:
+            raise NfsimValueError(f"'scheme' must be one of {', '.join(SCHEMES)} (got {self.scheme!r})")
+        if self.trajectory not in TRAJECTORIES:
+            raise NfsimValueError(f"'trajectory' must be one of {', '.join(TRAJECTORIES)} (got {self.trajectory!r})")
+        if self.angular not in ("closed", "exact"):
+            raise NfsimValueError(f"'angular' must be 'closed' or 'exact' (got {self.angular!r})")
+        if isinstance(self.dma, dict):
+            set_(self, "dma", DMA.from_dict(self.dma))
+        if not isinstance(self.dma, DMA):
+            raise NfsimTypeError(f"'dma' must be a DMA (got {type(self.dma).__name__})")
+        if self.combiner is not None and self.combiner not in COMBINERS:
+            raise NfsimValueError(f"'combiner' must be one of {', '.join(COMBINERS)} or None (got {self.combiner!r})")
+        if self.grid_rule not in ("covering", "published"):
+            raise NfsimValueError(f"'grid_rule' must be 'covering' or 'published' (got {self.grid_rule!r})")
+        checks = {
+            "r0": dict(gt=abs(self.dma.centre_offset)),
+            "gamma": dict(gt=1.0),
+            "speed_threshold": dict(gt=0.0),
+            "radius_margin": dict(ge=0.0),
+            "speed_margin": dict(ge=0.0),
+            "tx_power_dbm": {},
+            "noise_dbm": {},
+            "dl_power_dbm": {},
+            "tti": dict(gt=0.0),
+            "pilot_symbol_time": dict(ge=0.0),
+            "reconfiguration_time": dict(ge=0.0),
+            "speed": dict(gt=0.0),
+            "spread": dict(gt=0.0),
+            "min_range": dict(gt=0.0),
+            "phi0": dict(gt=0.0, lt=float(np.pi)),
+            "heading": {},
+            "direction": {},
+            "track_duration": dict(gt=0.0),
+            "outage_gain": dict(ge=0.0, lt=1.0),
+            "request_delay": dict(ge=0.0),
+            "outage_growth": dict(ge=1.0),
+            "max_radius_fraction": dict(gt=0.0, lt=1.0),
+            "blockage_rate": dict(ge=0.0),
+            "blockage_mean_duration": dict(gt=0.0),
+            "blockage_loss_db": dict(ge=0.0),
+        }
+        for name, bounds in checks.items():
+            set_(self, name, _scalar(name, getattr(self, name), **bounds))
+        for name in ("kappa", "delta"):
+            set_(self, name, float(check_fraction(name, getattr(self, name))))
+        set_(self, "pilots", check_int("pilots", self.pilots, ge=1))
+        set_(self, "initial_gap_ttis", check_int("initial_gap_ttis", self.initial_gap_ttis, ge=1))
+        set_(self, "n_control", check_int("n_control", self.n_control, ge=2))
+        set_(self, "n_steps", check_int("n_steps", self.n_steps, ge=2))
+        if self.direction == 0:
+            raise NfsimValueError("'direction' must be +1 or -1 (got 0.0)")
+        if self.duration is not None:
+            set_(self, "duration", _scalar("duration", self.duration, gt=0.0))
+        for name, bounds in (("t_fix", dict(gt=0.0)), ("dr_fix", dict(gt=0.0)), ("dphi_fix", dict(gt=0.0, lt=float(np.pi)))):
+            value = getattr(self, name)
+            if value is not None:
+                set_(self, name, _scalar(name, value, **bounds))
+        set_(self, "blockages", _blockages(self.blockages))
+
+    # -- construction helpers -------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, values: dict) -> "LinkConfig":
+        """Build from a mapping (e.g. a TOML table), refusing unknown keys by name; ``dma`` may be a mapping."""
+        if not isinstance(values, dict):
+            raise NfsimTypeError(f"'values' must be a dict (got {type(values).__name__})")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise NfsimTypeError(f"unknown LinkConfig field '{unknown[0]}' (known: {', '.join(sorted(known))})")
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        """The fields as plain Python values (``dma`` as a mapping); ``from_dict(to_dict())`` round-trips."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["dma"] = {f.name: getattr(self.dma, f.name) for f in fields(self.dma)}
+        out["blockages"] = [list(b) for b in self.blockages]
+        return out
+
+    def replace(self, **changes) -> "LinkConfig":
+        """A copy with some fields changed (validated again; unknown names refused)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        unknown = sorted(set(changes) - set(values))
+        if unknown:
+            raise NfsimTypeError(f"unknown LinkConfig field '{unknown[0]}'")
+        values.update(changes)
+        return LinkConfig(**values)
+
+    # -- derived integer timing ---------------------------------------------------------------
+    @property
+    def request_delay_ttis(self) -> int:
+        """The UL request delay in whole TTIs: ceil(request_delay / tti), at least one.
+
+        At least one TTI, so a request can never land in the TTI whose beam it complains about.
+        """
+        return max(1, math.ceil(self.request_delay / self.tti - 1e-9))
+
+    def burst_ttis(self, n_levels: int, pilots_used: int) -> int:
+        """TTIs occupied by a burst: ceil((S_r reconfigurations + pilots) air time / tti), at least one."""
+        air = n_levels * self.reconfiguration_time + pilots_used * self.pilot_symbol_time
+        return max(1, math.ceil(air / self.tti - 1e-9))
+
+
+def _blockages(value) -> tuple:
+    try:
+        items = [tuple(b) for b in value]
+    except TypeError as exc:
+        raise NfsimTypeError(f"'blockages' must be a sequence of (start_s, duration_s) pairs (got {value!r})") from exc
+    out = []
+    for item in items:
+        if len(item) != 2:
+            raise NfsimValueError(f"'blockages' must hold (start_s, duration_s) pairs (got {item!r})")
+        start = _scalar("blockages start", item[0], ge=0.0)
+        length = _scalar("blockages duration", item[1], gt=0.0)
+        out.append((start, length))
+    return tuple(out)

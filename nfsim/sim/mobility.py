@@ -1,0 +1,290 @@
+"""UE trajectories in the UE plane z = 0 (chapter Sec. 5; NOTES.md "Trajectories").
+
+A trajectory maps time t in [0, duration] (seconds) to a position [x, y] with y > 0, i.e. polar
+(r, phi) with phi in (0, pi). The simulator samples it at the TTI instants k * TTI; nothing here
+knows about TTIs or SimPy.
+
+Tracks offered
+--------------
+- :func:`bezier_trajectory`: the chapter's random Bezier curves. Six control points drawn
+  uniformly in a square box around the scenario point, the degree-5 curve evaluated by de
+  Casteljau's algorithm at 100 parameter steps, the time axis scaled so that the average speed
+  (polyline length / duration) is 10 m/s. Time is proportional to the Bezier parameter, so the
+  speed varies along the curve (which is why Alg. 2 must estimate it). Between the 100 samples
+  the UE moves along the polyline at constant speed (linear interpolation in time).
+- :func:`straight_trajectory`: constant velocity along a straight line.
+- :func:`circle_trajectory`: constant speed on a circle about the array (constant range r).
+- :func:`sampled_trajectory`: any user-supplied sampled (t, x, y) track, interpolated linearly.
+
+Control-point region of the Bezier curves (the text leaves it open; NOTES.md asks for a
+documented, configurable choice): the box ``|x - x_c| <= s``, ``|y - y_c| <= s`` centred at the
+scenario point ``(x_c, y_c) = r_c (cos phi_c, sin phi_c)``, ``r_c = r_from_r0(r0)``, with
+half-width ``s = min(spread, y_c - min_range)``. A Bezier curve lies in the convex hull of its
+control points, so every position has ``y >= min_range > 0``: the UE stays at least ``min_range``
+from the array's axis (hence ``r >= min_range``) and ``phi`` stays in (0, pi).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import NfsimValueError, as_float_array, check_int, check_real, check_rng
+
+__all__ = [
+    "Trajectory",
+    "PolylineTrajectory",
+    "CircleTrajectory",
+    "de_casteljau",
+    "bezier_control_box",
+    "bezier_trajectory",
+    "straight_trajectory",
+    "circle_trajectory",
+    "sampled_trajectory",
+]
+
+
+class Trajectory:
+    """A UE track: positions at times in [0, duration] seconds, always with y > 0.
+
+    Subclasses implement :meth:`position`. ``leg_times`` are the instants at which the motion
+    changes character (polyline vertices); the simulator's UE-motion process wakes only there.
+    """
+
+    name: str = "trajectory"
+
+    @property
+    def duration(self) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def leg_times(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def position(self, t) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - abstract
+        """Cartesian (x, y) at times ``t`` [s] (clipped to [0, duration])."""
+        raise NotImplementedError
+
+    def polar(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Polar (r, phi) at times ``t``: r the range in the UE plane, phi in (0, pi)."""
+        x, y = self.position(t)
+        return np.hypot(x, y), np.arctan2(y, x)
+
+    @property
+    def length(self) -> float:
+        """Path length [m] (of the sampled polyline, or exact for analytic tracks)."""
+        raise NotImplementedError  # pragma: no cover
+
+    @property
+    def mean_speed(self) -> float:
+        """length / duration [m/s]."""
+        return self.length / self.duration
+
+
+@dataclass(frozen=True, eq=False)
+class PolylineTrajectory(Trajectory):
+    """Piecewise-linear motion through samples (times, x, y); times strictly increasing from 0."""
+
+    times: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    name: str = "sampled"
+
+    def __post_init__(self) -> None:
+        t = check_real("t", self.times)
+        x = check_real("x", self.x)
+        y = check_real("y", self.y, gt=0.0)  # phi in (0, pi); a straight chord between y > 0 stays y > 0
+        if t.ndim != 1 or t.shape != x.shape or t.shape != y.shape:
+            raise NfsimValueError(
+                f"'t', 'x', 'y' must be 1-D arrays of one length (got shapes {t.shape}, {x.shape}, {y.shape})"
+            )
+        if t.size < 2:
+            raise NfsimValueError(f"'t' must hold at least 2 samples (got {t.size})")
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            raise NfsimValueError(f"'t' must be strictly increasing (got step {float(steps[steps <= 0][0])!r})")
+        set_ = object.__setattr__
+        set_(self, "times", (t - t[0]).copy())  # a track always starts at t = 0
+        set_(self, "x", x.copy())
+        set_(self, "y", y.copy())
+        for arr in (self.times, self.x, self.y):
+            arr.flags.writeable = False
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    @property
+    def leg_times(self) -> np.ndarray:
+        return self.times
+
+    @property
+    def length(self) -> float:
+        return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
+
+    def position(self, t):
+        t = np.clip(as_float_array("t", t), 0.0, self.duration)
+        return np.interp(t, self.times, self.x), np.interp(t, self.times, self.y)
+
+
+@dataclass(frozen=True, eq=False)
+class CircleTrajectory(Trajectory):
+    """Constant speed on the circle of range ``r`` about the array: phi(t) = phi0 + omega t."""
+
+    r: float
+    phi0: float
+    omega: float
+    total: float
+    name: str = "circle"
+
+    @property
+    def duration(self) -> float:
+        return self.total
+
+    @property
+    def leg_times(self) -> np.ndarray:
+        return np.array([0.0, self.total])
+
+    @property
+    def length(self) -> float:
+        return abs(self.omega) * self.r * self.total
+
+    def position(self, t):
+        t = np.clip(as_float_array("t", t), 0.0, self.total)
+        phi = self.phi0 + self.omega * t
+        return self.r * np.cos(phi), self.r * np.sin(phi)
+
+    def polar(self, t):
+        t = np.clip(as_float_array("t", t), 0.0, self.total)
+        phi = self.phi0 + self.omega * t
+        return np.full_like(phi, self.r), phi
+
+
+def de_casteljau(control, t) -> np.ndarray:
+    """Points of the Bezier curve with ``control`` points (n+1, d) at parameters ``t`` (m,), shape (m, d).
+
+    De Casteljau's algorithm (the chapter's reference, Alg. 11.4.1 of its graphics book): repeated
+    linear interpolation between consecutive control points, n levels, vectorised over ``t``.
+    """
+    pts = np.asarray(control, dtype=float)
+    t = np.asarray(t, dtype=float)[:, None, None]
+    level = np.broadcast_to(pts, (t.shape[0],) + pts.shape)
+    while level.shape[1] > 1:
+        level = (1.0 - t) * level[:, :-1] + t * level[:, 1:]
+    return level[:, 0]
+
+
+def _scenario_point(dma, r0: float, phi_c: float) -> tuple[float, float, float]:
+    r_c = float(dma.r_from_r0(r0))
+    return r_c, r_c * np.cos(phi_c), r_c * np.sin(phi_c)
+
+
+def bezier_control_box(dma, r0: float, *, spread: float = 10.0, min_range: float = 2.0, phi_c: float = np.pi / 2):
+    """The control-point region of :func:`bezier_trajectory`: (x_c, y_c, s), the box centre and half-width [m].
+
+    s = min(spread, y_c - min_range) so that every curve point has y >= min_range (module docstring).
+    """
+    r0 = float(check_real("r0", r0, gt=abs(dma.centre_offset)))
+    spread = float(check_real("spread", spread, gt=0.0))
+    min_range = float(check_real("min_range", min_range, gt=0.0))
+    phi_c = float(check_real("phi0", phi_c, gt=0.0, lt=np.pi))
+    _, xc, yc = _scenario_point(dma, r0, phi_c)
+    half = min(spread, yc - min_range)
+    if half <= 0:
+        raise NfsimValueError(
+            f"'min_range' must be below the scenario point's distance from the array axis {yc:.4g} m (got {min_range!r})"
+        )
+    return xc, yc, half
+
+
+def bezier_trajectory(
+    dma,
+    r0: float,
+    *,
+    rng: np.random.Generator,
+    mean_speed: float = 10.0,
+    spread: float = 10.0,
+    min_range: float = 2.0,
+    phi_c: float = np.pi / 2,
+    n_control: int = 6,
+    n_steps: int = 100,
+) -> PolylineTrajectory:
+    """A random Bezier trajectory (chapter Sec. 5): ``n_control`` control points, ``n_steps`` samples.
+
+    Parameters
+    ----------
+    dma : DMA
+        Sets the conversion r0 -> r (r0 is measured from the array centre).
+    r0 : float
+        The scenario distance [m]; the control box is centred at range r_from_r0(r0), azimuth phi_c.
+    rng : numpy.random.Generator
+        Draws the control points (uniform in the box of :func:`bezier_control_box`).
+    mean_speed : float
+        Average speed [m/s]: duration = polyline length / mean_speed (chapter: 10 m/s).
+    spread, min_range, phi_c : float
+        The control box (module docstring): half-width at most ``spread`` [m], every point at least
+        ``min_range`` [m] from the array axis, centred at azimuth ``phi_c`` [rad].
+    n_control, n_steps : int
+        Control points (6: a degree-5 curve) and parameter steps (100), as in the chapter.
+    """
+    rng = check_rng("rng", rng)
+    mean_speed = float(check_real("speed", mean_speed, gt=0.0))
+    n_control = check_int("n_control", n_control, ge=2)
+    n_steps = check_int("n_steps", n_steps, ge=2)
+    xc, yc, half = bezier_control_box(dma, r0, spread=spread, min_range=min_range, phi_c=phi_c)
+    control = np.column_stack(
+        [xc + rng.uniform(-half, half, n_control), yc + rng.uniform(-half, half, n_control)]
+    )
+    pts = de_casteljau(control, np.linspace(0.0, 1.0, n_steps))
+    length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    if length <= 0:  # pragma: no cover - probability zero with continuous draws
+        raise NfsimValueError("'spread' must give a curve of positive length (got a degenerate draw)")
+    times = np.linspace(0.0, length / mean_speed, n_steps)
+    return PolylineTrajectory(times, pts[:, 0], pts[:, 1], name="bezier")
+
+
+def straight_trajectory(dma, r0: float, *, speed: float, duration: float, heading: float = 0.0,
+                        phi0: float = np.pi / 2) -> PolylineTrajectory:
+    """Constant velocity ``speed`` [m/s] along direction ``heading`` [rad from the x axis] for ``duration`` [s].
+
+    Starts at distance ``r0`` from the array centre and azimuth ``phi0``. The whole segment must
+    keep y > 0 (phi in (0, pi)).
+    """
+    speed = float(check_real("speed", speed, gt=0.0))
+    duration = float(check_real("track_duration", duration, gt=0.0))
+    heading = float(check_real("heading", heading))
+    phi0 = float(check_real("phi0", phi0, gt=0.0, lt=np.pi))
+    r = float(dma.r_from_r0(check_real("r0", r0, gt=abs(dma.centre_offset))))
+    x0, y0 = r * np.cos(phi0), r * np.sin(phi0)
+    x1, y1 = x0 + speed * duration * np.cos(heading), y0 + speed * duration * np.sin(heading)
+    if y1 <= 0:
+        raise NfsimValueError(
+            f"'track_duration' must keep the straight track in front of the array (y > 0): it reaches y = {y1:.4g} m "
+            f"(got {duration!r})"
+        )
+    return PolylineTrajectory(np.array([0.0, duration]), np.array([x0, x1]), np.array([y0, y1]), name="straight")
+
+
+def circle_trajectory(dma, r0: float, *, speed: float, duration: float, phi0: float = np.pi / 2,
+                      direction: float = 1.0) -> CircleTrajectory:
+    """Constant ``speed`` on the circle about the array through (r0, phi0); ``direction`` +1: phi grows."""
+    speed = float(check_real("speed", speed, gt=0.0))
+    duration = float(check_real("track_duration", duration, gt=0.0))
+    phi0 = float(check_real("phi0", phi0, gt=0.0, lt=np.pi))
+    r = float(dma.r_from_r0(check_real("r0", r0, gt=abs(dma.centre_offset))))
+    omega = np.sign(float(check_real("direction", direction))) * speed / r
+    if omega == 0:
+        raise NfsimValueError("'direction' must be non-zero (got 0)")
+    end = phi0 + omega * duration
+    if not 0.0 < end < np.pi:
+        raise NfsimValueError(
+            f"'track_duration' must keep the circle inside phi in (0, pi): it reaches phi = {end:.4g} rad "
+            f"(got {duration!r})"
+        )
+    return CircleTrajectory(r, phi0, float(omega), duration)
+
+
+def sampled_trajectory(t, x, y, *, name: str = "sampled") -> PolylineTrajectory:
+    """A user-supplied track: samples (t [s], x [m], y [m]) with t strictly increasing and y > 0."""
+    return PolylineTrajectory(np.asarray(t), np.asarray(x), np.asarray(y), name=name)
