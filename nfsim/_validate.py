@@ -6,6 +6,7 @@ Errors subclass ValueError/TypeError so callers can catch them with the builtins
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -34,17 +35,39 @@ def _fail(name: str, rule: str, value, offending=None) -> None:
     raise NfsimValueError(f"'{name}' must be {rule} (got {got})")
 
 
+_SCALARS = (float, int, np.float64, np.float32, np.int64, np.int32)
+
+
 def as_float_array(name: str, value) -> np.ndarray:
     """Convert ``value`` to a float64 array, refusing non-numeric, complex and boolean input."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value  # the hot path: internal calls pass float64 arrays
     if isinstance(value, (str, bytes)) or value is None or isinstance(value, bool):
         raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})")
     try:
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists and friends
         raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})") from exc
-    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+    if arr.dtype.kind not in "iuf":  # bool is kind 'b', complex 'c', objects 'O'
         raise NfsimTypeError(f"'{name}' must be a real number or array (got {_shown(value)} of dtype {arr.dtype})")
     return arr.astype(np.float64, copy=False)
+
+
+def _check_scalar(name, v: float, gt, ge, lt, le, finite) -> np.ndarray:
+    """check_real for one Python/numpy scalar, without array machinery (validation sits on hot paths)."""
+    if v != v:
+        _fail(name, "a number, not NaN", v)
+    if finite and (v == math.inf or v == -math.inf):
+        _fail(name, "finite", v)
+    bad = (gt is not None and not v > gt) or (ge is not None and not v >= ge) or (
+        lt is not None and not v < lt) or (le is not None and not v <= le)
+    if bad:
+        parts = [f"{op} {b:g}" for op, b in ((">", gt), (">=", ge), ("<", lt), ("<=", le)) if b is not None]
+        rule = " and ".join(parts)
+        if lt is not None and gt is not None:
+            rule = f"in the open interval ({gt:g}, {lt:g})"
+        _fail(name, rule, v)
+    return np.array(v)
 
 
 def check_real(
@@ -61,6 +84,8 @@ def check_real(
 
     NaN is always refused; infinities are refused unless ``finite=False``.
     """
+    if type(value) in _SCALARS:
+        return _check_scalar(name, float(value), gt, ge, lt, le, finite)
     arr = as_float_array(name, value)
     bad = np.isnan(arr)
     if bad.any():

@@ -47,6 +47,7 @@ import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real, check_rng
 from ..physics import DMA, dbm_to_watt, element_distances
+from ..physics.kernel import phasors
 from .grid import PolarGrid
 
 __all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "COMBINERS"]
@@ -99,9 +100,14 @@ def analog_combiner(dma: DMA, r, *, combiner: str = "centred", phi_centre=None) 
     if phi_c is not None:
         r, phi_c = np.broadcast_arrays(r, phi_c)
     rho = np.arange(dma.n_elements) * dma.element_spacing
-    beta_rho = dma.microstrip_wavenumber * rho
-    q = 0.5 * (1j + np.exp(-1j * (_analog_phase(dma, r, combiner, phi_c) - beta_rho)))
-    out = np.exp(-(dma.attenuation + 1j * dma.microstrip_wavenumber) * rho) * q
+    taper = 0.5 * np.exp(-dma.attenuation * rho)
+    # P_m q = e^{-(alpha + j beta) rho} (j + e^{-j(kF - beta rho)}) / 2
+    #       = e^{-alpha rho} (j e^{-j beta rho} + e^{-jkF}) / 2: one phasor per entry, ~3e4 rad
+    # phases reduced in cycles by the fast kernel.
+    offset = taper * 1j * np.exp(-1j * dma.microstrip_wavenumber * rho)
+    out = phasors(_analog_phase(dma, r, combiner, phi_c) / (2 * np.pi))
+    out *= taper
+    out += offset
     return out.reshape(out.shape[:-2] + (dma.n_total,))
 
 
@@ -169,6 +175,7 @@ class SweepCodebook:
         sizes = grid.level_sizes
         self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
         self._sizes = sizes
+        self._gather = None
 
     @property
     def S_r(self) -> int:
@@ -229,16 +236,20 @@ class SweepCodebook:
     def best_per_level(self, scores) -> tuple[np.ndarray, np.ndarray]:
         """Per level the largest score and the index of its point (-1 for a level that keeps no azimuth)."""
         scores = np.asarray(scores)
-        lead = scores.shape[:-1]
-        gains = np.zeros(lead + (self.S_r,))
-        index = np.full(lead + (self.S_r,), -1, dtype=np.intp)
-        for s, (start, size) in enumerate(zip(self._starts, self._sizes)):
-            if size == 0:
-                continue
-            block = scores[..., start:start + size]
-            j = np.argmax(block, axis=-1)
-            gains[..., s] = np.take_along_axis(block, j[..., None], axis=-1)[..., 0]
-            index[..., s] = start + j
+        if self._gather is None:
+            # (S_r, widest level) table of point indices, padded; built once per codebook
+            width = max(1, int(np.max(self._sizes, initial=0)))
+            cols = np.arange(width)
+            self._pad = cols[None, :] >= np.asarray(self._sizes)[:, None]
+            self._gather = np.where(self._pad, 0, np.asarray(self._starts)[:, None] + cols[None, :])
+            self._empty = np.asarray(self._sizes) == 0
+        block = scores[..., self._gather]  # (..., S_r, width)
+        block = np.where(self._pad, -np.inf, block)
+        j = np.argmax(block, axis=-1)
+        gains = np.take_along_axis(block, j[..., None], axis=-1)[..., 0]
+        index = np.take_along_axis(np.broadcast_to(self._gather, block.shape), j[..., None], axis=-1)[..., 0]
+        gains = np.where(self._empty, 0.0, gains)
+        index = np.where(self._empty, -1, index).astype(np.intp)
         return gains, index
 
     def _channel(self, channel) -> np.ndarray:

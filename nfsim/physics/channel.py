@@ -10,6 +10,7 @@ import numpy as np
 
 from .._validate import NfsimValueError, check_real, check_rng
 from .dma import DMA
+from .kernel import phasors
 
 __all__ = [
     "element_distances",
@@ -85,7 +86,7 @@ def focusing_vector(dma: DMA, r, phi, *, approximation: str = "exact") -> np.nda
     ``approximation="fresnel"`` uses the Fresnel distances instead of the exact ones.
     """
     dist = _distances(dma, r, phi, approximation)
-    return np.exp(-1j * dma.wavenumber * dist)
+    return phasors(dist / dma.wavelength)
 
 
 def _distances(dma, r, phi, approximation):
@@ -99,7 +100,7 @@ def _distances(dma, r, phi, approximation):
 def los_channel(dma: DMA, r, phi) -> np.ndarray:
     """LoS channel with per-element path loss, eq. (LoS_TX_to_UE_channel): lambda/(4 pi r_{i,n}) e^{-jk r_{i,n}}."""
     dist = element_distances(dma, r, phi)
-    return dma.wavelength / (4 * np.pi * dist) * np.exp(-1j * dma.wavenumber * dist)
+    return dma.wavelength / (4 * np.pi * dist) * phasors(dist / dma.wavelength)
 
 
 def scatterer_channel(dma: DMA, r, phi, scatterer_r, scatterer_phi, *, rng: np.random.Generator) -> np.ndarray:
