@@ -184,6 +184,6 @@ def test_figures_of_a_finished_study(serial, tmp_path):
 
 def test_chapter_scenarios_load():
     root = Path(__file__).resolve().parents[1] / "scenarios"
-    for name in ("paper_kappa", "paper_r0", "overhead"):
+    for name in ("paper_kappa", "paper_r0", "paper_r0_per_point", "overhead"):
         s = load_scenario(root / f"{name}.toml")
         assert s.trajectories >= 100 and s.points()
