@@ -11,7 +11,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real"]
+__all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real", "check_scalar", "short_repr"]
 
 
 class NfsimValueError(ValueError):
@@ -22,10 +22,24 @@ class NfsimTypeError(TypeError):
     """A value had the wrong type. The message names the field, the expected type and the value."""
 
 
+def short_repr(value, limit: int = 100) -> str:
+    """repr() for one-line messages: long reprs (a 4000-digit integer, a huge list) are cut in the middle."""
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):  # ints beyond Python's digit limit, absurdly deep nesting
+        return f"<{type(value).__name__}>"
+    if len(text) > limit:
+        text = f"{text[:limit - 30]}...{text[-20:]} ({len(text)} characters)"
+    return text
+
+
 def _shown(value) -> str:
-    arr = np.asarray(value)
+    try:
+        arr = np.asarray(value)
+    except Exception:  # ragged nesting
+        return short_repr(value)
     if arr.ndim == 0:
-        return repr(value.item() if isinstance(value, np.generic) else value)
+        return short_repr(value.item() if isinstance(value, np.generic) else value)
     return f"array with shape {arr.shape}"
 
 
@@ -43,11 +57,11 @@ def as_float_array(name: str, value) -> np.ndarray:
     if isinstance(value, np.ndarray) and value.dtype == np.float64:
         return value  # the hot path: internal calls pass float64 arrays
     if isinstance(value, (str, bytes)) or value is None or isinstance(value, bool):
-        raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})")
+        raise NfsimTypeError(f"'{name}' must be a real number or array (got {short_repr(value)})")
     try:
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists and friends
-        raise NfsimTypeError(f"'{name}' must be a real number or array (got {value!r})") from exc
+        raise NfsimTypeError(f"'{name}' must be a real number or array (got {short_repr(value)})") from exc
     if arr.dtype.kind not in "iuf":  # bool is kind 'b', complex 'c', objects 'O'
         raise NfsimTypeError(f"'{name}' must be a real number or array (got {_shown(value)} of dtype {arr.dtype})")
     return arr.astype(np.float64, copy=False)
@@ -85,7 +99,11 @@ def check_real(
     NaN is always refused; infinities are refused unless ``finite=False``.
     """
     if type(value) in _SCALARS:
-        return _check_scalar(name, float(value), gt, ge, lt, le, finite)
+        try:
+            v = float(value)
+        except OverflowError:  # a Python int beyond float64 (e.g. 10**400 in a TOML file)
+            _fail(name, "finite", value)
+        return _check_scalar(name, v, gt, ge, lt, le, finite)
     arr = as_float_array(name, value)
     bad = np.isnan(arr)
     if bad.any():
@@ -116,11 +134,21 @@ def check_real(
     return arr
 
 
+def check_scalar(name: str, value, **bounds) -> float:
+    """check_real for a parameter that must be one number (an array, even an empty one, is refused by name)."""
+    arr = check_real(name, value, **bounds)
+    if arr.ndim != 0:
+        raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
+    return float(arr)
+
+
 def check_int(name: str, value, *, ge: int | None = None, le: int | None = None) -> int:
     """Validate an integer scalar (numpy integers accepted, bools and floats refused)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise NfsimTypeError(f"'{name}' must be an integer (got {value!r})")
+        raise NfsimTypeError(f"'{name}' must be an integer (got {short_repr(value)})")
     value = int(value)
+    if not -(2**63) <= value < 2**63:  # what numpy and numba can hold
+        _fail(name, "a 64-bit integer", value)
     if ge is not None and value < ge:
         _fail(name, f">= {ge}", value)
     if le is not None and value > le:

@@ -186,4 +186,5 @@ def test_chapter_scenarios_load():
     root = Path(__file__).resolve().parents[1] / "scenarios"
     for name in ("paper_kappa", "paper_r0", "paper_r0_per_point", "overhead"):
         s = load_scenario(root / f"{name}.toml")
-        assert s.trajectories >= 100 and s.points()
+        assert s.points()
+        assert s.trajectories == 1000 if name.startswith("paper") else s.trajectories >= 30  # the chapter's scale

@@ -43,10 +43,13 @@ receptions is CN(0, sigma^2 Qbar_r^H Qbar_r / M): drawn directly, exact in distr
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real, check_rng
+from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real, check_rng, check_scalar
 from ..physics import DMA, dbm_to_watt, element_distances
+from ..physics.dma import check_dma
 from ..physics.kernel import phasors
 from .grid import PolarGrid
 
@@ -94,6 +97,7 @@ def analog_combiner(dma: DMA, r, *, combiner: str = "centred", phi_centre=None) 
     broadcast.shape + (N,) (flat element index i N_e + n; Qbar_r is block diagonal, strip i feeds
     RF chain i). No 1/sqrt(N_e) normalisation: the receiver needs none (footnote to eq. v_phi).
     """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
     _check_combiner(combiner)
     phi_c = _phi_centre(combiner, phi_centre)
@@ -127,6 +131,7 @@ def digital_combiner(dma: DMA, r, phi, *, combiner: str = "centred", phi_centre=
     centre of strip i: the analog part already focuses on (r, phi_centre), the digital part turns
     each strip's phase from phi_centre to phi. (r, phi[, phi_centre]) broadcast; shape (..., N_m).
     """
+    check_dma(dma)
     _check_combiner(combiner)
     r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
     if combiner == "centred":
@@ -152,8 +157,11 @@ class SweepCodebook:
     Notes
     -----
     Per level s it stores conj(Qbar_{r_s}) as (N_m, N_e), the noise scale diag(Qbar^H Qbar) (N_m,)
-    and, per kept point, conj(v_phi) at (r_s, phi) (N_m,). A burst then costs one N-element product
-    per level and one N_m-element product per kept point.
+    and, per kept point, conj(v_phi) at (r_s, phi) (N_m,), built on first use. A burst then costs one
+    N-element product per level and one N_m-element product per kept point. A single channel (N,)
+    with the "centred" law is instead handled by fused kernels that compute the combiners on the
+    fly (no S_r x N matrix is written; ~2 ns per element and level), the simulator's case of one
+    burst per grid; they agree with the stored combiners to rounding (tests/test_fast_paths.py).
     """
 
     def __init__(self, dma: DMA, grid: PolarGrid, *, combiner: str = "centred"):
@@ -162,20 +170,42 @@ class SweepCodebook:
         if not isinstance(grid, PolarGrid):
             raise NfsimTypeError(f"'grid' must be an nfsim.PolarGrid (got {type(grid).__name__})")
         self.dma, self.grid, self.combiner = dma, grid, _check_combiner(combiner)
-        phi_c = grid.centre[1]
-        qbar = analog_combiner(dma, grid.ranges, combiner=combiner, phi_centre=phi_c)
-        qbar = qbar.reshape(grid.S_r, dma.n_microstrips, dma.n_elements)
-        self._qbar_conj = np.conj(qbar)
-        # diag(Qbar_r^H Qbar_r): the combined noise power per RF chain (sigma^2 = 1)
-        self._noise_power = np.sum(np.abs(qbar) ** 2, axis=-1)
-        pts = grid.points
-        v = digital_combiner(dma, pts[:, 0], pts[:, 1], combiner=combiner, phi_centre=phi_c)
-        self._v_conj = np.conj(v)
+        # The stored combiners are built on first use (_combiners). A single channel with the
+        # "centred" law skips them: the fused kernels below form Qbar^H h, diag(Qbar^H Qbar) and the
+        # scan in one pass over the S_r x N entries, without writing the S_r x N matrix (a tracker
+        # slot applies each codebook to one burst).
+        self._qbar_conj = None
+        self._noise_power = None
+        self._v_conj = None
+        self._fused = combiner == "centred" and _nb_levels is not None
         self._level_of_point = grid.level_index
         sizes = grid.level_sizes
         self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
         self._sizes = sizes
         self._gather = None
+
+    def _combiners(self) -> None:
+        """conj(Qbar_r) (S_r, N_m, N_e), diag(Qbar_r^H Qbar_r) (S_r, N_m) and conj(v_phi) (K, N_m), once."""
+        if self._qbar_conj is not None:
+            return
+        dma, grid, combiner = self.dma, self.grid, self.combiner
+        phi_c = grid.centre[1]
+        qbar = analog_combiner(dma, grid.ranges, combiner=combiner, phi_centre=phi_c)
+        qbar = qbar.reshape(grid.S_r, dma.n_microstrips, dma.n_elements)
+        # diag(Qbar_r^H Qbar_r): the combined noise power per RF chain (sigma^2 = 1)
+        self._noise_power = np.sum(np.abs(qbar) ** 2, axis=-1)
+        pts = grid.points
+        v = digital_combiner(dma, pts[:, 0], pts[:, 1], combiner=combiner, phi_centre=phi_c)
+        self._v_conj = np.conj(v)
+        self._qbar_conj = np.conj(qbar)
+
+    def _project(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Qbar_{r_s}^H h (..., S_r, N_m), diag(Qbar^H Qbar) (S_r, N_m)) for a checked channel (..., N)."""
+        if self._fused and h.ndim == 1:
+            return _fused_levels(self.dma, self.grid, h)
+        self._combiners()
+        nm, ne = self._qbar_conj.shape[1:]
+        return np.einsum("sin,...in->...si", self._qbar_conj, h.reshape(h.shape[:-1] + (nm, ne))), self._noise_power
 
     @property
     def S_r(self) -> int:
@@ -184,6 +214,7 @@ class SweepCodebook:
     @property
     def noise_power(self) -> np.ndarray:
         """diag(Qbar_r^H Qbar_r) per level, shape (S_r, N_m): the noise covariance for sigma^2 = 1."""
+        self._combiners()
         return self._noise_power.copy()
 
     def pilots_per_level(self, pilots) -> int:
@@ -197,8 +228,7 @@ class SweepCodebook:
 
     def noiseless(self, channel) -> np.ndarray:
         """Qbar_{r_s}^H h for every level: shape (..., S_r, N_m) for channel (..., N)."""
-        h = self._channel(channel)
-        return np.einsum("sin,...in->...si", self._qbar_conj, h.reshape(h.shape[:-1] + self._qbar_conj.shape[1:]))
+        return self._project(self._channel(channel))[0]
 
     def received(self, channel, *, pilots_per_level: int, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0,
                  rng: np.random.Generator, noise: str = "direct") -> np.ndarray:
@@ -211,14 +241,14 @@ class SweepCodebook:
         """
         m = check_int("pilots_per_level", pilots_per_level, ge=1)
         rng = check_rng("rng", rng)
-        x_u = np.sqrt(float(dbm_to_watt(check_real("tx_power_dbm", tx_power_dbm))))
-        sigma2 = float(dbm_to_watt(check_real("noise_dbm", noise_dbm)))
-        y = self.noiseless(channel) * x_u
+        x_u = np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm))))
+        sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm)))
+        y, noise_power = self._project(self._channel(channel))
+        y = y * x_u
         if noise == "direct":
-            scale = np.sqrt(sigma2 * self._noise_power / (2.0 * m))
-            w = rng.standard_normal(y.shape + (2,))
-            return y + scale * (w[..., 0] + 1j * w[..., 1])
+            return _add_noise(y, noise_power, sigma2, m, rng)
         if noise == "elements":
+            self._combiners()
             nm, ne = self._qbar_conj.shape[1:]
             shape = y.shape[:-2] + (self.S_r, m, nm, ne, 2)
             w = rng.standard_normal(shape) * np.sqrt(sigma2 / 2.0)
@@ -230,6 +260,9 @@ class SweepCodebook:
     def scan(self, ybar) -> np.ndarray:
         """|v_phi^H ybar_{b,r_s}|^2 for every kept point (Alg. 2 step 10), shape (..., K)."""
         ybar = np.asarray(ybar)
+        if self._fused and ybar.shape == (self.S_r, self.dma.n_microstrips):  # one burst
+            return _fused_scan(self.dma, self.grid, ybar)
+        self._combiners()
         per_point = ybar[..., self._level_of_point, :]  # (..., K, N_m)
         return np.abs(np.sum(self._v_conj * per_point, axis=-1)) ** 2
 
@@ -253,7 +286,10 @@ class SweepCodebook:
         return gains, index
 
     def _channel(self, channel) -> np.ndarray:
-        h = np.asarray(channel)
+        try:
+            h = np.asarray(channel)
+        except (TypeError, ValueError):  # ragged nesting
+            raise NfsimTypeError(f"'channel' must be a complex array (got {type(channel).__name__} of ragged shape)") from None
         if not np.issubdtype(h.dtype, np.number) or h.dtype == bool:
             raise NfsimTypeError(f"'channel' must be a complex array (got dtype {h.dtype})")
         if h.ndim < 1 or h.shape[-1] != self.dma.n_total:
@@ -263,3 +299,168 @@ class SweepCodebook:
         if not np.all(np.isfinite(h)):
             raise NfsimValueError("'channel' must be finite (got NaN or inf entries)")
         return h.astype(complex, copy=False)
+
+
+# --------------------------------------------------------------------------------------------------
+# Fused kernels of the "centred" law for one channel (the simulator's slot: one burst per grid)
+# --------------------------------------------------------------------------------------------------
+def _add_noise(y: np.ndarray, noise_power: np.ndarray, sigma2: float, m: int, rng: np.random.Generator) -> np.ndarray:
+    """y + CN(0, sigma^2 diag(Qbar^H Qbar) / M), drawn as in :meth:`SweepCodebook.received` ("direct")."""
+    scale = np.sqrt(sigma2 * noise_power / (2.0 * m))
+    w = rng.standard_normal(y.shape + (2,))
+    return y + scale * (w[..., 0] + 1j * w[..., 1])
+
+
+_DMA_CONSTANTS: dict = {}
+
+
+def _constants(dma: DMA) -> tuple:
+    """Per-array constants of the fused kernels (x_i, h_n^2, taper, Lorentzian offset, centre height^2)."""
+    c = _DMA_CONSTANTS.get(dma)
+    if c is None:
+        rho = np.arange(dma.n_elements) * dma.element_spacing
+        taper = 0.5 * np.exp(-dma.attenuation * rho)
+        offset = taper * 1j * np.exp(-1j * dma.microstrip_wavenumber * rho)  # as in analog_combiner
+        c = (dma.strip_offsets, dma.element_heights**2, taper, np.ascontiguousarray(offset.real),
+             np.ascontiguousarray(offset.imag), dma.wavenumber, dma.centre_offset**2)
+        if len(_DMA_CONSTANTS) > 64:
+            _DMA_CONSTANTS.clear()
+        _DMA_CONSTANTS[dma] = c
+    return c
+
+
+def _fused_levels(dma: DMA, grid: PolarGrid, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Qbar_{r_s}^H h, diag(Qbar_{r_s}^H Qbar_{r_s})), shapes (S_r, N_m), for the centred law and h (N,)."""
+    x, h2, taper, off_re, off_im, k, _ = _constants(dma)
+    nm, ne = dma.n_microstrips, dma.n_elements
+    hh = h.reshape(nm, ne)
+    proj = np.empty((grid.S_r, nm), dtype=complex)
+    power = np.empty((grid.S_r, nm))
+    _nb_levels(grid.ranges, math.cos(grid.centre[1]), x, h2, k / (2 * np.pi), taper, off_re, off_im,
+               np.ascontiguousarray(hh.real), np.ascontiguousarray(hh.imag), proj, power)
+    return proj, power
+
+
+def _fused_scan(dma: DMA, grid: PolarGrid, ybar: np.ndarray) -> np.ndarray:
+    """|v_phi^H ybar_{r_s}|^2 for every kept point (centred law, one burst), shape (K,)."""
+    x, _, _, _, _, k, co2 = _constants(dma)
+    scores = np.empty(grid.n_points)
+    pts = grid.points
+    _nb_scan(grid.ranges, pts[:, 1], grid.level_index, grid.centre[1], x, co2, k,
+             np.ascontiguousarray(ybar, dtype=complex), scores)
+    return scores
+
+
+def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h_re, h_im, proj, power):
+    """Per level s and strip i: sum_n conj(q) h and sum_n |q|^2 with q = taper e^{-jk d} + offset.
+
+    d = |(r_s, phi_c) - e_{i,n}| exactly; the phasor is the polynomial of
+    :func:`nfsim.physics.kernel.phasors` (same reduction, same coefficients), inlined so the loop
+    over the N_e elements of a strip vectorises with its three sums.
+    """
+    for s in range(ranges.shape[0]):
+        r = ranges[s]
+        for i in range(x.shape[0]):
+            a = r * r - 2.0 * r * cos_c * x[i] + x[i] * x[i]
+            hr_, hi_ = h_re[i], h_im[i]
+            acc_r = 0.0
+            acc_i = 0.0
+            acc_p = 0.0
+            for n in range(h2.shape[0]):
+                cyc = np.sqrt(a + h2[n]) * cycles_per_m
+                cyc -= np.floor(cyc + 0.5)
+                y = cyc * 1.5707963267948966
+                y2 = y * y
+                sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
+                    -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
+                cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
+                    2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
+                s2 = 2.0 * sn * cs
+                c2 = cs * cs - sn * sn
+                # q = taper * exp(-2 pi j cyc) + offset
+                qr = taper[n] * (c2 * c2 - s2 * s2) + off_re[n]
+                qi = taper[n] * (-2.0 * s2 * c2) + off_im[n]
+                acc_r += qr * hr_[n] + qi * hi_[n]
+                acc_i += qr * hi_[n] - qi * hr_[n]
+                acc_p += qr * qr + qi * qi
+            proj[s, i] = complex(acc_r, acc_i)
+            power[s, i] = acc_p
+
+
+def _nb_scan(ranges, phis, level, phi_c, x, co2, k, ybar, scores):
+    """|sum_i conj(v_i) ybar_{s,i}|^2 per point, [v]_i = e^{jk(D_i(r_s, phi_c) - D_i(r_s, phi))}.
+
+    Compiled without fastmath: the distances and the libm cos/sin of v are those of
+    :func:`digital_combiner` bit for bit; only the order of the N_m-term sum differs.
+    """
+    n_m = x.shape[0]
+    s_cur = -1
+    dc = np.empty(n_m)
+    c_c = math.cos(phi_c)
+    for p in range(phis.shape[0]):
+        s = level[p]
+        r = ranges[s]
+        if s != s_cur:  # points are ordered level by level: D_i(r_s, phi_c) once per level
+            for i in range(n_m):
+                xi = x[i]
+                dc[i] = math.sqrt(r * r - 2 * r * c_c * xi + xi * xi + co2)
+            s_cur = s
+        c = math.cos(phis[p])
+        acc_r = 0.0
+        acc_i = 0.0
+        for i in range(n_m):
+            xi = x[i]
+            ph = k * (dc[i] - math.sqrt(r * r - 2 * r * c * xi + xi * xi + co2))
+            vr = math.cos(ph)
+            vi = math.sin(ph)
+            y = ybar[s, i]
+            # conj(v) y = (vr - j vi)(yr + j yi)
+            acc_r += vr * y.real + vi * y.imag
+            acc_i += vr * y.imag - vi * y.real
+        scores[p] = math.hypot(acc_r, acc_i) ** 2
+
+
+def _nb_received(proj, x_u, power, sigma2, m, w, out):
+    """out = proj x_u + sqrt(sigma2 power / (2 m)) (w_0 + j w_1): :func:`_add_noise` for one burst.
+
+    Without fastmath, the float64 operations numpy does for ``y * x_u + scale * (w0 + 1j w1)``
+    (the zero imaginary parts it multiplies in change no value), in one pass.
+    """
+    for s in range(proj.shape[0]):
+        for i in range(proj.shape[1]):
+            scale = math.sqrt(sigma2 * power[s, i] / (2.0 * m))
+            p = proj[s, i]
+            out[s, i] = complex(p.real * x_u + scale * w[s, i, 0], p.imag * x_u + scale * w[s, i, 1])
+
+
+def _nb_best(scores, starts, sizes):
+    """:meth:`SweepCodebook.best_per_level` then Alg. 2 step 11 for one burst: the index of the estimate.
+
+    The same ties as numpy's argmax: the first largest score of a level, then the first level
+    with the largest gain (0 for a level without azimuths, whose point index is -1).
+    """
+    best_gain = -1.0
+    best_point = -1
+    for s in range(starts.shape[0]):
+        if sizes[s] == 0:
+            gain, point = 0.0, -1
+        else:
+            point = starts[s]
+            gain = scores[point]
+            for p in range(starts[s] + 1, starts[s] + sizes[s]):
+                if scores[p] > gain:
+                    gain, point = scores[p], p
+        if gain > best_gain or s == 0:
+            best_gain, best_point = gain, point
+    return best_point
+
+
+try:  # numba is a dependency; without it every codebook stores its combiners
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _nb_levels = _nb_scan = _nb_best = _nb_received = None
+else:
+    _nb_levels = _numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
+    _nb_scan = _numba.njit(cache=True, nogil=True)(_nb_scan)
+    _nb_best = _numba.njit(cache=True, nogil=True)(_nb_best)
+    _nb_received = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)

@@ -38,11 +38,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_fraction, check_int, check_real
 from ..physics import DMA, angular_limits, angular_width, depth_limits, focus_limit_range
+from ..physics.angular import _cos_step
 
 __all__ = ["PolarGrid", "polar_grid", "uniform_grid", "local_grid"]
 
@@ -119,6 +121,8 @@ class PolarGrid:
         level_index = np.repeat(np.arange(sizes.size), sizes)
         azimuth_index = np.concatenate(idx) if idx else np.zeros(0, dtype=np.intp)
         points = np.stack([self.ranges[level_index], self.azimuths[azimuth_index]], axis=1)
+        set_(self, "_sizes", sizes)
+        set_(self, "_first", np.array([i[0] if i.size else 0 for i in idx], dtype=np.intp))
         set_(self, "level_index", _frozen(level_index))
         set_(self, "azimuth_index", _frozen(azimuth_index.astype(np.intp)))
         set_(self, "points", _frozen(points))
@@ -129,6 +133,56 @@ class PolarGrid:
         for i in idx:
             if i.size and np.any(np.diff(i) != 1):
                 raise NfsimValueError(f"'level_azimuth_index' must hold contiguous index blocks (got {i.tolist()})")
+
+    @classmethod
+    def _trusted(cls, ranges, range_regions, azimuths, azimuth_regions, first, sizes, centre, radius, delta,
+                 options) -> "PolarGrid":
+        """A grid from the internal builders, whose arrays are fresh, float64 and valid by construction.
+
+        Level s keeps the azimuths ``first[s] .. first[s] + sizes[s] - 1``. Skips the copies and the
+        checks of ``__post_init__`` (a slot builds one grid: they were a fifth of its cost); the
+        result is the same frozen object.
+        """
+        self = object.__new__(cls)
+        set_ = object.__setattr__
+        sizes = np.asarray(sizes, dtype=np.intp)
+        first = np.asarray(first, dtype=np.intp)
+        n = int(sizes.sum())
+        level_index = np.empty(n, dtype=np.intp)
+        azimuth_index = np.empty(n, dtype=np.intp)
+        points = np.empty((n, 2))
+        if _nb_points is not None:
+            _nb_points(ranges, azimuths, first, sizes, level_index, azimuth_index, points)
+        else:  # pragma: no cover - numba missing
+            ends = np.cumsum(sizes)
+            level_index[:] = np.repeat(np.arange(sizes.size, dtype=np.intp), sizes)
+            azimuth_index[:] = np.arange(n, dtype=np.intp) + np.repeat(first - (ends - sizes), sizes)
+            points[:, 0] = ranges[level_index]
+            points[:, 1] = azimuths[azimuth_index]
+        for a in (ranges, range_regions, azimuths, azimuth_regions, level_index, azimuth_index, points):
+            a.setflags(write=False)
+        for name, value in (("ranges", ranges), ("range_regions", range_regions), ("azimuths", azimuths),
+                            ("azimuth_regions", azimuth_regions), ("centre", centre), ("radius", radius),
+                            ("delta", delta), ("options", options), ("points", points),
+                            ("level_index", level_index), ("azimuth_index", azimuth_index),
+                            ("_sizes", sizes), ("_first", first)):
+            set_(self, name, value)
+        # level_azimuth_index and level_azimuths (S_r small arrays each) are built on first use by
+        # __getattr__: a tracker slot never reads them
+        return self
+
+    def __getattr__(self, name: str):
+        # only reached when normal lookup fails: the per-level tuples of a grid from _trusted
+        d = self.__dict__
+        if name in ("level_azimuth_index", "level_azimuths") and "_first" in d:
+            first, sizes = d["_first"].tolist(), d["_sizes"].tolist()
+            starts = np.cumsum([0] + sizes[:-1]).tolist()
+            # slices of read-only arrays are read-only views: no copy per level
+            object.__setattr__(self, "level_azimuth_index",
+                               tuple(self.azimuth_index[a:a + k] for a, k in zip(starts, sizes)))
+            object.__setattr__(self, "level_azimuths", tuple(self.azimuths[f:f + k] for f, k in zip(first, sizes)))
+            return d[name]
+        raise AttributeError(f"'PolarGrid' object has no attribute {name!r}")
 
     # -- counts ---------------------------------------------------------------------------------
     @property
@@ -154,7 +208,7 @@ class PolarGrid:
     @property
     def level_sizes(self) -> np.ndarray:
         """S_phi,s: the number of azimuths kept on each level, shape (S_r,)."""
-        return np.array([i.size for i in self.level_azimuth_index], dtype=np.intp)
+        return self._sizes.copy()
 
     @property
     def point_regions(self) -> np.ndarray:
@@ -202,7 +256,8 @@ class PolarGrid:
         r_hat, phi_hat = self.centre
         return (
             f"PolarGrid(mode={self.options.get('mode')!r}, centre=({r_hat:.4g} m, {phi_hat:.4g} rad), "
-            f"radius={self.radius:.4g} m, delta={self.delta:g}, S_r={self.S_r}, S_phi={self.S_phi}, "
+            f"radius={self.radius:.4g} m, delta={self.delta if self.delta is None else format(self.delta, 'g')}, "
+            f"S_r={self.S_r}, S_phi={self.S_phi}, "
             f"n_points={self.n_points})"
         )
 
@@ -276,8 +331,60 @@ def _dynamic_levels(r_lim: float, r_start: float, r_stop: float, max_levels: int
 
 
 def _dynamic_range_regions(dma: DMA, ranges: np.ndarray, delta: float) -> np.ndarray:
-    minus, plus = depth_limits(dma, ranges, delta)
-    return np.stack([ranges - minus, ranges + plus], axis=1)
+    return _range_regions(ranges, _constants(dma, delta)[0])
+
+
+def _range_regions(ranges: np.ndarray, r_lim: float) -> np.ndarray:
+    """[r - Delta^-, r + Delta^+] of eq. (Dr) per level, shape (S_r, 2): :func:`depth_limits` unchecked."""
+    out = np.empty((ranges.size, 2))
+    if _nb_range_regions is not None:
+        _nb_range_regions(ranges, r_lim, out)
+        return out
+    minus, plus = depth_closed_form(ranges, r_lim)  # pragma: no cover - numba missing
+    np.subtract(ranges, minus, out=out[:, 0])
+    np.add(ranges, plus, out=out[:, 1])
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The closed forms of nfsim.physics without validation, for the per-slot paths (the grid and the
+# tracker run them once per estimation slot with values already checked). The same float64
+# operations as depth_limits / angular_width / angular_limits (tests/test_fast_paths.py).
+# --------------------------------------------------------------------------------------------------
+@lru_cache(maxsize=256)
+def _constants(dma: DMA, kappa: float, name: str = "delta") -> tuple[float, float]:
+    """(r_lim,kappa, s_kappa): the range beyond which Delta^+ is infinite and the cos(phi) step of eq. (Dphi).
+
+    Once per (array, fraction); ``name`` is the field a refused fraction is reported as.
+    """
+    return float(focus_limit_range(dma, kappa, name=name)), float(_cos_step(dma, kappa, "dirichlet"))
+
+
+def depth_closed_form(r, r_lim: float):
+    """(Delta^-, Delta^+) of eq. (Dr) for r > 0 (float or float64 array): :func:`nfsim.depth_limits` unchecked."""
+    minus = r * r / (r_lim + r)
+    if np.ndim(r) == 0:
+        return minus, (r * r / (r_lim - r) if r < r_lim else math.inf)
+    inside = r < r_lim
+    # the divisor is replaced by 1 where r >= r_lim before dividing: no division by zero
+    return minus, np.where(inside, r * r / np.where(inside, r_lim - r, 1.0), np.inf)
+
+
+def width_closed_form(phi: np.ndarray, step: float) -> np.ndarray:
+    """Delta(phi) of eq. (Dphi) for a float64 array phi in [0, pi]: :func:`nfsim.angular_width` unchecked."""
+    sn = np.sin(phi)
+    if sn.all():
+        return np.abs(step / sn)
+    return np.where(sn == 0, np.inf, np.abs(step / np.where(sn == 0, 1.0, sn)))
+
+
+def limits_closed_form(phi: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Delta^-, Delta^+) for a float64 array phi in [0, pi]: :func:`nfsim.angular_limits` unchecked."""
+    c = np.cos(phi)
+    lo, hi = c - step, c + step
+    plus = np.where(lo >= -1.0, np.arccos(np.clip(lo, -1.0, 1.0)) - phi, np.pi - phi)
+    minus = np.where(hi <= 1.0, phi - np.arccos(np.clip(hi, -1.0, 1.0)), phi)
+    return np.maximum(minus, 0.0), np.maximum(plus, 0.0)
 
 
 def _uniform_levels(step: float, r_start: float, r_stop: float, max_levels: int) -> np.ndarray:
@@ -367,18 +474,25 @@ class _AzimuthAxis:
     def regions(self, phis: np.ndarray) -> np.ndarray:
         """Vectorised decision regions from the physics layer (the same edges as :meth:`lower`/:meth:`upper`)."""
         phis = np.asarray(phis, dtype=float)
+        reg = np.empty((phis.size, 2))
+        if self.kind == "closed" and _nb_closed_regions is not None:
+            _nb_closed_regions(phis, _constants(self.dma, self.delta)[1], reg)
+            return reg
         if self.kind == "closed":
-            width = angular_width(self.dma, phis, self.delta)
-            reg = np.stack([phis - width, phis + width], axis=1)
+            width = width_closed_form(phis, _constants(self.dma, self.delta)[1])
+            np.subtract(phis, width, out=reg[:, 0])
+            np.add(phis, width, out=reg[:, 1])
         elif self.kind == "exact":
-            minus, plus = angular_limits(self.dma, phis, self.delta)
-            reg = np.stack([phis - minus, phis + plus], axis=1)
+            minus, plus = limits_closed_form(phis, _constants(self.dma, self.delta)[1])
+            np.subtract(phis, minus, out=reg[:, 0])
+            np.add(phis, plus, out=reg[:, 1])
             # arccos near -+1 turns an ulp of cos into ~1e-8 rad: decide "reaches the side" in cos
             c = np.cos(phis)
             reg[c + self.s >= 1.0 - _COS_TOL, 0] = 0.0
             reg[c - self.s <= -1.0 + _COS_TOL, 1] = np.pi
         else:
-            reg = np.stack([phis - self.s, phis + self.s], axis=1)
+            np.subtract(phis, self.s, out=reg[:, 0])
+            np.add(phis, self.s, out=reg[:, 1])
         # lo_valid / hi_valid are built to touch the sides; snap their last ulps onto 0 and pi
         reg[reg <= 1e-12] = 0.0
         reg[reg >= np.pi - 1e-12] = np.pi
@@ -411,7 +525,27 @@ def _solve_increasing(f, target: float, lo: float, hi: float) -> float:
 
 
 def _azimuth_samples(axis: _AzimuthAxis, phi_lo: float, phi_hi: float, spacing: str, max_samples: int) -> np.ndarray:
-    """Steps 2-8: azimuths from phi_lo while the last region's upper edge is <= phi_hi (and < pi)."""
+    """Steps 2-8: azimuths from phi_lo while the last region's upper edge is <= phi_hi (and < pi).
+
+    Runs the compiled copy of :func:`_azimuth_samples_python` (the same float64 operations and the
+    same libm calls, so bit for bit the same azimuths, tested): the scalar root solves of the
+    contiguous rule cost ~20 us each in Python, a few per grid.
+    """
+    if _step_azimuths is None:  # pragma: no cover - numba missing
+        return _azimuth_samples_python(axis, phi_lo, phi_hi, spacing, max_samples)
+    phis = _step_azimuths(_KINDS[axis.kind], axis.s, axis.lo_valid, axis.hi_valid, float(phi_lo), float(phi_hi),
+                          spacing == "published", max_samples)
+    if phis.size > max_samples:
+        raise NfsimValueError(
+            f"'delta' must give at most max_points = {max_samples} grid samples "
+            f"(got more than {max_samples} azimuths)"
+        )
+    return phis
+
+
+def _azimuth_samples_python(axis: _AzimuthAxis, phi_lo: float, phi_hi: float, spacing: str,
+                            max_samples: int) -> np.ndarray:
+    """The reference loop of steps 2-8 (what :func:`_step_azimuths` compiles)."""
     phis = [axis.clip(phi_lo)]
     while True:
         last = phis[-1]
@@ -428,6 +562,157 @@ def _azimuth_samples(axis: _AzimuthAxis, phi_lo: float, phi_hi: float, spacing: 
                 f"(got more than {max_samples} azimuths)"
             )
     return np.asarray(phis)
+
+
+# --------------------------------------------------------------------------------------------------
+# Compiled azimuth stepping: _AzimuthAxis's scalar rules, transcribed operation for operation
+# (no fastmath: IEEE arithmetic and the libm sin/cos/acos that Python's math module calls).
+# --------------------------------------------------------------------------------------------------
+_KINDS = {"closed": 0, "exact": 1, "uniform": 2}
+_PI = math.pi
+
+
+def _nb_f(p, s):  # the closed-form lower edge phi - s / sin(phi)
+    return p - s / math.sin(p)
+
+
+def _nb_solve(s, target, lo, hi):  # _solve_increasing with f = _nb_f
+    flo, fhi = _nb_f(lo, s) - target, _nb_f(hi, s) - target
+    if flo >= 0.0:
+        return lo
+    if fhi <= 0.0:
+        return hi
+    for it in range(200):
+        x = hi - fhi * (hi - lo) / (fhi - flo) if it % 2 == 0 else 0.5 * (lo + hi)
+        if not (lo < x and x < hi):
+            x = 0.5 * (lo + hi)
+        fx = _nb_f(x, s) - target
+        if fx == 0.0:
+            return x
+        if fx < 0.0:
+            lo, flo = x, fx
+        else:
+            hi, fhi = x, fx
+        if hi - lo <= 4e-16 * max(1.0, abs(hi)):
+            break
+    return lo if -flo <= fhi else hi
+
+
+def _nb_clip(phi, lo_valid, hi_valid):
+    phi = phi if phi >= lo_valid else lo_valid
+    return phi if phi <= hi_valid else hi_valid
+
+
+def _nb_upper(kind, s, phi):
+    if kind == 1:
+        c = math.cos(phi) - s
+        return _PI if c <= -1.0 + _COS_TOL else math.acos(c)
+    if kind == 2:
+        half = s
+    else:
+        sn = math.sin(phi)
+        half = s / (sn if sn >= 1e-300 else 1e-300)
+    up = phi + half
+    return up if up <= _PI else _PI
+
+
+def _nb_next(kind, s, lo_valid, hi_valid, last, up, published):
+    if published:
+        if kind == 1:
+            return _nb_clip(_nb_upper(kind, s, up), lo_valid, hi_valid) if up < _PI else hi_valid
+        if kind == 2:
+            return _nb_clip(last + 2 * s, lo_valid, hi_valid)
+        temp = last + s / math.sin(last)
+        if temp >= _PI:
+            return hi_valid
+        return _nb_clip(temp + s / math.sin(temp), lo_valid, hi_valid)
+    if kind == 1:
+        c = math.cos(up) - s
+        return hi_valid if c <= -1.0 + s else _nb_clip(math.acos(c), lo_valid, hi_valid)
+    if kind == 2:
+        return _nb_clip(up + s, lo_valid, hi_valid)
+    if up >= _nb_f(hi_valid, s):
+        return hi_valid
+    if up <= 0.0:
+        return lo_valid
+    return _nb_solve(s, up, lo_valid, hi_valid)
+
+
+def _nb_step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_samples):
+    """Steps 2-8; returns max_samples + 1 azimuths when there would be more (the caller refuses)."""
+    out = np.empty(16)
+    out[0] = _nb_clip(phi_lo, lo_valid, hi_valid)
+    n = 1
+    while True:
+        last = out[n - 1]
+        up = _nb_upper(kind, s, last)
+        if up > phi_hi or up >= _PI or last >= hi_valid:
+            break
+        # next_published of the exact kind steps from upper(last), which is ``up``
+        nxt = _nb_next(kind, s, lo_valid, hi_valid, last, up, published)
+        if not nxt > last:
+            break
+        if n == out.size:
+            grown = np.empty(2 * n)
+            grown[:n] = out
+            out = grown
+        out[n] = nxt
+        n += 1
+        if n > max_samples:
+            break
+    return out[:n].copy()
+
+
+def _nb_snap(v):  # the last ulps of an edge onto the sides 0 and pi, as _AzimuthAxis.regions
+    if v <= 1e-12:
+        return 0.0
+    return _PI if v >= _PI - 1e-12 else v
+
+
+def _nb_closed_regions(phis, step, out):
+    """_AzimuthAxis.regions for the closed form: [phi -+ |s / sin phi|] (inf at the sides), snapped."""
+    for j in range(phis.shape[0]):
+        p = phis[j]
+        sn = math.sin(p)
+        w = math.inf if sn == 0.0 else abs(step / sn)
+        out[j, 0] = _nb_snap(p - w)
+        out[j, 1] = _nb_snap(p + w)
+
+
+def _nb_range_regions(ranges, r_lim, out):
+    """[r - Delta^-, r + Delta^+] of eq. (Dr) per level (Delta^+ = inf from r_lim on), as _range_regions."""
+    for s in range(ranges.shape[0]):
+        r = ranges[s]
+        out[s, 0] = r - r * r / (r_lim + r)
+        out[s, 1] = r + (r * r / (r_lim - r) if r < r_lim else math.inf)
+
+
+def _nb_points(ranges, azimuths, first, sizes, level_index, azimuth_index, points):
+    """PolarGrid's per-point arrays: level s keeps azimuths first[s] .. first[s] + sizes[s] - 1."""
+    k = 0
+    for s in range(sizes.shape[0]):
+        for j in range(first[s], first[s] + sizes[s]):
+            level_index[k] = s
+            azimuth_index[k] = j
+            points[k, 0] = ranges[s]
+            points[k, 1] = azimuths[j]
+            k += 1
+
+
+try:
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _numba = None
+    _step_azimuths = _nb_closed_regions = _nb_range_regions = _nb_points = None
+else:
+    _jit = _numba.njit(cache=True, nogil=True)
+    _nb_f, _nb_solve, _nb_clip, _nb_upper, _nb_next, _nb_snap = (
+        _jit(f) for f in (_nb_f, _nb_solve, _nb_clip, _nb_upper, _nb_next, _nb_snap))
+    _step_azimuths = _jit(_nb_step_azimuths)
+    _nb_closed_regions = _jit(_nb_closed_regions)
+    _nb_points = _jit(_nb_points)
+    # error_model="numpy": r_lim - r > 0 where it divides, no zero-divisor branch needed
+    _nb_range_regions = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_range_regions)
 
 
 def _azimuth_extent(r_hat: float, phi_hat: float, radius: float, extent: str) -> tuple[float, float]:
@@ -457,16 +742,27 @@ def _level_extent(ranges, range_regions, r_hat, radius, r_floor, selection) -> n
     hi = np.minimum(range_regions[:, 1], r_hat + radius)
     hi = np.maximum(hi, lo)
     # the arc is widest at r = sqrt(r_hat^2 - c^2) (tangent points), or at the smallest r if c >= r_hat
-    r_star = np.clip(math.sqrt(max(r_hat * r_hat - radius * radius, 0.0)), lo, hi)
-    return _arc_half_angle(r_star, r_hat, radius)
+    r_star = np.minimum(np.maximum(math.sqrt(max(r_hat * r_hat - radius * radius, 0.0)), lo), hi)  # np.clip
+    # r_star >= r_floor > 0: _arc_half_angle without its guard for r = 0
+    arg = (r_star * r_star + r_hat * r_hat - radius * radius) / (2 * r_star * r_hat)
+    return np.arccos(np.minimum(np.maximum(arg, -1.0), 1.0))
 
 
-def _select(azimuth_regions, phi_hat, half_angles) -> tuple:
-    """Steps 14-15: keep azimuth i on level s iff its region meets [phi_hat - D, phi_hat + D]."""
-    lo = phi_hat - half_angles[:, None]
-    hi = phi_hat + half_angles[:, None]
-    keep = (azimuth_regions[None, :, 1] >= lo) & (azimuth_regions[None, :, 0] <= hi)
-    return tuple(np.nonzero(row)[0] for row in keep)
+def _select(azimuth_regions, phi_hat, half_angles) -> tuple[np.ndarray, np.ndarray]:
+    """Steps 14-15: keep azimuth i on level s iff its region meets [phi_hat - D, phi_hat + D].
+
+    Both region edges increase with i, so the kept azimuths of a level are one block; returns
+    its first index and its size per level (the same sets as testing every pair, S_r x S_phi).
+    """
+    first = np.searchsorted(azimuth_regions[:, 1], phi_hat - half_angles, side="left")  # upper edge >= lo
+    stop = np.searchsorted(azimuth_regions[:, 0], phi_hat + half_angles, side="right")  # lower edge <= hi
+    return first, np.maximum(stop - first, 0)
+
+
+def _check_sorted(name: str, reg: np.ndarray) -> None:
+    """The invariant ``covers`` and ``_select`` rely on: both edges of the regions increase."""
+    if reg.shape[0] > 1 and not (reg[1:] >= reg[:-1]).all():
+        raise NfsimValueError(f"'{name}' must have increasing lower and upper edges (got {reg.tolist()})")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -562,17 +858,7 @@ def polar_grid(
     opts = _rule_options(rule, extent, spacing, selection)
     max_points = check_int("max_points", max_points, ge=1)
 
-    r_stop = r_hat + radius
-    r_start = max(r_hat - radius, r_floor)
-    r_lim = float(focus_limit_range(dma, delta))
-    ranges = _dynamic_levels(r_lim, r_start, r_stop, max_points)
-    range_regions = _dynamic_range_regions(dma, ranges, delta)
-
-    axis = _AzimuthAxis(angular, float(angular_width(dma, np.pi / 2, delta)), dma, delta)
-    return _assemble(
-        ranges, range_regions, axis, r_hat, phi_hat, radius, delta, r_floor, opts, max_points,
-        dict(mode="dynamic", angular=angular, min_range=r_floor, r_lim=r_lim),
-    )
+    return _dynamic(dma, r_hat, phi_hat, radius, delta, angular, opts, r_floor, max_points)
 
 
 def uniform_grid(
@@ -605,14 +891,7 @@ def uniform_grid(
     opts = _rule_options(rule, extent, spacing, selection)
     max_points = check_int("max_points", max_points, ge=1)
     delta = None if delta is None else _scalar("delta", check_fraction("delta", delta))
-    r_start = max(r_hat - radius, r_floor)
-    ranges = _uniform_levels(dr, r_start, r_hat + radius, max_points)
-    range_regions = np.stack([ranges - dr, ranges + dr], axis=1)
-    axis = _AzimuthAxis("uniform", dphi)
-    return _assemble(
-        ranges, range_regions, axis, r_hat, phi_hat, radius, delta, r_floor, opts, max_points,
-        dict(mode="uniform", angular="uniform", min_range=r_floor, range_resolution=dr, azimuth_resolution=dphi),
-    )
+    return _uniform(r_hat, phi_hat, radius, dr, dphi, delta, opts, r_floor, max_points)
 
 
 def local_grid(
@@ -648,7 +927,7 @@ def local_grid(
     max_points = check_int("max_points", max_points, ge=1)
     floor = dma.aperture if min_range is None else _scalar("min_range", min_range, gt=0.0)
     floor = min(floor, r_bar)
-    minus, plus = (float(v) for v in depth_limits(dma, r_bar, coarse_delta))
+    minus, plus = (float(v) for v in depth_limits(dma, r_bar, coarse_delta, name="coarse_delta"))
     if not math.isfinite(plus):
         if max_range is None:
             raise NfsimValueError(
@@ -656,7 +935,7 @@ def local_grid(
             )
         plus = _scalar("max_range", max_range, gt=r_bar) - r_bar
     r_start, r_stop = max(r_bar - minus, floor), r_bar + plus
-    r_lim = float(focus_limit_range(dma, delta))
+    r_lim = float(focus_limit_range(dma, delta, name="delta"))
     ranges = _dynamic_levels(r_lim, r_start, r_stop, max_points)
     range_regions = _dynamic_range_regions(dma, ranges, delta)
 
@@ -691,9 +970,56 @@ def _assemble(ranges, range_regions, axis, r_hat, phi_hat, radius, delta, r_floo
             f"(got S_r * S_phi = {ranges.size} * {phis.size} for radius = {radius!r})"
         )
     azimuth_regions = axis.regions(phis)
+    _check_sorted("range_regions", range_regions)
+    _check_sorted("azimuth_regions", azimuth_regions)
     half = _level_extent(ranges, range_regions, r_hat, radius, r_floor, opts["selection"])
-    kept = _select(azimuth_regions, phi_hat, half)
-    return PolarGrid(
-        ranges, range_regions, phis, azimuth_regions, kept, (r_hat, phi_hat), radius, delta,
+    first, sizes = _select(azimuth_regions, phi_hat, half)
+    return PolarGrid._trusted(
+        ranges, range_regions, phis, azimuth_regions, first, sizes, (r_hat, phi_hat), radius, delta,
         {**meta, **opts, "azimuth_extent": (phi_lo, phi_hi)},
+    )
+
+
+@lru_cache(maxsize=256)
+def _axis(dma: DMA, delta: float, angular: str) -> _AzimuthAxis:
+    """The azimuth stepping rules at resolution delta (immutable once built; its lo_valid needs a root solve)."""
+    return _AzimuthAxis(angular, float(angular_width(dma, np.pi / 2, delta)), dma, delta)
+
+
+def _polar_grid(dma: DMA, r_hat: float, phi_hat: float, radius: float, delta: float, angular: str, rule: str,
+                r_floor: float, max_points: int = 1_000_000) -> PolarGrid:
+    """Algorithm 1 for checked inputs (:func:`polar_grid` after validation; the simulator's slots call it directly).
+
+    ``r_floor`` is min(min_range, r_hat); ``rule`` a key of ``_RULES`` (no per-part overrides).
+    """
+    return _dynamic(dma, r_hat, phi_hat, radius, delta, angular, _RULES[rule], r_floor, max_points)
+
+
+def _dynamic(dma, r_hat, phi_hat, radius, delta, angular, opts, r_floor, max_points) -> PolarGrid:
+    r_stop = r_hat + radius
+    r_start = max(r_hat - radius, r_floor)
+    r_lim = _constants(dma, delta)[0]
+    ranges = _dynamic_levels(r_lim, r_start, r_stop, max_points)
+    return _assemble(
+        ranges, _range_regions(ranges, r_lim), _axis(dma, delta, angular), r_hat, phi_hat, radius, delta, r_floor,
+        opts, max_points, dict(mode="dynamic", angular=angular, min_range=r_floor, r_lim=r_lim),
+    )
+
+
+def _uniform_grid(r_hat: float, phi_hat: float, radius: float, dr: float, dphi: float, delta, rule: str,
+                  r_floor: float, max_points: int = 1_000_000) -> PolarGrid:
+    """The benchmark grid for checked inputs (:func:`uniform_grid` after validation; called by the simulator)."""
+    return _uniform(r_hat, phi_hat, radius, dr, dphi, delta, _RULES[rule], r_floor, max_points)
+
+
+def _uniform(r_hat, phi_hat, radius, dr, dphi, delta, opts, r_floor, max_points) -> PolarGrid:
+    r_start = max(r_hat - radius, r_floor)
+    ranges = _uniform_levels(dr, r_start, r_hat + radius, max_points)
+    range_regions = np.empty((ranges.size, 2))
+    np.subtract(ranges, dr, out=range_regions[:, 0])
+    np.add(ranges, dr, out=range_regions[:, 1])
+    return _assemble(
+        ranges, range_regions, _AzimuthAxis("uniform", dphi), r_hat, phi_hat, radius, delta, r_floor, opts,
+        max_points, dict(mode="uniform", angular="uniform", min_range=r_floor, range_resolution=dr,
+                         azimuth_resolution=dphi),
     )

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_fraction, check_int, check_real
+from .._validate import check_int, check_real, check_scalar
 from ..physics import DMA, dbm_to_watt
-from .codebook import SweepCodebook
+from .codebook import SweepCodebook, _fused_levels, _fused_scan, _nb_best, _nb_received
 from .grid import PolarGrid, local_grid, polar_grid
 
 __all__ = ["SweepEstimate", "sweep", "refined_sweep"]
@@ -131,12 +131,33 @@ def sweep(
     codebook = grid if isinstance(grid, SweepCodebook) else SweepCodebook(dma, grid, combiner=combiner)
     m = codebook.pilots_per_level(pilots)
     if noise_dbm is None:
-        x_u = np.sqrt(float(dbm_to_watt(check_real("tx_power_dbm", tx_power_dbm))))
+        x_u = np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm))))
         ybar = codebook.noiseless(channel) * x_u
     else:
         ybar = codebook.received(channel, pilots_per_level=m, tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm,
                                  rng=rng, noise=noise)
     return _estimate(codebook, ybar, m)
+
+
+def _locate(dma: DMA, grid: PolarGrid, channel: np.ndarray, pilots: int, x_u: float, sigma2: float,
+            rng: np.random.Generator) -> tuple[float, float, int]:
+    """:func:`sweep` of one checked channel (N,) with the default "centred" combiner and direct noise.
+
+    The simulator's slot: only the estimate (r, phi) and M S_r, without a :class:`SweepEstimate`.
+    Inputs are trusted (``x_u`` = sqrt(P_u) [sqrt(W)], ``sigma2`` [W], S_r <= ``pilots``); the
+    same kernels, noise draw and ties as ``sweep(dma, grid, channel, rng=rng)`` (tested).
+    """
+    m = pilots // grid.S_r
+    proj, power = _fused_levels(dma, grid, channel)
+    # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
+    w = rng.standard_normal(proj.shape + (2,))
+    ybar = np.empty_like(proj)
+    _nb_received(proj, x_u, power, sigma2, m, w, ybar)
+    scores = _fused_scan(dma, grid, ybar)
+    sizes = grid._sizes
+    starts = np.cumsum(sizes) - sizes
+    point = grid.points[_nb_best(scores, starts, sizes)]
+    return float(point[0]), float(point[1]), m * grid.S_r
 
 
 def refined_sweep(
@@ -166,7 +187,7 @@ def refined_sweep(
     fine estimate; the coarse one is in ``.coarse``; ``pilots_used`` counts both stages.
     """
     pilots = check_int("pilots", pilots, ge=2)
-    coarse_delta = float(check_fraction("coarse_delta", coarse_delta))
+    coarse_delta = check_scalar("coarse_delta", coarse_delta, gt=0.0, lt=1.0)
     n1 = pilots // 2 if coarse_pilots is None else check_int("coarse_pilots", coarse_pilots, ge=1, le=pilots - 1)
     coarse_grid = polar_grid(dma, r_hat, phi_hat, radius, coarse_delta, angular=angular, rule=rule)
     first = sweep(dma, coarse_grid, channel, pilots=n1, tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm, rng=rng,

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._validate import NfsimValueError, check_fraction, check_int, check_real
 from ..physics import angular_limits, angular_width, coherence_distance, depth_limits
+from .grid import _constants, limits_closed_form
 
 __all__ = [
     "velocity_weights",
@@ -72,6 +73,25 @@ def velocity_weights(n: int, gamma: float) -> np.ndarray:
     # w_j = (gamma - 1) gamma^j / (gamma^n - 1) = (1 - 1/gamma) gamma^(j-n+1) / (1 - gamma^-n)
     rel = gamma ** (np.arange(n) - (n - 1.0))
     return (1.0 - 1.0 / gamma) * rel / -np.expm1(-n * np.log(gamma))
+
+
+_POWERS: dict = {}
+
+
+def _weights(n: int, gamma: float) -> np.ndarray:
+    """:func:`velocity_weights` for checked n >= 1 and gamma > 1, from a cached table of gamma^-k.
+
+    gamma ** (j - n + 1) takes the same integer-valued exponents for every n, so the table,
+    reversed, gives the same values bit for bit; rebuilding them cost ~30 us a slot at n ~ 1000.
+    """
+    table = _POWERS.get(gamma)
+    if table is None or table.size < n:
+        size = max(n, 256, 0 if table is None else 2 * table.size)
+        table = gamma ** -np.arange(size, dtype=float)
+        if len(_POWERS) > 64:
+            _POWERS.clear()
+        _POWERS[gamma] = table
+    return (1.0 - 1.0 / gamma) * table[n - 1::-1] / -np.expm1(-n * np.log(gamma))
 
 
 def predict_velocity(speeds, gamma: float, u_th: float) -> float:
@@ -193,6 +213,38 @@ class _PolicyBase:
         """c_kappa at (r, phi), Alg. 2 step 14."""
         return float(coherence_distance(self.dma, r, phi, self.kappa, angular=self.angular))
 
+    def _coherence(self, r: float, phi: float) -> float:
+        """:meth:`coherence_distance` for a checked estimate (r > 0, phi in [0, pi]), without re-validation.
+
+        min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|} with the operations of
+        :func:`nfsim.coherence_distance` (numpy's sin and arccos, as there), on floats.
+        """
+        r_lim, step = _constants(self.dma, float(self.kappa), "kappa")
+        minus = r * r / (r_lim + r)
+        if self.angular == "closed":
+            sn = float(np.sin(phi))
+            width = math.inf if sn == 0 else abs(step / sn)
+        else:
+            width = float(np.minimum(*limits_closed_form(np.asarray(phi, dtype=float), step)))
+        chord = 2 * r * float(np.sin(0.5 * min(width, np.pi)))
+        return min(minus, abs(chord))
+
+    def _speed_array(self, speeds: tuple, previous: tuple) -> np.ndarray:
+        """``np.asarray(speeds)`` for speeds = previous + (u,), from the array of the last call when it is ``previous``.
+
+        A memo, not state: the decision depends only on the arguments. Converting the whole
+        history (~1000 speeds at r0 = 5 m) cost ~25 us a slot.
+        """
+        memo = self.__dict__.get("_speeds_memo")
+        if memo is not None and memo[0] is previous and len(speeds) == len(previous) + 1:
+            arr = np.empty(len(speeds))
+            arr[:-1] = memo[1]
+            arr[-1] = speeds[-1]
+        else:
+            arr = np.asarray(speeds, dtype=float)
+        object.__setattr__(self, "_speeds_memo", (speeds, arr))
+        return arr
+
     def resolution(self, r: float, phi: float) -> tuple[float, float, float]:
         """(Delta^-_delta(r), Delta^+_delta(r), Delta_delta(phi)): the decision region of a grid point at (r, phi)."""
         minus, plus = depth_limits(self.dma, r, self.delta)
@@ -215,8 +267,10 @@ class _PolicyBase:
             raise NfsimValueError(f"'tti' must follow the previous slot's TTI {state.tti} (got {tti})")
         u = measured_speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * tti_s)
         speeds = state.speeds + (u,)
-        u_pred = predict_velocity(speeds, self.gamma, self.u_th)
-        c = self.coherence_distance(r, phi)
+        # predict_velocity and coherence_distance without re-checking what was checked on entry
+        arr = self._speed_array(speeds, state.speeds)
+        u_pred = max(float(np.dot(_weights(arr.size, float(self.gamma)), arr)), float(self.u_th))
+        c = self._coherence(r, phi)
         t_c = coherence_time(c, u_pred, self.e_u)
         new = TrackerState(r, phi, tti, speeds, u_pred, c, t_c, state.streak + 1 if outage else 0)
         return new, u

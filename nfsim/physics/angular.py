@@ -12,8 +12,8 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize
 
-from .._validate import NfsimValueError, check_fraction, check_real
-from .dma import DMA
+from .._validate import NfsimValueError, check_fraction, check_int, check_real
+from .dma import DMA, check_dma
 
 __all__ = [
     "array_factor",
@@ -31,6 +31,7 @@ def _check_phi(phi):
 def array_factor(x, n_microstrips: int, *, form: str = "dirichlet") -> np.ndarray:
     """L(x) of Statement 2: |sin x| / |N_m sin(x / N_m)| (``"dirichlet"``, exact) or |sin x| / |x| (``"sinc"``)."""
     x = np.abs(check_real("x", x))
+    n_microstrips = check_int("n_microstrips", n_microstrips, ge=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         if form == "dirichlet":
             val = np.abs(np.sin(x)) / np.abs(n_microstrips * np.sin(x / n_microstrips))
@@ -43,6 +44,7 @@ def array_factor(x, n_microstrips: int, *, form: str = "dirichlet") -> np.ndarra
 
 def azimuth_mismatch(dma: DMA, phi, delta_phi) -> np.ndarray:
     """zeta(Delta phi) = N_m pi d_m / lambda (cos phi - cos(phi + Delta phi)), Statement 2."""
+    check_dma(dma)
     phi = check_real("phi", phi)
     delta_phi = check_real("delta_phi", delta_phi)
     return dma.n_microstrips * np.pi * dma.microstrip_spacing / dma.wavelength * (np.cos(phi) - np.cos(phi + delta_phi))
@@ -56,12 +58,16 @@ def _zeta_kappa(n_microstrips: int, kappa: float, form: str) -> float:
     def f(x):
         return float(array_factor(x, n_microstrips, form=form)) ** 2 - kappa
 
-    # L falls monotonically from 1 at 0 to its first zero at pi (both forms).
+    # L falls monotonically from 1 at 0 to its first zero at pi (both forms). In float64 L(pi) is
+    # ~1e-16, not 0: a kappa below L(pi)^2 ~ 1e-32 has its root at pi to within rounding.
+    if f(np.pi) >= 0.0:
+        return float(np.pi)
     return float(optimize.brentq(f, 0.0, np.pi, xtol=1e-15))
 
 
 def zeta_kappa(dma: DMA, kappa, *, form: str = "dirichlet") -> np.ndarray:
     """zeta_kappa: the smallest positive root of L^2(zeta) = kappa (below Statement 2). +inf if N_m = 1."""
+    check_dma(dma)
     kappa = check_fraction("kappa", kappa)
     if form not in ("dirichlet", "sinc"):
         raise NfsimValueError(f"'form' must be 'dirichlet' or 'sinc' (got {form!r})")
@@ -78,12 +84,14 @@ def angular_width(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> np.ndarra
     """Delta_kappa(phi) = |zeta_kappa lambda / (pi N_m d_m sin phi)|, eq. (Dphi) [rad].
 
     The published closed form: tight near broadside, too wide towards the array's sides (it uses
-    sin(phi) as the slope of cos), +inf at phi = 0 and pi. See :func:`angular_limits` for the
-    exact solution. ``phi`` in [0, pi] and ``kappa`` in (0, 1) broadcast.
+    sin(phi) as the slope of cos), +inf at phi = 0 and pi (and within ~1e-300 rad of them, where the
+    quotient overflows float64), +inf for N_m = 1. See :func:`angular_limits` for the exact solution.
+    ``phi`` in [0, pi] and ``kappa`` in (0, 1) broadcast.
     """
+    check_dma(dma)
     phi = _check_phi(phi)
     step = _cos_step(dma, kappa, form)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         width = np.abs(step / np.sin(phi))
     return np.where(np.sin(phi) == 0, np.inf, width)
 
@@ -96,6 +104,7 @@ def angular_limits(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> tuple[np
     pi), the limit is the distance to that side: phi for Delta^-, pi - phi for Delta^+. Both are
     finite everywhere in [0, pi] and non-negative.
     """
+    check_dma(dma)
     phi = _check_phi(phi)
     step = _cos_step(dma, kappa, form)
     phi, step = np.broadcast_arrays(phi, step)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import NfsimValueError, check_real, check_rng
-from .dma import DMA
+from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_int, check_real, check_rng, check_scalar
+from .dma import DMA, check_dma
 from .kernel import phasors
 
 __all__ = [
@@ -46,6 +46,8 @@ def _squared_distances(dma: DMA, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
     c = np.cos(phi)[..., None, None]
     # (r cos phi - x)^2 + r^2 sin^2 phi + h^2 = r^2 - 2 r cos(phi) x + x^2 + h^2
     d2 = (r * r - 2.0 * r * c * x[:, None] + (x * x)[:, None]) + h2
+    # at an element (z0 in the UE plane's span) the expansion can round to -1e-22: no NaN from sqrt
+    np.maximum(d2, 0.0, out=d2)
     return d2.reshape(d2.shape[:-2] + (dma.n_total,))
 
 
@@ -54,6 +56,7 @@ def element_distances(dma: DMA, r, phi) -> np.ndarray:
 
     Returns an array of shape ``broadcast(r, phi).shape + (N,)`` in metres.
     """
+    check_dma(dma)
     r, phi = _points(r, phi)
     return np.sqrt(_squared_distances(dma, r, phi))
 
@@ -63,6 +66,7 @@ def fresnel_distances(dma: DMA, r, phi) -> np.ndarray:
 
     r + i_x^2 d_m^2 sin^2(phi) / (2r) - cos(phi) i_x d_m + n^2 d_e^2 / (2r) + z0 n d_e / r + z0^2 / (2r).
     """
+    check_dma(dma)
     r, phi = _points(r, phi)
     x = dma.strip_offsets[:, None]
     n_de = (np.arange(dma.n_elements) * dma.element_spacing)[None, :]
@@ -85,6 +89,7 @@ def focusing_vector(dma: DMA, r, phi, *, approximation: str = "exact") -> np.nda
 
     ``approximation="fresnel"`` uses the Fresnel distances instead of the exact ones.
     """
+    check_dma(dma)
     dist = _distances(dma, r, phi, approximation)
     return phasors(dist / dma.wavelength)
 
@@ -99,6 +104,7 @@ def _distances(dma, r, phi, approximation):
 
 def los_channel(dma: DMA, r, phi) -> np.ndarray:
     """LoS channel with per-element path loss, eq. (LoS_TX_to_UE_channel): lambda/(4 pi r_{i,n}) e^{-jk r_{i,n}}."""
+    check_dma(dma)
     dist = element_distances(dma, r, phi)
     return dma.wavelength / (4 * np.pi * dist) * phasors(dist / dma.wavelength)
 
@@ -110,6 +116,7 @@ def scatterer_channel(dma: DMA, r, phi, scatterer_r, scatterer_phi, *, rng: np.r
     g = e^{-jw} e^{-jk d_l} lambda / (4 pi d_l), w ~ U(-pi, pi) drawn from ``rng`` (one draw per
     scatterer position in the broadcast shape), d_l the UE-scatterer distance.
     """
+    check_dma(dma)
     rng = check_rng("rng", rng)
     r, phi, sr, sphi = np.broadcast_arrays(
         check_real("r", r, gt=0.0),
@@ -132,12 +139,27 @@ def channel(dma: DMA, r, phi, scatterers=(), *, rng: np.random.Generator | None 
     ``scatterers`` is a sequence of (r_l, phi_l) polar positions in the UE plane; ``rng`` draws
     their random reflection phases and is required when there are scatterers.
     """
+    check_dma(dma)
     h = los_channel(dma, r, phi)
-    for sr, sphi in scatterers:
+    for sr, sphi in _scatterer_pairs(scatterers):
         if rng is None:
             raise NfsimValueError("'rng' must be a numpy.random.Generator when scatterers are given (got None)")
         h = h + scatterer_channel(dma, r, phi, sr, sphi, rng=rng)
     return h
+
+
+def _scatterer_pairs(scatterers) -> list:
+    """The (r_l, phi_l) pairs of :func:`channel`, refused by name unless a sequence of number pairs."""
+    if isinstance(scatterers, (str, bytes)):
+        raise NfsimTypeError(f"'scatterers' must be a sequence of (r, phi) pairs (got {scatterers!r})")
+    try:
+        pairs = [tuple(item) for item in scatterers]
+    except TypeError:
+        raise NfsimTypeError(f"'scatterers' must be a sequence of (r, phi) pairs (got {scatterers!r})") from None
+    for item in pairs:
+        if len(item) != 2:
+            raise NfsimValueError(f"'scatterers' must hold (r, phi) pairs (got {item!r})")
+    return pairs
 
 
 def microstrip_propagation(dma: DMA, *, lossy: bool = True) -> np.ndarray:
@@ -145,6 +167,7 @@ def microstrip_propagation(dma: DMA, *, lossy: bool = True) -> np.ndarray:
 
     P_m is diagonal, so its N entries are returned as a vector (``np.diag`` gives the matrix).
     """
+    check_dma(dma)
     alpha = dma.attenuation if lossy else 0.0
     return np.exp(-(alpha + 1j * dma.microstrip_wavenumber) * dma.feed_distance)
 
@@ -155,12 +178,15 @@ def lorentzian_weight(theta, n_elements: int | None = None) -> np.ndarray:
     Without ``n_elements`` the 1/sqrt(N_e) transmit normalisation is left out (reception, Sec. 4.2).
     """
     theta = check_real("theta", theta)
+    if n_elements is not None:
+        n_elements = check_int("n_elements", n_elements, ge=1)
     q = 0.5 * (1j + np.exp(1j * theta))
     return q if n_elements is None else q / np.sqrt(n_elements)
 
 
 def analog_weights(dma: DMA, r, phi) -> np.ndarray:
     """Optimal Lorentzian analog weights q_{i,n} = 0.5 (j + e^{j(angle a_{i,n} + beta rho_{i,n})}) / sqrt(N_e), Sec. 3.1."""
+    check_dma(dma)
     a = focusing_vector(dma, r, phi)
     theta = np.angle(a) + dma.microstrip_wavenumber * dma.feed_distance
     return lorentzian_weight(theta, dma.n_elements)
@@ -172,7 +198,8 @@ def hybrid_beamformer(dma: DMA, r, phi, *, power: float = 1.0) -> np.ndarray:
     v = sqrt(P_b / N_m) 1 (the optimal digital weights), so for a lossless DMA the result equals
     0.5 sqrt(P_b / N) (a(r, phi) + j e^{-j beta rho}); losses taper it by exp(-alpha rho).
     """
-    power = float(check_real("power", power, gt=0.0))
+    check_dma(dma)
+    power = check_scalar("power", power, gt=0.0)
     q = analog_weights(dma, r, phi)
     v = np.sqrt(power / dma.n_microstrips)
     return microstrip_propagation(dma) * q * v
@@ -180,13 +207,32 @@ def hybrid_beamformer(dma: DMA, r, phi, *, power: float = 1.0) -> np.ndarray:
 
 def beamforming_gain(dma: DMA, beamformer, r, phi) -> np.ndarray:
     """G = |a^H(r, phi) x|^2 for a transmitted vector x (Sec. 3.1), broadcasting over positions."""
+    check_dma(dma)
+    x = _complex_vector("beamformer", beamformer, dma.n_total)
     a = focusing_vector(dma, r, phi)
-    return np.abs(np.sum(np.conj(a) * np.asarray(beamformer), axis=-1)) ** 2
+    return np.abs(np.sum(np.conj(a) * x, axis=-1)) ** 2
+
+
+def _complex_vector(name: str, value, n: int) -> np.ndarray:
+    """A finite real or complex array whose last axis has the N elements."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        raise NfsimTypeError(f"'{name}' must be a complex array with {n} elements on its last axis (got {value!r})") from None
+    if arr.dtype.kind == "c":
+        if not (np.isfinite(arr.real).all() and np.isfinite(arr.imag).all()):
+            raise NfsimValueError(f"'{name}' must be finite (got a non-finite entry in an array with shape {arr.shape})")
+    else:
+        arr = check_real(name, as_float_array(name, value))
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise NfsimValueError(f"'{name}' must have {n} elements on its last axis (got shape {arr.shape})")
+    return arr
 
 
 def optimal_gain(dma: DMA, *, power: float = 1.0) -> float:
     """G_opt = 0.25 (P_b / N) (sum_n e^{-alpha rho})^2; lossless: 0.25 P_b N_m N_e (Sec. 3.1)."""
-    power = float(check_real("power", power, gt=0.0))
+    check_dma(dma)
+    power = check_scalar("power", power, gt=0.0)
     return 0.25 * power / dma.n_total * float(np.sum(dma.amplitude_taper)) ** 2
 
 
@@ -198,6 +244,7 @@ def relative_gain(dma: DMA, r, phi, r_hat, phi_hat) -> np.ndarray:
     ``r_hat[None, :]``). With microstrip losses the correlation is tapered by exp(-alpha rho) and
     normalised by G_opt(alpha) (Sec. 3.2): |sum w a* a_hat|^2 / (sum w)^2. Values lie in [0, 1].
     """
+    check_dma(dma)
     r, phi, r_hat, phi_hat = np.broadcast_arrays(
         check_real("r", r, gt=0.0),
         check_real("phi", phi),

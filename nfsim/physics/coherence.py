@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 from scipy import optimize
 
-from .._validate import check_fraction, check_real
+from .._validate import NfsimValueError, check_fraction, check_int, check_real, check_scalar
 from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch
 from .channel import relative_gain
 from .depth import a_kappa, depth_limits, mismatch_argument, range_correlation
-from .dma import DMA
+from .dma import DMA, check_dma
 
 __all__ = [
     "joint_correlation",
@@ -31,6 +31,8 @@ __all__ = [
 
 def joint_correlation(dma: DMA, x, y) -> np.ndarray:
     """M(x, y) = I(x) L(y), Statement 3: range and azimuth mismatch together (M^2 ~ relative gain)."""
+    check_dma(dma)
+    y = check_real("y", y)
     return range_correlation(dma, x) * array_factor(y, dma.n_microstrips)
 
 
@@ -46,6 +48,7 @@ def circle_correlation(dma: DMA, r, phi, c, d, *, side: float = 1.0) -> np.ndarr
     The UE leaves (r, phi) for [r + d, phi + side * y(d)], |d| <= c < r. Both branches of the
     published equation are this one expression: they differ only through the sign of d in a(d).
     """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
     c = check_real("c", c, ge=0.0)
     d = check_real("d", d)
@@ -69,9 +72,10 @@ def fastest_deterioration(dma: DMA, r: float, phi: float, c: float):
     m_min : float
         M(d_min), the predicted correlation there (its square approximates the gain).
     """
-    r = float(check_real("r", r, gt=0.0))
-    phi = float(check_real("phi", phi, ge=0.0, le=np.pi))
-    c = float(check_real("c", c, ge=0.0, lt=r))
+    check_dma(dma)
+    r = check_scalar("r", r, gt=0.0)
+    phi = check_scalar("phi", phi, ge=0.0, le=np.pi)
+    c = check_scalar("c", c, ge=0.0, lt=r)
     if c == 0.0:
         return 0.0, (r, phi), 1.0
     best = (np.inf, 0.0, 1.0)
@@ -96,6 +100,7 @@ def coherence_distance(dma: DMA, r, phi, kappa, *, angular: str = "closed") -> n
     ``angular="closed"`` uses eq. (Dphi) as published (Alg. 2, step 13); ``"exact"`` uses the
     smaller of the exact azimuth limits (:func:`angular_limits`). Arguments broadcast [m].
     """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
     minus, _ = depth_limits(dma, r, kappa)
     if angular == "closed":
@@ -103,8 +108,6 @@ def coherence_distance(dma: DMA, r, phi, kappa, *, angular: str = "closed") -> n
     elif angular == "exact":
         width = np.minimum(*angular_limits(dma, phi, kappa))
     else:
-        from .._validate import NfsimValueError
-
         raise NfsimValueError(f"'angular' must be 'closed' or 'exact' (got {angular!r})")
     chord = 2 * r * np.sin(0.5 * np.minimum(width, np.pi))
     return np.minimum(minus, np.abs(chord))
@@ -116,10 +119,13 @@ def coherence_distance_exact(dma: DMA, r: float, phi: float, kappa: float, *, n_
     The beam stays focused at (r, phi); the UE moves along straight rays in the UE plane. For each
     of ``n_directions`` directions the first crossing of the exact relative gain with kappa is
     bracketed and solved; the best direction is then refined by a bounded search over the angle.
+    +inf when the gain stays above kappa along every ray up to 0.999 r (a very small array).
     """
-    r = float(check_real("r", r, gt=0.0))
-    phi = float(check_real("phi", phi, ge=0.0, le=np.pi))
-    kappa = float(check_fraction("kappa", kappa))
+    check_dma(dma)
+    r = check_scalar("r", r, gt=0.0)
+    phi = check_scalar("phi", phi, ge=0.0, le=np.pi)
+    kappa = check_scalar("kappa", kappa, gt=0.0, lt=1.0)
+    n_directions = check_int("n_directions", n_directions, ge=1)
     x0, y0 = r * np.cos(phi), r * np.sin(phi)
 
     def gain_along(theta, s):
@@ -165,6 +171,7 @@ def beam_coherence_time(dma: DMA, r, phi, speed, kappa, *, speed_margin: float =
     ``speed`` u in m/s (> 0); ``speed_margin`` e_u >= 0 (0 by default: the plain T_c = c / u).
     Uses the chapter's approximation of c_min,kappa (:func:`coherence_distance`).
     """
+    check_dma(dma)
     speed = check_real("speed", speed, gt=0.0)
     e_u = check_real("speed_margin", speed_margin, ge=0.0)
     return coherence_distance(dma, r, phi, kappa, angular=angular) / (speed * (1.0 + e_u))
@@ -172,13 +179,26 @@ def beam_coherence_time(dma: DMA, r, phi, speed, kappa, *, speed_margin: float =
 
 def sampling_ratio(dma: DMA, kappa, delta) -> np.ndarray:
     """eta_{kappa,delta} = a_kappa^2 / a_delta^2 (Statement 4)."""
+    check_dma(dma)
     check_fraction("kappa", kappa)
     check_fraction("delta", delta)
-    return a_kappa(dma, kappa) ** 2 / a_kappa(dma, delta) ** 2
+    return a_kappa(dma, kappa) ** 2 / a_kappa(dma, delta, name="delta") ** 2
 
 
 def radial_samples_bound(dma: DMA, r, kappa, delta) -> np.ndarray:
-    """S_r,UB = eta + r a_kappa^2 / (2 r_RD) (eta - 1) + 1, Statement 4: radial samples of Alg. 1 on C(p, c_kappa)."""
+    """S_r,UB = eta + r a_kappa^2 / (2 r_RD) (eta - 1) + 1, Statement 4: radial samples of Alg. 1 on C(p, c_kappa).
+
+    Statement 4 samples the circle of radius c_kappa at a resolution delta >= kappa (regions no wider
+    than the circle, eta >= 1, S_r,UB >= 2); a delta below kappa is refused (the formula would fall
+    below one sample, even below zero).
+    """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
+    kappa = check_fraction("kappa", kappa)
+    delta = check_fraction("delta", delta)
+    if np.any(delta < kappa):
+        k, d = np.broadcast_arrays(kappa, delta)
+        j = np.flatnonzero(d < k)[0]
+        raise NfsimValueError(f"'delta' must be >= kappa in Statement 4 (got delta = {d.flat[j]!r}, kappa = {k.flat[j]!r})")
     eta = sampling_ratio(dma, kappa, delta)
     return eta + r * a_kappa(dma, kappa) ** 2 / (2 * dma.rayleigh_distance) * (eta - 1) + 1

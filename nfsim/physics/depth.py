@@ -18,9 +18,9 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize, special
 
-from .._validate import NfsimValueError, check_fraction, check_real
+from .._validate import NfsimValueError, check_fraction, check_real, check_scalar
 from .channel import relative_gain
-from .dma import DMA
+from .dma import DMA, check_dma
 
 __all__ = [
     "range_correlation",
@@ -50,8 +50,8 @@ def _correlation(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.
     xm = x[m]
     t0, t1 = xm * (q + u0), xm * (q + u1)
     if w == 0.0:
-        s1, c1 = special.fresnel(t1)  # scipy returns (S, C)
-        s0, c0 = special.fresnel(t0)
+        s1, c1 = _fresnel(t1)
+        s0, c0 = _fresnel(t0)
         out[m] = np.hypot(c1 - c0, s1 - s0) / (xm * (u1 - u0))
         return out
     b = w / xm  # the taper exp(-w u) in the chirp variable t = x (u + q) is e^{w q} e^{-b t}
@@ -66,6 +66,20 @@ def _correlation(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.
 
 
 _SQRT_P = np.sqrt(np.pi / 2) * np.exp(-0.25j * np.pi)  # sqrt(p), p = -j pi / 2
+
+
+def _fresnel(t: np.ndarray):
+    """scipy's Fresnel integrals (S, C), without their denormal slow path.
+
+    For |t| < 1e-20 (e.g. t = x z0 / L with z0 ~ 1e-80 m) scipy's series underflows into denormals
+    and costs ~850 ns a value instead of ~10 ns (a_kappa's scan took 2.7 s). There C(t) = t and
+    |S(t)| = pi |t|^3 / 6 < 1e-60 to float64 precision.
+    """
+    small = np.abs(t) < 1e-20
+    if not small.any():
+        return special.fresnel(t)  # scipy returns (S, C)
+    s, c = special.fresnel(np.where(small, 0.0, t))
+    return np.where(small, 0.0, s), np.where(small, t, c)
 
 
 def _tapered_antiderivative(t: np.ndarray, b: np.ndarray, ref: np.ndarray):
@@ -109,14 +123,16 @@ def range_correlation(dma: DMA, x, *, attenuation: float | None = None, discrete
     ndarray
         The range correlation in [0, 1] (I(0) = 1); its square approximates the relative gain.
     """
+    check_dma(dma)
     x = check_real("x", x, ge=0.0)
-    alpha = dma.attenuation if attenuation is None else float(check_real("attenuation", attenuation, ge=0.0))
+    alpha = dma.attenuation if attenuation is None else check_scalar("attenuation", attenuation, ge=0.0)
     u0, u1 = _limits(dma, discrete)
     return np.minimum(_correlation(x, dma.height / dma.strip_length, alpha * dma.strip_length, u0, u1), 1.0)
 
 
 def range_correlation_factor(dma: DMA, x, phi) -> np.ndarray:
     """K(x, phi) = I(x) (1 - pi^2/90 (x (N_m - 1) d_m / (2 (N_e - 1) d_e) |sin phi|)^4), Statement 1."""
+    check_dma(dma)
     x = check_real("x", x, ge=0.0)
     phi = check_real("phi", phi)
     ratio = dma.width / (2 * dma.strip_length)
@@ -125,6 +141,7 @@ def range_correlation_factor(dma: DMA, x, phi) -> np.ndarray:
 
 def mismatch_argument(dma: DMA, r, delta_r) -> np.ndarray:
     """a(x) = sqrt(2 |x| / (r^2 + r x)) (N_e - 1) d_e / sqrt(lambda), Statement 1; x = r_hat - r > -r."""
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
     x = check_real("delta_r", delta_r)
     if np.any(r + x <= 0):
@@ -134,6 +151,7 @@ def mismatch_argument(dma: DMA, r, delta_r) -> np.ndarray:
 
 @lru_cache(maxsize=4096)
 def _a_kappa(q: float, w: float, kappa: float) -> float:
+    """The root, or NaN where the bounded scan cannot reach it (cached too: a refusal is not rescanned)."""
     def corr(x):
         return _correlation(np.atleast_1d(x), q, w)
 
@@ -146,9 +164,13 @@ def _a_kappa(q: float, w: float, kappa: float) -> float:
     norm = 1.0 if w == 0.0 else -np.expm1(-w) / w
     x_max = 2.2 / (norm * target) + 1.0
     lo = 0.0
-    budget = 2048 * 1500  # ~0.3 s of Fresnel integrals; only tiny kappa on tall chirps get near it
+    # ~0.1-0.25 s of Fresnel integrals (kappa = 1e-4 still solves at z0/L = -1/2); only tiny kappa on
+    # tall chirps get near it. A lossy correlation (Faddeeva function) costs ~4 lossless ones: its
+    # scan is shorter, so a refusal takes about as long.
+    budget = 2048 * 1000
+    cost = 2048 if w == 0.0 else 4 * 2048
     while lo < x_max and budget > 0:
-        budget -= 2048
+        budget -= cost
         step = 0.02 / (1.0 + lo * spread)
         grid = lo + step * np.arange(1, 2049)
         vals = np.asarray(corr(grid))
@@ -158,36 +180,51 @@ def _a_kappa(q: float, w: float, kappa: float) -> float:
             a, b = (lo if j == 0 else grid[j - 1]), grid[j]
             return float(optimize.brentq(lambda v: float(np.asarray(corr(np.array([v])))[0]) - target, a, b, xtol=1e-14))
         lo = grid[-1]
-    raise NfsimValueError(
-        f"'kappa' must be large enough for I^2(a) = kappa to be solved within the scan (got {kappa:g}; "
-        f"the gain falls that low only deep in the oscillating tail of I for z0/L = {q:g})"
-    )
+    return float("nan")
 
 
-def a_kappa(dma: DMA, kappa, *, attenuation: float | None = None) -> np.ndarray:
-    """a_kappa: the smallest positive root of I^2(a) = kappa (below Statement 1); lossy: I^2(a, alpha) = kappa."""
-    kappa = check_fraction("kappa", kappa)
-    alpha = dma.attenuation if attenuation is None else float(check_real("attenuation", attenuation, ge=0.0))
+def a_kappa(dma: DMA, kappa, *, attenuation: float | None = None, name: str = "kappa") -> np.ndarray:
+    """a_kappa: the smallest positive root of I^2(a) = kappa (below Statement 1); lossy: I^2(a, alpha) = kappa.
+
+    A kappa so small that the gain reaches it only deep in the oscillating tail of I is refused
+    (ValueError naming ``name``: "kappa", or e.g. "delta" when a grid resolution is passed in).
+    """
+    check_dma(dma)
+    kappa = check_fraction(name, kappa)
+    alpha = dma.attenuation if attenuation is None else check_scalar("attenuation", attenuation, ge=0.0)
     q, w = dma.height / dma.strip_length, alpha * dma.strip_length
     flat = [_a_kappa(q, w, float(k)) for k in kappa.ravel()]
+    for k, a in zip(kappa.ravel(), flat):
+        if a != a:
+            raise NfsimValueError(
+                f"'{name}' must be large enough for I^2(a) = {name} to be solved within the scan (got {k:g}; "
+                f"the gain falls that low only deep in the oscillating tail of I for z0/L = {q:g})"
+            )
     return np.asarray(flat).reshape(kappa.shape)
 
 
-def focus_limit_range(dma: DMA, kappa, *, attenuation: float | None = None) -> np.ndarray:
-    """r_lim,kappa = 2 d_e^2 (N_e - 1)^2 / (lambda a_kappa^2): beyond it Delta^+_kappa is infinite (eq. Dr)."""
-    return dma.focus_constant / a_kappa(dma, kappa, attenuation=attenuation) ** 2
+def focus_limit_range(dma: DMA, kappa, *, attenuation: float | None = None, name: str = "kappa") -> np.ndarray:
+    """r_lim,kappa = 2 d_e^2 (N_e - 1)^2 / (lambda a_kappa^2): beyond it Delta^+_kappa is infinite (eq. Dr).
+
+    ``name``: the field named in error messages (see :func:`a_kappa`).
+    """
+    check_dma(dma)
+    return dma.focus_constant / a_kappa(dma, kappa, attenuation=attenuation, name=name) ** 2
 
 
-def depth_limits(dma: DMA, r, kappa, *, attenuation: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def depth_limits(dma: DMA, r, kappa, *, attenuation: float | None = None,
+                 name: str = "kappa") -> tuple[np.ndarray, np.ndarray]:
     """Depth-of-focus limits (Delta^-_kappa(r), Delta^+_kappa(r)), eq. (Dr), as non-negative magnitudes.
 
     Delta^{+-}_kappa(r) = r^2 / (r_lim,kappa -+ r): the beam focused at r keeps at least kappa of
     G_opt for r_hat in [r - Delta^-, r + Delta^+]. Delta^+ is +inf for r >= r_lim,kappa. With
     microstrip losses a_kappa solves I^2(a, alpha) = kappa (Delta^{+-}_kappa(r, alpha)).
-    Arguments broadcast; r is the polar range in the UE plane.
+    Arguments broadcast; r is the polar range in the UE plane. ``name``: the field named in error
+    messages (see :func:`a_kappa`).
     """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
-    r_lim = focus_limit_range(dma, kappa, attenuation=attenuation)
+    r_lim = focus_limit_range(dma, kappa, attenuation=attenuation, name=name)
     r, r_lim = np.broadcast_arrays(r, r_lim)
     minus = r * r / (r_lim + r)
     with np.errstate(divide="ignore"):
@@ -200,12 +237,15 @@ def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) 
 
     Walks out from the focus along r_hat at fixed phi and solves |a^H(r,phi) a(r_hat,phi)|^2/N^2 =
     kappa by bracketing and Brent's method. Delta^+ is +inf when the gain stays above kappa up to
-    ``r_max_factor`` times the Rayleigh distance. This is the reference the closed forms are tested
+    ``r_max_factor`` times the Rayleigh distance; Delta^- is r (the whole way to the array) when it
+    stays above kappa down to r_hat = 1e-6 r (a very small array). This is the reference the closed forms are tested
     against; it costs about a hundred correlations per point (a thousand where the closed form is far off).
     """
+    check_dma(dma)
     r = check_real("r", r, gt=0.0)
     phi = check_real("phi", phi)
     kappa = check_fraction("kappa", kappa)
+    r_max_factor = check_scalar("r_max_factor", r_max_factor, gt=0.0)
     r, phi, kappa = np.broadcast_arrays(r, phi, kappa)
     minus = np.empty(r.shape)
     plus = np.empty(r.shape)
@@ -224,7 +264,7 @@ def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) 
         root = _first_root(excess, rr, grid)
         if np.isnan(root):  # towards the array: r_hat in (0, r), geometric so small ranges resolve
             root = _first_root(excess, rr, rr * (1 - np.geomspace(1e-6, 1 - 1e-6, 400)))
-        minus[idx] = rr - root
+        minus[idx] = rr if np.isnan(root) else rr - root
         root = _first_root(excess, rr, rr + guess_p * steps) if np.isfinite(guess_p) else np.nan
         if np.isnan(root) and r_far > rr:
             root = _first_root(excess, rr, rr + (r_far - rr) * np.geomspace(1e-8, 1.0, 600))
@@ -248,7 +288,7 @@ def _first_root(f, start: float, grid: np.ndarray) -> float:
 
 def attenuation_onset_elements(attenuation: float, element_spacing: float, *, w: float = 3.1) -> int:
     """Elements per strip, rounded, at which w = 0.5 N_e d_e alpha reaches ``w`` (3.1: losses start to matter, Sec. 3.2)."""
-    alpha = float(check_real("attenuation", attenuation, gt=0.0))
-    d_e = float(check_real("element_spacing", element_spacing, gt=0.0))
-    w = float(check_real("w", w, gt=0.0))
+    alpha = check_scalar("attenuation", attenuation, gt=0.0)
+    d_e = check_scalar("element_spacing", element_spacing, gt=0.0)
+    w = check_scalar("w", w, gt=0.0)
     return int(round(2 * w / (d_e * alpha)))

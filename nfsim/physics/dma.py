@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validate import NfsimTypeError, check_int, check_real
 
-__all__ = ["DMA"]
+__all__ = ["DMA", "check_dma"]
 
 
 @dataclass(frozen=True)
@@ -193,3 +193,10 @@ def _scalar(name, value, **bounds) -> float:
     if arr.ndim != 0:
         raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
     return float(arr)
+
+
+def check_dma(dma, name: str = "dma") -> "DMA":
+    """Refuse anything but a :class:`DMA` by name (a dict or None would fail later with an AttributeError)."""
+    if not isinstance(dma, DMA):
+        raise NfsimTypeError(f"'{name}' must be an nfsim.DMA (got {type(dma).__name__})")
+    return dma

@@ -16,10 +16,12 @@ scipy.signal's chirp-z plan). Two back-ends:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .._validate import NfsimValueError, check_real
-from .dma import DMA
+from .._validate import NfsimValueError, check_real, check_scalar
+from .dma import DMA, check_dma
 
 __all__ = ["BeamGain", "BACKENDS", "phasors"]
 
@@ -45,7 +47,7 @@ def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by 
         sr = 0.0
         si = 0.0
         for i in range(n):
-            cyc = np.sqrt(ap + bp * bx[i] + bc[i]) - beam[i]
+            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - beam[i]  # rounding at an element: no NaN
             cyc -= np.floor(cyc + 0.5)
             y = cyc * 1.5707963267948966  # (2 pi cyc) / 4
             y2 = y * y
@@ -98,6 +100,44 @@ def phasors(cycles) -> np.ndarray:
 
 BACKENDS = ("numba", "numpy") if _numba is not None else ("numpy",)
 
+_BEAM_CONSTANTS: dict = {}
+
+
+def _beam_cycles(r2, coef, x, xx, hh, lam, out):  # pragma: no cover - compiled by numba
+    """out = sqrt(max(((r^2 - coef x) + x^2) + h^2, 0)) / lambda: the numpy expression of BeamGain, fused."""
+    for n in range(x.shape[0]):
+        v = ((r2 - coef * x[n]) + xx[n]) + hh[n]
+        out[n] = math.sqrt(v if v > 0.0 else 0.0) / lam
+
+
+if _numba is not None:
+    # no fastmath, error_model="numpy" (lam > 0): IEEE operations as numpy's, and the loop vectorises
+    _beam_cycles = _numba.njit(cache=True, nogil=True, error_model="numpy")(_beam_cycles)
+
+
+def _beam_constants(dma: DMA) -> tuple:
+    """The focus-independent arrays of :class:`BeamGain` for one array, built once (a plan per beam segment)."""
+    c = _BEAM_CONSTANTS.get(dma)
+    if c is None:
+        x = np.repeat(dma.strip_offsets, dma.n_elements)
+        h = np.tile(dma.element_heights, dma.n_microstrips)
+        inv_lam2 = 1.0 / dma.wavelength**2
+        # (d / lambda)^2 = [r^2, -2 r cos(phi), 1] . [1, x, x^2 + h^2] / lambda^2: one small matmul
+        # per block builds the squared distances of many points at once (in cycles^2).
+        basis = np.stack([np.full_like(x, inv_lam2), x * inv_lam2, (x * x + h * h) * inv_lam2])
+        if dma.attenuation > 0:
+            w, norm, w64 = dma.amplitude_taper.astype(np.float32), float(np.sum(dma.amplitude_taper)) ** 2, \
+                dma.amplitude_taper
+        else:
+            w, norm, w64 = None, float(dma.n_total) ** 2, np.ones(dma.n_total)
+        x.setflags(write=False)
+        basis.setflags(write=False)
+        c = (x, x * x, h * h, basis, w, norm, w64)
+        if len(_BEAM_CONSTANTS) > 64:
+            _BEAM_CONSTANTS.clear()
+        _BEAM_CONSTANTS[dma] = c
+    return c
+
 
 class BeamGain:
     """Exact relative gain of the beam focused at (r_hat, phi_hat), evaluated at many positions.
@@ -118,30 +158,51 @@ class BeamGain:
 
     def __init__(self, dma: DMA, r_hat: float, phi_hat: float, *, block_elements: int = 65536,
                  backend: str | None = None) -> None:
+        check_dma(dma)
         backend = BACKENDS[0] if backend is None else backend
         if backend not in BACKENDS:
             raise NfsimValueError(f"'backend' must be one of {', '.join(BACKENDS)} (got {backend!r})")
         self.backend = backend
-        r_hat = float(check_real("r_hat", r_hat, gt=0.0))
-        phi_hat = float(check_real("phi_hat", phi_hat))
+        r_hat = check_scalar("r_hat", r_hat, gt=0.0)
+        phi_hat = check_scalar("phi_hat", phi_hat)
+        self._setup(dma, r_hat, phi_hat)
+        self._block = max(1, block_elements // dma.n_total)
+
+    @classmethod
+    def _trusted(cls, dma: DMA, r_hat: float, phi_hat: float) -> "BeamGain":
+        """The default (numba) plan for a checked focus: the simulator's beam of each segment."""
+        self = object.__new__(cls)
+        self.backend = BACKENDS[0]
+        self._setup(dma, float(r_hat), float(phi_hat))
+        self._block = max(1, 65536 // dma.n_total)
+        return self
+
+    def _setup(self, dma: DMA, r_hat: float, phi_hat: float) -> None:
         self.dma = dma
         self.focus = (r_hat, phi_hat)
-        x = np.repeat(dma.strip_offsets, dma.n_elements)
-        h = np.tile(dma.element_heights, dma.n_microstrips)
-        inv_lam2 = 1.0 / dma.wavelength**2
-        # (d / lambda)^2 = [r^2, -2 r cos(phi), 1] . [1, x, x^2 + h^2] / lambda^2: one small matmul
-        # per block builds the squared distances of many points at once (in cycles^2).
-        self._basis = np.stack([np.full_like(x, inv_lam2), x * inv_lam2, (x * x + h * h) * inv_lam2])
-        d_hat = np.sqrt(r_hat * r_hat - 2.0 * r_hat * np.cos(phi_hat) * x + x * x + h * h)
-        self._beam_cycles = d_hat / dma.wavelength
-        if dma.attenuation > 0:
-            self._w = dma.amplitude_taper.astype(np.float32)
-            self._norm = float(np.sum(dma.amplitude_taper)) ** 2
+        x, xx, hh, self._basis, self._w, self._norm, self._w64 = _beam_constants(dma)
+        # sqrt(max(r^2 - 2 r cos(phi) x + x^2 + h^2, 0)) / lambda, the terms added in this order
+        d_hat = np.empty(x.size)
+        coef = 2.0 * r_hat * np.cos(phi_hat)
+        if _numba is None:  # pragma: no cover
+            np.multiply(x, coef, out=d_hat)
+            np.subtract(r_hat * r_hat, d_hat, out=d_hat)
+            d_hat += xx
+            d_hat += hh
+            np.maximum(d_hat, 0.0, out=d_hat)
+            np.sqrt(d_hat, out=d_hat)
+            d_hat /= dma.wavelength
         else:
-            self._w = None
-            self._norm = float(dma.n_total) ** 2
-        self._block = max(1, block_elements // dma.n_total)
-        self._w64 = dma.amplitude_taper if dma.attenuation > 0 else np.ones(dma.n_total)
+            _beam_cycles(r_hat * r_hat, float(coef), x, xx, hh, dma.wavelength, d_hat)
+        self._beam_cycles = d_hat
+
+    def _gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` (numba back-end) for checked 1-D float64 arrays r > 0 and phi."""
+        out = np.empty(r.size)
+        _fused_gains(r * r * self._basis[0, 0], -2.0 * r * np.cos(phi), self._basis[1], self._basis[2],
+                     self._beam_cycles, self._w64, out)
+        out /= self._norm
+        return np.minimum(out, 1.0, out=out)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (broadcast together), in [0, 1]."""
@@ -168,6 +229,7 @@ class BeamGain:
             coef[:m, 2] = 1.0
             c, t, a, g = cyc[:m], tmp[:m], ang[:m], trig[:m]
             np.matmul(coef[:m], self._basis, out=c)
+            np.maximum(c, 0.0, out=c)
             np.sqrt(c, out=c)
             c -= self._beam_cycles          # (d - d_hat) / lambda, float64
             np.rint(c, out=t)
@@ -185,3 +247,94 @@ class BeamGain:
             im = g.sum(axis=1).astype(np.float64)
             out[start:start + m] = (re * re + im * im) / self._norm
         return np.minimum(out, 1.0).reshape(shape)
+
+
+# --------------------------------------------------------------------------------------------------
+# The burst channel of one simulated slot (nfsim.sim): h_LoS + one scatterer, without validation
+# --------------------------------------------------------------------------------------------------
+def _los_cycles(r, phi, x, h2, lam, cycles, amp):  # pragma: no cover - compiled by numba
+    """d_n / lambda and lambda / (4 pi d_n) for the exact element distances d_n of (r, phi).
+
+    Compiled without fastmath: the float64 operations of :func:`nfsim.los_channel` in its order
+    (``_squared_distances``, sqrt, then the two quotients), bit for bit; :func:`phasors` follows.
+    """
+    c = math.cos(phi)
+    ne = h2.shape[0]
+    four_pi = 4 * np.pi
+    for i in range(x.shape[0]):
+        xi = x[i]
+        base = r * r - 2.0 * r * c * xi + xi * xi
+        for n in range(ne):
+            d = math.sqrt(base + h2[n])
+            cycles[i * ne + n] = d / lam
+            amp[i * ne + n] = lam / (four_pi * d)
+
+
+def _scale_into(amp, ph):  # pragma: no cover - compiled by numba
+    """ph *= amp (real amplitude times complex phasor, as numpy's float * complex)."""
+    for n in range(ph.shape[0]):
+        ph[n] = complex(amp[n] * ph[n].real, amp[n] * ph[n].imag)
+
+
+def _los_into(r, phi, x, h2, lam, cycles, amp, out):  # pragma: no cover - compiled by numba
+    """The three steps of :func:`_los` in one call (each keeps its own compiled arithmetic)."""
+    _los_cycles(r, phi, x, h2, lam, cycles, amp)
+    _fused_phasors(cycles, out)
+    _scale_into(amp, out)
+
+
+if _numba is not None:
+    # error_model="numpy": no zero-divisor branch (d > 0), so the loop vectorises
+    _los_cycles = _numba.njit(cache=True, nogil=True, error_model="numpy")(_los_cycles)
+    _scale_into = _numba.njit(cache=True, nogil=True)(_scale_into)
+    _los_into = _numba.njit(cache=True, nogil=True)(_los_into)
+
+
+def _los(dma: DMA, r: float, phi: float) -> np.ndarray:
+    """:func:`nfsim.los_channel` at one checked position (r > 0, phi floats), fused: ~3 us instead of ~25."""
+    if _numba is None:  # pragma: no cover
+        from .channel import los_channel
+
+        return los_channel(dma, r, phi)
+    x, h2 = _channel_constants(dma)
+    cycles = np.empty(dma.n_total)
+    amp = np.empty(dma.n_total)
+    out = np.empty(dma.n_total, dtype=np.complex128)
+    _los_into(float(r), float(phi), x, h2, dma.wavelength, cycles, amp, out)
+    return out
+
+
+_CHANNEL_CONSTANTS: dict = {}
+
+
+def _channel_constants(dma: DMA) -> tuple[np.ndarray, np.ndarray]:
+    """(x_i, h_n^2) of ``_squared_distances``, once per array."""
+    c = _CHANNEL_CONSTANTS.get(dma)
+    if c is None:
+        c = (dma.strip_offsets, dma.element_heights**2)
+        if len(_CHANNEL_CONSTANTS) > 64:
+            _CHANNEL_CONSTANTS.clear()
+        _CHANNEL_CONSTANTS[dma] = c
+    return c
+
+
+def _burst_channel(dma: DMA, r: float, phi: float, scatterer: tuple[float, float], rng: np.random.Generator,
+                   los_amplitude: float | None = None) -> np.ndarray:
+    """h = a h_LoS(r, phi) + h_NLoS(scatterer) for checked floats: the simulator's burst channel.
+
+    The same as ``channel(dma, r, phi, [scatterer], rng=rng)`` (``los_amplitude`` None) or
+    ``los_amplitude * los_channel(...) + scatterer_channel(...)``, one draw from ``rng`` (tested),
+    without validating the inputs again.
+    """
+    sr, sphi = np.float64(scatterer[0]), np.float64(scatterer[1])
+    rr, pp = np.float64(r), np.float64(phi)
+    # g = e^{-jw} e^{-jk d_l} lambda / (4 pi d_l), as in scatterer_channel
+    d = np.hypot(rr * np.cos(pp) - sr * np.cos(sphi), rr * np.sin(pp) - sr * np.sin(sphi))
+    if not d > 0:
+        raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
+    w = rng.uniform(-np.pi, np.pi, size=d.shape)
+    k, lam = dma.wavenumber, dma.wavelength
+    g = np.exp(-1j * w) * np.exp(-1j * k * d) * lam / (4 * np.pi * d)
+    scat = g[..., None] * _los(dma, sr, sphi)
+    los = _los(dma, rr, pp)
+    return (los if los_amplitude is None else los_amplitude * los) + scat

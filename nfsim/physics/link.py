@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import check_real
-from .dma import DMA
+from .dma import DMA, check_dma
 
 __all__ = ["path_loss", "snr_db", "dbm_to_watt"]
 
@@ -17,12 +17,14 @@ def dbm_to_watt(value_dbm):
 
 def path_loss(dma: DMA, r0) -> np.ndarray:
     """PL = (lambda / (4 pi r0))^2, Sec. 5, with r0 the distance from the array centre [linear]."""
+    check_dma(dma)
     r0 = check_real("r0", r0, gt=0.0)
     return (dma.wavelength / (4 * np.pi * r0)) ** 2
 
 
 def snr_db(dma: DMA, r0, *, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0) -> np.ndarray:
     """SNR = P_u PL / sigma^2 in dB (Sec. 5): 23 dB at r0 = 5 m and 4 dB at 45 m with the defaults."""
+    check_dma(dma)
     tx = check_real("tx_power_dbm", tx_power_dbm)
     noise = check_real("noise_dbm", noise_dbm)
     return tx - noise + 10 * np.log10(path_loss(dma, r0))

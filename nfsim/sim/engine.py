@@ -23,10 +23,11 @@ import time
 import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_int
-from ..algorithms.grid import polar_grid, uniform_grid
-from ..algorithms.sweep import sweep
+from ..algorithms.grid import _polar_grid, _uniform_grid
+from ..algorithms.sweep import _locate, sweep
 from ..algorithms.tracking import AdaptivePolicy, EveryTTIPolicy, FixedPolicy, GeniePolicy
-from ..physics import channel, los_channel, scatterer_channel
+from ..physics import dbm_to_watt
+from ..physics.kernel import _burst_channel
 from .config import LinkConfig
 from .mobility import Trajectory, bezier_trajectory, circle_trajectory, straight_trajectory
 from .processes import (CountingEnvironment, Frame, Link, SlotOutcome, blockage_process, bs_tracker,
@@ -95,14 +96,23 @@ class _Estimator:
         self.sweep_kwargs = dict(pilots=config.pilots, tx_power_dbm=config.tx_power_dbm, noise_dbm=config.noise_dbm)
         if config.combiner is not None:
             self.sweep_kwargs["combiner"] = config.combiner
+        # The slot's inputs are checked once here (the config) or come from the tracker's own
+        # estimates, so each slot calls the unvalidated internals of polar_grid, channel and
+        # sweep: the same arithmetic, without ~50 re-validations per slot (tests/test_fast_paths.py).
+        self.fast_sweep = config.combiner in (None, "centred")
+        self.x_u = float(np.sqrt(float(dbm_to_watt(config.tx_power_dbm))))
+        self.sigma2 = float(dbm_to_watt(config.noise_dbm))
+        self.aperture = config.dma.aperture
 
     def _grid(self, plan, radius):
         cfg = self.config
+        # min_range left at its default, the aperture D (as polar_grid / uniform_grid)
+        r_floor = min(self.aperture, plan.r_hat)
         if plan.grid == "uniform":
-            return uniform_grid(cfg.dma, plan.r_hat, plan.phi_hat, radius, plan.dr, plan.dphi, delta=plan.delta,
-                                rule=cfg.grid_rule)
-        return polar_grid(cfg.dma, plan.r_hat, plan.phi_hat, radius, plan.delta, angular=cfg.angular,
-                          rule=cfg.grid_rule)
+            return _uniform_grid(float(plan.r_hat), float(plan.phi_hat), float(radius), float(plan.dr),
+                                 float(plan.dphi), float(plan.delta), cfg.grid_rule, r_floor)
+        return _polar_grid(cfg.dma, float(plan.r_hat), float(plan.phi_hat), float(radius), float(plan.delta),
+                           cfg.angular, cfg.grid_rule, r_floor)
 
     def _scatterer(self, plan, radius) -> tuple[float, float]:
         """A point uniform in the disc C(p_hat, radius), redrawn until it lies in front of the array (y > 0)."""
@@ -124,16 +134,16 @@ class _Estimator:
             grid = self._grid(plan, radius)
         r_t, phi_t = float(self.link.r[k]), float(self.link.phi[k])
         scat = self._scatterer(plan, max(radius, 1e-9))
-        if los:
-            h = channel(cfg.dma, r_t, phi_t, [scat], rng=self.rng_scatterer)
+        # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
+        h = _burst_channel(cfg.dma, r_t, phi_t, scat, self.rng_scatterer, None if los else self.blocked_amplitude)
+        if self.fast_sweep:
+            r_hat, phi_hat, pilots_used = _locate(cfg.dma, grid, h, cfg.pilots, self.x_u, self.sigma2, self.rng_noise)
         else:
-            h = self.blocked_amplitude * los_channel(cfg.dma, r_t, phi_t) + scatterer_channel(
-                cfg.dma, r_t, phi_t, scat[0], scat[1], rng=self.rng_scatterer)
-        est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
-        self.grids.append(np.asarray(grid.points))
-        air = grid.S_r * cfg.reconfiguration_time + est.pilots_used * cfg.pilot_symbol_time
-        return SlotOutcome(float(est.r), float(est.phi), grid.S_r, grid.n_points, int(est.pilots_used), air, radius,
-                           grid.points, scat)
+            est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
+            r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
+        self.grids.append(grid.points)
+        air = grid.S_r * cfg.reconfiguration_time + pilots_used * cfg.pilot_symbol_time
+        return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat)
 
 
 def _blockage_intervals(config: LinkConfig, rng: np.random.Generator, n_tti: int) -> list[tuple[int, int]]:

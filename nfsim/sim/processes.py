@@ -110,7 +110,8 @@ class Link:
     def _beam(self, v: int) -> BeamGain:
         """The fast gain plan of beam segment v (built once per segment)."""
         if self._beam_plan is None or self._beam_plan[0] != v:
-            self._beam_plan = (v, BeamGain(self.dma, self.seg_r[v], self.seg_phi[v]))
+            # the focus is an estimate or a true position, already checked: the plan without re-validation
+            self._beam_plan = (v, BeamGain._trusted(self.dma, self.seg_r[v], self.seg_phi[v]))
         return self._beam_plan[1]
 
     def gains(self, a: int, b: int) -> np.ndarray:
@@ -120,7 +121,7 @@ class Link:
         missing = self._gain_seg[sl] != v
         if missing.any():
             idx = np.arange(a, b)[missing]
-            self._gain[idx] = self._beam(v)(self.r[idx], self.phi[idx])
+            self._gain[idx] = self._beam(v)._gains(self.r[idx], self.phi[idx])
             self._gain_seg[idx] = v
             self.gain_calls += 1
         return self._gain[sl]
@@ -167,7 +168,8 @@ class Link:
             else:
                 cuts = np.flatnonzero(np.diff(seg[idx])) + 1
                 for part in np.split(idx, cuts):
-                    self._gain[part] = BeamGain(self.dma, focus_r[part[0]], focus_phi[part[0]])(self.r[part], self.phi[part])
+                    beam = BeamGain._trusted(self.dma, focus_r[part[0]], focus_phi[part[0]])
+                    self._gain[part] = beam._gains(self.r[part], self.phi[part])
             self.gain_calls += 1
         los = np.ones(n, dtype=bool)
         for start, end in self.blocked:

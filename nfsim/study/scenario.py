@@ -35,7 +35,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._validate import NfsimTypeError, NfsimValueError
+from .._validate import NfsimTypeError, NfsimValueError, short_repr
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
@@ -142,11 +142,42 @@ def load_scenario(path) -> Scenario:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: TOML syntax error: {exc}") from None
-    return scenario_from_dict(raw, source=str(path))
+    except RecursionError:
+        raise ScenarioError(f"{path}: TOML syntax error: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # tomllib lets int() refuse a number of more than 4300 digits
+        raise ScenarioError(f"{path}: TOML syntax error: {str(exc).splitlines()[0]}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror or exc}") from None
+    try:
+        return scenario_from_dict(raw, source=str(path))
+    except RecursionError:  # e.g. a value nested a few hundred levels deep, shown in a message
+        raise ScenarioError(f"{path}: a value is nested too deeply") from None
 
 
 def _err(source: str, key: str, rule: str, value) -> ScenarioError:
-    return ScenarioError(f"{source}: '{key}' must be {rule} (got {value!r})")
+    return ScenarioError(f"{source}: '{key}' must be {rule} (got {short_repr(value)})")
+
+
+def _same(values) -> list:
+    """Keys that decide whether two swept values repeat: 15 and 15.0 are the same point."""
+    return [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v) for v in values]
+
+
+# One run of the simulator must stay bounded: a slip such as speed = 1e-6 or tti = 1e-12 would
+# otherwise make every task run for days (5000 s of simulated time at the chapter's 0.5 ms TTI).
+MAX_RUN_TTIS = 10**7
+
+
+def _run_ttis(config) -> float:
+    """An upper bound on the TTIs of one run: duration / tti, the whole track if duration is unset."""
+    if config.duration is not None:
+        duration = config.duration
+    elif config.trajectory == "bezier":
+        # a Bezier curve is no longer than its control polygon: n_control - 1 legs across the box
+        duration = (config.n_control - 1) * 2 * math.sqrt(2) * config.spread / config.speed
+    else:
+        duration = config.track_duration
+    return duration / config.tti
 
 
 def _int(source, key, value, lo, hi=None) -> int:
@@ -178,8 +209,8 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         if key not in _STUDY_KEYS:
             raise ScenarioError(f"{source}: unknown key 'study.{key}' (known: {', '.join(sorted(_STUDY_KEYS))})")
     name = study.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise _err(source, "study.name", "a non-empty string", name)
+    if not isinstance(name, str) or not name or not name.isprintable():
+        raise _err(source, "study.name", "a non-empty string without control characters", name)
     description = study.get("description", "")
     if not isinstance(description, str):
         raise _err(source, "study.description", "a string", description)
@@ -228,7 +259,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             raise _err(source, f"sweep.{key}", "a list of values", values)
         if not values:
             raise _err(source, f"sweep.{key}", "a non-empty list", values)
-        if len(set(map(repr, values))) != len(values):
+        if len(set(_same(values))) != len(values):
             raise _err(source, f"sweep.{key}", "a list without repeats", values)
         sweep.append((key, tuple(values)))
 
@@ -249,11 +280,18 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         raise _err(source, "sweep", "at most 100000 points", n_points)
     for point in scenario.points():
         for scheme in scenario.schemes:
+            where = ", ".join(f"{k}={short_repr(v)}" for k, v in point.items())
             try:
-                scenario.link_config(point, scheme)
+                config = scenario.link_config(point, scheme)
             except (NfsimValueError, NfsimTypeError) as exc:
-                where = ", ".join(f"{k}={v!r}" for k, v in point.items())
                 raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
+            n_tti = _run_ttis(config)
+            if not n_tti <= MAX_RUN_TTIS:
+                at = f"[sweep] at {where}" if where else "[link]"
+                raise ScenarioError(
+                    f"{source}: {at}: one run must span at most {MAX_RUN_TTIS:.0e} TTIs (got {n_tti:.3g}); shorten "
+                    "'duration' or 'track_duration', or raise 'speed' (Bezier tracks: whole track unless 'duration') or 'tti'"
+                )
     if "fixed" in schemes and derive != "given" and "adaptive" not in schemes:
         raise ScenarioError(f"{source}: 'fixed.derive' = {derive!r} needs 'adaptive' in study.schemes (or derive = 'given')")
     return scenario

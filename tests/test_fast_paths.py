@@ -1,0 +1,187 @@
+"""The simulator's per-slot fast paths against the public, validated reference paths they replace.
+
+Each estimation slot (nfsim.sim.engine) calls unvalidated internals: the compiled azimuth stepping
+and the trusted grid constructor (Algorithm 1), the fused burst channel, the fused sweep kernels
+and the tracker's scalar closed forms. They must give the same numbers as the public functions:
+bit for bit where the arithmetic is the same (grid, channel, tracker, beam gains), and to
+rounding where only a summation order differs (the sweep's sums over elements and strips).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import nfsim
+from nfsim.algorithms import grid as grid_mod
+from nfsim.algorithms.codebook import SweepCodebook, digital_combiner
+from nfsim.algorithms.grid import _AzimuthAxis, _azimuth_samples_python, _polar_grid, _step_azimuths, _uniform_grid
+from nfsim.algorithms.sweep import _locate
+from nfsim.algorithms.tracking import AdaptivePolicy, _weights, predict_velocity, velocity_weights
+from nfsim.physics.kernel import BeamGain, _burst_channel, _los
+
+DMA0 = nfsim.DMA()
+
+
+def _circles(rng, n):
+    for _ in range(n):
+        r_hat = float(rng.uniform(2.0, 80.0))
+        phi_hat = float(rng.uniform(0.02, np.pi - 0.02))
+        radius = float(rng.uniform(0.0, 0.45) * r_hat) if rng.uniform() < 0.9 else float(rng.uniform(1.0, 1.5) * r_hat)
+        yield r_hat, phi_hat, radius
+
+
+@pytest.mark.parametrize("kind", ["closed", "exact", "uniform"])
+@pytest.mark.parametrize("spacing", ["contiguous", "published"])
+def test_compiled_azimuth_stepping_equals_the_python_loop(kind, spacing):
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        step = float(10 ** rng.uniform(-3.5, -0.3))
+        axis = _AzimuthAxis(kind, step, DMA0, 0.99)
+        lo = float(rng.uniform(0.0, np.pi))
+        hi = float(rng.uniform(lo, np.pi))
+        want = _azimuth_samples_python(axis, lo, hi, spacing, 10**6)
+        got = _step_azimuths(grid_mod._KINDS[kind], axis.s, axis.lo_valid, axis.hi_valid, lo, hi,
+                             spacing == "published", 10**6)
+        np.testing.assert_array_equal(got, want)
+
+
+def _reference_grid(g):
+    """The same grid through the validating constructor, kept sets by testing every (level, azimuth) pair."""
+    half = grid_mod._level_extent(g.ranges, g.range_regions, g.centre[0], g.radius, g.options["min_range"],
+                                  g.options["selection"])
+    reg = g.azimuth_regions
+    keep = (reg[None, :, 1] >= g.centre[1] - half[:, None]) & (reg[None, :, 0] <= g.centre[1] + half[:, None])
+    kept = tuple(np.nonzero(row)[0] for row in keep)
+    return nfsim.PolarGrid(g.ranges, g.range_regions, g.azimuths, g.azimuth_regions, kept, g.centre, g.radius,
+                           g.delta, g.options)
+
+
+@pytest.mark.parametrize("angular", ["closed", "exact"])
+@pytest.mark.parametrize("rule", ["covering", "published"])
+def test_trusted_grid_equals_the_validated_construction(angular, rule):
+    rng = np.random.default_rng(12)
+    for r_hat, phi_hat, radius in _circles(rng, 40):
+        delta = float(rng.choice([0.8, 0.9, 0.99]))
+        g = _polar_grid(DMA0, r_hat, phi_hat, radius, delta, angular, rule, min(DMA0.aperture, r_hat))
+        pub = nfsim.polar_grid(DMA0, r_hat, phi_hat, radius, delta, angular=angular, rule=rule)
+        ref = _reference_grid(g)
+        for name in ("ranges", "range_regions", "azimuths", "azimuth_regions", "points", "level_index",
+                     "azimuth_index", "level_sizes"):
+            np.testing.assert_array_equal(getattr(g, name), getattr(ref, name), err_msg=name)
+            np.testing.assert_array_equal(getattr(pub, name), getattr(ref, name), err_msg=name)
+        for a, b in zip(g.level_azimuth_index, ref.level_azimuth_index, strict=True):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(g.level_azimuths, ref.level_azimuths, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert g.options == pub.options
+        # the regions are the public closed forms, bit for bit
+        minus, plus = nfsim.depth_limits(DMA0, g.ranges, delta)
+        np.testing.assert_array_equal(g.range_regions, np.stack([g.ranges - minus, g.ranges + plus], axis=1))
+        if angular == "closed":
+            width = nfsim.angular_width(DMA0, g.azimuths, delta)
+            want = np.stack([g.azimuths - width, g.azimuths + width], axis=1)
+            want[want <= 1e-12] = 0.0
+            want[want >= np.pi - 1e-12] = np.pi
+            np.testing.assert_array_equal(g.azimuth_regions, want)
+
+
+def test_trusted_uniform_grid_equals_the_validated_construction():
+    rng = np.random.default_rng(13)
+    for r_hat, phi_hat, radius in _circles(rng, 30):
+        dr, dphi = float(rng.uniform(0.02, 0.5)), float(rng.uniform(0.002, 0.05))
+        g = _uniform_grid(r_hat, phi_hat, radius, dr, dphi, 0.99, "covering", min(DMA0.aperture, r_hat))
+        ref = _reference_grid(g)
+        for name in ("ranges", "range_regions", "azimuths", "azimuth_regions", "points", "level_index"):
+            np.testing.assert_array_equal(getattr(g, name), getattr(ref, name), err_msg=name)
+
+
+def test_trusted_grid_is_frozen_and_builds_its_level_tuples_on_demand():
+    g = _polar_grid(DMA0, 20.0, 1.0, 3.0, 0.99, "closed", "covering", DMA0.aperture)
+    assert "level_azimuth_index" not in vars(g)
+    assert len(g.level_azimuth_index) == g.S_r == len(g.level_azimuths)
+    assert g.level_azimuth_index is g.level_azimuth_index  # built once
+    for arr in (g.points, g.ranges, g.level_index, *g.level_azimuth_index, *g.level_azimuths):
+        with pytest.raises(ValueError):
+            arr[...] = 0
+    with pytest.raises(AttributeError):
+        g.delta = 0.5
+    with pytest.raises(AttributeError):
+        g.no_such_field
+
+
+def test_burst_channel_equals_channel_bit_for_bit():
+    rng = np.random.default_rng(14)
+    for _ in range(100):
+        r, phi = float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01))
+        scat = (float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01)))
+        seed = int(rng.integers(2**32))
+        np.testing.assert_array_equal(_los(DMA0, r, phi), nfsim.los_channel(DMA0, r, phi))
+        np.testing.assert_array_equal(_burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed)),
+                                      nfsim.channel(DMA0, r, phi, [scat], rng=np.random.default_rng(seed)))
+        blocked = 0.1 * nfsim.los_channel(DMA0, r, phi) + nfsim.scatterer_channel(
+            DMA0, r, phi, *scat, rng=np.random.default_rng(seed))
+        np.testing.assert_array_equal(_burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed), 0.1), blocked)
+
+
+def test_fused_sweep_matches_the_stored_combiners():
+    rng = np.random.default_rng(15)
+    for r_hat, phi_hat, radius in _circles(rng, 12):
+        radius = min(radius, 0.3 * r_hat)
+        g = nfsim.polar_grid(DMA0, r_hat, phi_hat, radius, 0.99)
+        if g.S_r > 200:
+            continue
+        h = nfsim.channel(DMA0, r_hat * 1.001, phi_hat, [(r_hat * 0.99, phi_hat * 1.01)], rng=rng)
+        fused = SweepCodebook(DMA0, g)
+        stored = SweepCodebook(DMA0, g)
+        y1 = fused.noiseless(h)  # one channel: the fused kernel
+        y2 = stored.noiseless(h[None, :])[0]  # a batch: the stored Qbar (einsum)
+        np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-11 * np.max(np.abs(y2)))
+        s1, s2 = fused.scan(y2), stored.scan(y2[None])[0]
+        np.testing.assert_allclose(s1, s2, rtol=1e-12)
+        # the scan's digital combiner is digital_combiner's: two strips expose the phase between them
+        two = np.zeros_like(y2)
+        two[:, 3], two[:, 5] = 1.0, 1j
+        v = digital_combiner(DMA0, g.points[:, 0], g.points[:, 1], phi_centre=g.centre[1])
+        np.testing.assert_allclose(fused.scan(two), np.abs(np.conj(v[:, 3]) + 1j * np.conj(v[:, 5])) ** 2,
+                                   rtol=1e-14, atol=1e-14)
+        # the engine's _locate is sweep's estimate with the same draw
+        seed = int(rng.integers(2**32))
+        est = nfsim.sweep(DMA0, g, h, rng=np.random.default_rng(seed))
+        x_u = float(np.sqrt(nfsim.dbm_to_watt(5.0)))
+        r, phi, used = _locate(DMA0, g, h, 200, x_u, float(nfsim.dbm_to_watt(-94.0)), np.random.default_rng(seed))
+        assert (r, phi, used) == (est.r, est.phi, est.pilots_used)
+
+
+def test_policy_fast_paths_equal_the_public_functions():
+    rng = np.random.default_rng(16)
+    for angular in ("closed", "exact"):
+        pol = AdaptivePolicy(DMA0, angular=angular)
+        for _ in range(200):
+            r, phi = float(rng.uniform(1.0, 100.0)), float(rng.uniform(0.0, np.pi))
+            assert pol._coherence(r, phi) == pol.coherence_distance(r, phi)
+    for gamma in (1.05, 2.0, 3.7):
+        for n in (1, 2, 7, 255, 256, 257, 1200, 3000):
+            np.testing.assert_array_equal(_weights(n, gamma), velocity_weights(n, gamma))
+    # a tracker over many slots predicts what predict_velocity gives for the whole history
+    pol = AdaptivePolicy(DMA0)
+    state = pol.start((10.0, 1.0, 0), (10.001, 1.0, 1), 5e-4).state
+    for k in range(2, 400):
+        state = pol.update(state, 10.0 + 0.002 * k + 1e-4 * math.sin(k), 1.0 + 1e-4 * k, k, 5e-4).state
+        if k % 37 == 0:
+            assert state.u_pred == predict_velocity(state.speeds, pol.gamma, pol.u_th)
+            assert state.c_kappa == pol.coherence_distance(state.r_hat, state.phi_hat)
+    # a state the policy has not seen (no memo) gives the same decision as one it has
+    fresh = AdaptivePolicy(DMA0).update(state, 11.0, 1.05, 400, 5e-4)
+    again = pol.update(state, 11.0, 1.05, 400, 5e-4)
+    assert fresh == again
+
+
+def test_trusted_beam_gain_equals_the_validated_plan():
+    rng = np.random.default_rng(17)
+    for dma in (DMA0, nfsim.DMA(attenuation=2.0)):
+        for _ in range(20):
+            r_hat, phi_hat = float(rng.uniform(1.5, 60.0)), float(rng.uniform(0.0, np.pi))
+            r, phi = rng.uniform(1.5, 60.0, 50), rng.uniform(0.0, np.pi, 50)
+            np.testing.assert_array_equal(BeamGain._trusted(dma, r_hat, phi_hat)._gains(r, phi),
+                                          BeamGain(dma, r_hat, phi_hat)(r, phi))
