@@ -315,8 +315,9 @@ def test_config_from_dict_refuses_unknown_keys_and_round_trips():
 
 
 def test_run_level_errors():
-    with pytest.raises(ValueError, match="'duration' must not exceed the trajectory's"):
-        simulate(LinkConfig(trajectory="straight", track_duration=0.1, duration=0.2), seed=1)
+    # duration caps the run at the track's end
+    capped = simulate(LinkConfig(trajectory="straight", track_duration=0.1, duration=0.2, scheme="genie"), seed=1)
+    assert capped.summary["duration_s"] == pytest.approx(0.1005)  # 201 TTIs of 0.5 ms
     with pytest.raises(ValueError, match="'seed' must be >= 0"):
         simulate(LinkConfig(duration=0.1), seed=-1)
     with pytest.raises(TypeError, match="'config' must be a LinkConfig"):

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_fraction, check_int, check_real
+from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real
 from ..algorithms.codebook import COMBINERS
 from ..algorithms.tracking import SCHEMES
 from ..physics import DMA
@@ -92,7 +92,8 @@ class LinkConfig:
         Straight-track direction [rad from the x axis], circle direction (+1: phi grows), and the
         length of straight and circular tracks [s].
     duration : float or None
-        Simulated time [s]; None: the whole track. Must not exceed the track.
+        Simulated time [s], at most the track's: a run ends at min(duration, track duration).
+        None: the whole track.
 
     Outages and blockage
     --------------------
@@ -180,14 +181,16 @@ class LinkConfig:
         if self.grid_rule not in ("covering", "published"):
             raise NfsimValueError(f"'grid_rule' must be 'covering' or 'published' (got {self.grid_rule!r})")
         checks = {
-            "r0": dict(gt=abs(self.dma.centre_offset)),
+            # upper bounds (issue 7): far beyond any use, below where float64 distances overflow,
+            # 10^(dBm/10) powers overflow, or a track's samples exhaust the memory
+            "r0": dict(gt=abs(self.dma.centre_offset), le=1e9),
             "gamma": dict(gt=1.0),
             "speed_threshold": dict(gt=0.0),
             "radius_margin": dict(ge=0.0),
             "speed_margin": dict(ge=0.0),
-            "tx_power_dbm": {},
-            "noise_dbm": {},
-            "dl_power_dbm": {},
+            "tx_power_dbm": dict(ge=-500.0, le=500.0),
+            "noise_dbm": dict(ge=-500.0, le=500.0),
+            "dl_power_dbm": dict(ge=-500.0, le=500.0),
             "tti": dict(gt=0.0),
             "pilot_symbol_time": dict(ge=0.0),
             "reconfiguration_time": dict(ge=0.0),
@@ -209,11 +212,13 @@ class LinkConfig:
         for name, bounds in checks.items():
             set_(self, name, _scalar(name, getattr(self, name), **bounds))
         for name in ("kappa", "delta"):
-            set_(self, name, float(check_fraction(name, getattr(self, name))))
+            set_(self, name, _scalar(name, getattr(self, name), gt=0.0, lt=1.0))  # a fraction, one number
         set_(self, "pilots", check_int("pilots", self.pilots, ge=1))
         set_(self, "initial_gap_ttis", check_int("initial_gap_ttis", self.initial_gap_ttis, ge=1))
-        set_(self, "n_control", check_int("n_control", self.n_control, ge=2))
-        set_(self, "n_steps", check_int("n_steps", self.n_steps, ge=2))
+        set_(self, "n_control", check_int("n_control", self.n_control, ge=2, le=100))
+        set_(self, "n_steps", check_int("n_steps", self.n_steps, ge=2, le=10**5))
+        if self.blockage_rate > 1.0 / self.tti:  # faster than one blockage per TTI: an endless draw loop
+            raise NfsimValueError(f"'blockage_rate' must be <= 1 / tti = {1.0 / self.tti:g} per s (got {self.blockage_rate!r})")
         if self.direction == 0:
             raise NfsimValueError("'direction' must be +1 or -1 (got 0.0)")
         if self.duration is not None:

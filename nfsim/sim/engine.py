@@ -221,11 +221,9 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     elif not isinstance(trajectory, Trajectory):
         raise NfsimTypeError(f"'trajectory' must be an nfsim Trajectory (got {type(trajectory).__name__})")
 
-    duration = trajectory.duration if config.duration is None else config.duration
-    if duration > trajectory.duration * (1 + 1e-12):
-        raise NfsimValueError(
-            f"'duration' must not exceed the trajectory's {trajectory.duration:.6g} s (got {config.duration!r})"
-        )
+    # duration caps the run: a shorter track (e.g. a fast UE on a small Bezier box) ends earlier,
+    # so one study setting can apply to every track of a sweep.
+    duration = trajectory.duration if config.duration is None else min(config.duration, trajectory.duration)
     n_tti = int(math.floor(duration / config.tti + 1e-9)) + 1
     if n_tti < config.initial_gap_ttis + 2:
         raise NfsimValueError(
