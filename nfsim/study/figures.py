@@ -85,15 +85,15 @@ def _overhead(agg, manifest, plt):
     others = [k for k in swept if k != x]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     groups = agg.groupby(others) if others else [((), agg)]
+    labelled = set()
     for key, grp in groups:
-        key = key if isinstance(key, tuple) else (key,)
-        tag = ", ".join(f"{k}={v:g}" for k, v in zip(others, key))
         for scheme in manifest["schemes"]:
             sub = grp[grp.scheme == scheme].sort_values(x)
             if sub.empty:
                 continue
             color, ls = _STYLE.get(scheme, ("tab:purple", "-"))
-            label = f"{scheme} {tag}".strip()
+            label = None if scheme in labelled else scheme  # one legend entry per scheme
+            labelled.add(scheme)
             axes[0].plot(sub[x], 100 * sub.mean_pilot_overhead, color=color, ls=ls, marker="o", ms=3, label=label)
             axes[1].plot(sub[x], sub.spectral_efficiency if "spectral_efficiency" in sub else sub.mean_spectral_efficiency,
                          color=color, ls=ls, marker="o", ms=3, label=label)
@@ -108,9 +108,10 @@ def _overhead(agg, manifest, plt):
         ax.set_xlabel(x)
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"{manifest['name']}: protocol overhead trade-off")
-    fig.tight_layout()
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=len(labelled), fontsize=9)
+    lines = f"one line / point per ({', '.join(others)})" if others else ""
+    fig.suptitle(f"{manifest['name']}: protocol overhead trade-off  {lines}")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return {"overhead_tradeoff.png": fig}
 
 
