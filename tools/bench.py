@@ -187,21 +187,22 @@ def bench_study(results, quick):
     from nfsim.study import load_scenario, run_study
 
     root = Path(__file__).resolve().parents[1]
-    n = 8 if quick else 24
-    scenario = load_scenario(root / "scenarios" / "paper_r0.toml").with_overrides(trajectories=n)
-    raw = scenario._raw()
-    raw["sweep"] = {"r0": [15.0, 35.0]}
-    raw["study"]["batch"] = 4
+    # The paper_r0 study itself (9 distances, adaptive + pooled fixed benchmark), fewer tracks:
+    # ~30 s of work on one worker, in tasks of 4 tracks, cluster start-up included.
     from nfsim.study import scenario_from_dict
 
+    n = 4 if quick else 16
+    raw = load_scenario(root / "scenarios" / "paper_r0.toml").with_overrides(trajectories=n)._raw()
+    raw["study"]["batch"] = 4
     scenario = scenario_from_dict(raw, source="bench")
+    runs = len(scenario.points()) * len(scenario.schemes) * n
     out = {}
     for workers in (1, 2):
         tmp = tempfile.mkdtemp(prefix="nfsim-bench-")
         try:
             t0 = time.perf_counter()
             run_study(scenario, tmp, workers=workers, progress=False)
-            out[f"workers_{workers}"] = 2 * 2 * n / (time.perf_counter() - t0)  # points x schemes x n
+            out[f"workers_{workers}"] = runs / (time.perf_counter() - t0)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
     out["ratio"] = out["workers_2"] / out["workers_1"]
