@@ -10,7 +10,7 @@ import numpy as np
 
 from ._validate import NfsimTypeError, NfsimValueError
 
-__all__ = ["main"]
+__all__ = ["main", "one_line"]
 
 
 def _add_dma_args(p: argparse.ArgumentParser) -> None:
@@ -67,8 +67,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (NfsimValueError, NfsimTypeError) as exc:
-        print(f"nfsim: error: {exc}", file=sys.stderr)
+        print(f"nfsim: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
+
+
+def one_line(text: str) -> str:
+    """The message with control characters escaped (a key or a path holding a newline stays on one line)."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 if __name__ == "__main__":  # pragma: no cover

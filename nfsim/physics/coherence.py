@@ -199,6 +199,6 @@ def radial_samples_bound(dma: DMA, r, kappa, delta) -> np.ndarray:
     if np.any(delta < kappa):
         k, d = np.broadcast_arrays(kappa, delta)
         j = np.flatnonzero(d < k)[0]
-        raise NfsimValueError(f"'delta' must be >= kappa in Statement 4 (got delta = {d.flat[j]!r}, kappa = {k.flat[j]!r})")
+        raise NfsimValueError(f"'delta' must be >= kappa in Statement 4 (got delta = {float(d.flat[j])!r}, kappa = {float(k.flat[j])!r})")
     eta = sampling_ratio(dma, kappa, delta)
     return eta + r * a_kappa(dma, kappa) ** 2 / (2 * dma.rayleigh_distance) * (eta - 1) + 1

@@ -181,13 +181,13 @@ class LinkConfig:
         if self.grid_rule not in ("covering", "published"):
             raise NfsimValueError(f"'grid_rule' must be 'covering' or 'published' (got {self.grid_rule!r})")
         checks = {
-            # upper bounds (issue 7): far beyond any use, below where float64 distances overflow,
-            # 10^(dBm/10) powers overflow, or a track's samples exhaust the memory
-            "r0": dict(gt=abs(self.dma.centre_offset), le=1e9),
+            "r0": dict(gt=abs(self.dma.centre_offset)),
             "gamma": dict(gt=1.0),
             "speed_threshold": dict(gt=0.0),
             "radius_margin": dict(ge=0.0),
             "speed_margin": dict(ge=0.0),
+            # upper bounds (issue 7, here and below): far beyond any use, below where float64 distances
+            # or 10^(dBm/10) powers overflow, a draw loop never ends or a track exhausts the memory
             "tx_power_dbm": dict(ge=-500.0, le=500.0),
             "noise_dbm": dict(ge=-500.0, le=500.0),
             "dl_power_dbm": dict(ge=-500.0, le=500.0),
@@ -213,6 +213,8 @@ class LinkConfig:
             set_(self, name, _scalar(name, getattr(self, name), **bounds))
         for name in ("kappa", "delta"):
             set_(self, name, _scalar(name, getattr(self, name), gt=0.0, lt=1.0))  # a fraction, one number
+        if self.r0 > 1e9:
+            raise NfsimValueError(f"'r0' must be <= 1e+09 m (got {self.r0!r})")
         set_(self, "pilots", check_int("pilots", self.pilots, ge=1))
         set_(self, "initial_gap_ttis", check_int("initial_gap_ttis", self.initial_gap_ttis, ge=1))
         set_(self, "n_control", check_int("n_control", self.n_control, ge=2, le=100))

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from .scenario import Scenario
+from .storage import StudyError
 from .tasks import GAIN_BINS
 
 __all__ = ["summary_table", "aggregate", "derive_fixed", "hist_quantile"]
@@ -78,7 +79,11 @@ def derive_fixed(adaptive: pd.DataFrame, how: str) -> dict[int, dict]:
         n = grp.slots_n.sum()
         nd = grp.slots_n_depth.sum()
         if n == 0 or nd == 0:
-            raise ValueError("the adaptive runs have no estimation slot to derive the fixed benchmark from")
+            where = "" if how == "pooled" else f" at point {int(grp.point.iloc[0])}"
+            raise StudyError(
+                f"the adaptive runs have no estimation slot to derive the fixed benchmark from{where}: lengthen "
+                "'link.duration', or set fixed.derive = 'given' with link.t_fix, link.dr_fix and link.dphi_fix"
+            )
         return dict(t_fix=float(grp.slots_sum_t_c_s.sum() / n), dr_fix=float(grp.slots_sum_depth_m.sum() / nd),
                     dphi_fix=float(grp.slots_sum_width_rad.sum() / n))
 

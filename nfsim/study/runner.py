@@ -49,6 +49,12 @@ class Progress:
         self.stream.flush()
 
 
+def _one_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` (numba and dask errors span many lines)."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
 def _hms(seconds: float) -> str:
     if not np.isfinite(seconds):
         return "--:--:--"
@@ -151,7 +157,7 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
         def on_error(task, exc):
             failures.append((task, exc))
             if meter:
-                meter.step(f"{task.task_id} FAILED: {type(exc).__name__}: {exc}")
+                meter.step(f"{task.task_id} FAILED: {_one_line(exc)}")
 
         if todo:
             backend = _Serial() if (workers == 0 and not scheduler) else _Dask(workers, scheduler)
@@ -170,7 +176,7 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
         if failures:
             task, exc = failures[0]
             raise StudyError(
-                f"{len(failures)} task(s) failed (first {task.task_id}: {type(exc).__name__}: {exc}); "
+                f"{len(failures)} task(s) failed (first {task.task_id}: {_one_line(exc)}); "
                 f"finished parts are kept in {study.parts}: re-run the same command to retry the rest"
             )
         frame = study.read_parts([t.task_id for t in plan_tasks(scenario)])

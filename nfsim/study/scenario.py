@@ -160,24 +160,23 @@ def _err(source: str, key: str, rule: str, value) -> ScenarioError:
 
 def _same(values) -> list:
     """Keys that decide whether two swept values repeat: 15 and 15.0 are the same point."""
-    return [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v) for v in values]
+    return [v if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v) for v in values]  # 15 == 15.0
 
 
 # One run of the simulator must stay bounded: a slip such as speed = 1e-6 or tti = 1e-12 would
 # otherwise make every task run for days (5000 s of simulated time at the chapter's 0.5 ms TTI).
 MAX_RUN_TTIS = 10**7
+MAX_ELEMENTS = 10**6  # N = N_m N_e: every TTI costs ~N operations (the chapter's array has 2000)
 
 
 def _run_ttis(config) -> float:
-    """An upper bound on the TTIs of one run: duration / tti, the whole track if duration is unset."""
-    if config.duration is not None:
-        duration = config.duration
-    elif config.trajectory == "bezier":
+    """An upper bound on the TTIs of one run: min(duration, the track's duration) / tti."""
+    if config.trajectory == "bezier":
         # a Bezier curve is no longer than its control polygon: n_control - 1 legs across the box
-        duration = (config.n_control - 1) * 2 * math.sqrt(2) * config.spread / config.speed
+        track = (config.n_control - 1) * 2 * math.sqrt(2) * config.spread / config.speed
     else:
-        duration = config.track_duration
-    return duration / config.tti
+        track = config.track_duration
+    return (track if config.duration is None else min(config.duration, track)) / config.tti
 
 
 def _int(source, key, value, lo, hi=None) -> int:
@@ -286,11 +285,16 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
             n_tti = _run_ttis(config)
-            if not n_tti <= MAX_RUN_TTIS:
-                at = f"[sweep] at {where}" if where else "[link]"
+            at = f"[sweep] at {where}" if where else "[link]"
+            if config.dma.n_total > MAX_ELEMENTS:
                 raise ScenarioError(
-                    f"{source}: {at}: one run must span at most {MAX_RUN_TTIS:.0e} TTIs (got {n_tti:.3g}); shorten "
-                    "'duration' or 'track_duration', or raise 'speed' (Bezier tracks: whole track unless 'duration') or 'tti'"
+                    f"{source}: {at}: the DMA must have at most {MAX_ELEMENTS:.0e} elements N_m N_e "
+                    f"(got {config.dma.n_microstrips} x {config.dma.n_elements})"
+                )
+            if not n_tti <= MAX_RUN_TTIS:
+                raise ScenarioError(
+                    f"{source}: {at}: one run must span at most {MAX_RUN_TTIS:.0e} TTIs (got {n_tti:.3g}): shorten "
+                    "'duration' or 'track_duration', or raise 'speed' or 'tti'"
                 )
     if "fixed" in schemes and derive != "given" and "adaptive" not in schemes:
         raise ScenarioError(f"{source}: 'fixed.derive' = {derive!r} needs 'adaptive' in study.schemes (or derive = 'given')")

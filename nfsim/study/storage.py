@@ -7,11 +7,17 @@ Layout of DIR::
     recordings/         Rerun files of --record-first runs
     summary.csv         one row per trajectory and scheme (written last, atomically)
     aggregate.csv       one row per scheme and parameter point
-    .lock               held by the running `nfsim run` (pid); a second run refuses
+    .lock               flock()ed by the running `nfsim run` (its pid inside); a second run refuses
+
+The lock is an advisory ``flock`` on ``.lock``: the kernel releases it when its process dies, even
+by SIGKILL, so a killed run never leaves a stale lock and a reused pid cannot hold one. Files are
+written as ``.tmp-<name>-<pid>`` and renamed: a reader never sees a torn part, and the tmp files a
+killed run leaves behind are removed by the next run (it holds the lock, so no one else writes).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import socket
@@ -28,16 +34,6 @@ class StudyError(NfsimValueError):
     """The study cannot go on (folder in use, mismatched resume, unwritable disk...); one line."""
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 class StudyDir:
     """Access to one study's output folder."""
 
@@ -45,7 +41,7 @@ class StudyDir:
         self.path = Path(path)
         self.parts = self.path / "parts"
         self.lock_path = self.path / ".lock"
-        self._locked = False
+        self._lock_fd: int | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
     def open(self, manifest: dict) -> None:
@@ -55,6 +51,8 @@ class StudyDir:
         except OSError as exc:
             raise StudyError(f"cannot create the output folder {self.path}: {exc.strerror}") from None
         self._lock()
+        for stale in [*self.path.glob(".tmp-*"), *self.parts.glob(".tmp-*")]:  # left by a killed run
+            stale.unlink(missing_ok=True)
         existing = self.path / "study.json"
         if existing.exists():
             try:
@@ -76,35 +74,42 @@ class StudyDir:
         self.write_text("study.json", json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
 
     def _lock(self) -> None:
-        record = f"{os.getpid()} {socket.gethostname()}\n"
-        for _ in range(2):
+        record = f"{os.getpid()} {socket.gethostname()}\n".encode()
+        for _ in range(10):
             try:
-                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    pid_text, host = self.lock_path.read_text().split()[:2]
-                    pid = int(pid_text)
-                except (OSError, ValueError):
-                    pid, host = -1, ""
-                if host == socket.gethostname() and pid > 0 and not _pid_alive(pid):
-                    self.lock_path.unlink(missing_ok=True)  # stale: its run was killed
-                    continue
-                raise StudyError(
-                    f"{self.path} is in use by another nfsim run (pid {pid} on {host or '?'}); "
-                    "wait for it to finish or use another --out folder"
-                ) from None
+                fd = os.open(self.lock_path, os.O_CREAT | os.O_RDWR, 0o644)
             except OSError as exc:
                 raise StudyError(f"cannot write to the output folder {self.path}: {exc.strerror}") from None
-            with os.fdopen(fd, "w") as fh:
-                fh.write(record)
-            self._locked = True
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                holder = os.pread(fd, 256, 0).decode(errors="replace").split()
+                os.close(fd)
+                if isinstance(exc, BlockingIOError):
+                    pid, host = (holder + ["?", "?"])[:2]
+                    raise StudyError(
+                        f"{self.path} is in use by another nfsim run (pid {pid} on {host}); "
+                        "wait for it to finish or use another --out folder"
+                    ) from None
+                raise StudyError(f"cannot lock {self.lock_path}: {exc.strerror}") from None
+            try:  # the holder we waited out may have unlinked the file: lock the one at the path
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, record, 0)
+            self._lock_fd = fd
             return
         raise StudyError(f"could not take the lock {self.lock_path}")
 
     def close(self) -> None:
-        if self._locked:
-            self.lock_path.unlink(missing_ok=True)
-            self._locked = False
+        if self._lock_fd is not None:
+            self.lock_path.unlink(missing_ok=True)  # while still holding it (see _lock)
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     # -- files ----------------------------------------------------------------------------
     def _atomic(self, target: Path, write) -> None:
