@@ -151,8 +151,8 @@ class SweepCodebook:
     dma : DMA
     grid : PolarGrid
         From :func:`nfsim.polar_grid` (or :func:`nfsim.uniform_grid`, :func:`nfsim.local_grid`).
-    combiner : {"exact", "fresnel"}
-        The analog phase law (module docstring); "exact" is the default by measurement.
+    combiner : {"centred", "exact", "fresnel"}
+        The analog phase law (module docstring); "centred" is the default by measurement.
 
     Notes
     -----

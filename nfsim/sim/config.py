@@ -51,8 +51,9 @@ class LinkConfig:
         gamma (2), u_th (2.5 m/s), e_c (1.5), e_u (0.5) of Alg. 2.
     angular : {"closed", "exact"}
         Azimuth limit used for c_kappa and the grid: eq. (Dphi) as published, or the exact one.
-    combiner : {"exact", "fresnel"} or None
-        Analog combiner of the sweep (None: the sweep's default, "exact"; NOTES.md).
+    combiner : {"centred", "exact", "fresnel"} or None
+        Analog combiner of the sweep (None: the sweep's default, "centred", chosen by the planted-answer
+        test in tests/test_sweep.py; "exact" is NOTES.md's vertical-path law, "fresnel" eq. (Q_r)).
     grid_rule : {"covering", "published"}
         Algorithm 1 variant (:func:`nfsim.polar_grid`): "covering" (default of the grid module,
         fixes the gaps the published steps 1, 5-6, 14-15 can leave) or "published" (literal).
