@@ -68,6 +68,8 @@ def fused_floor(n_elements, n_tti):
     streaming over precomputed inputs, accumulated so nothing is optimised away."""
     import numba
 
+    from nfsim.physics.kernel import _cis2pi
+
     @numba.njit(fastmath=True)
     def floor_loop(d2, reps, out):
         n = d2.shape[0]
@@ -75,16 +77,9 @@ def fused_floor(n_elements, n_tti):
             sr = 0.0
             si = 0.0
             for i in range(n):
-                y = np.sqrt(d2[i] + p)  # in [1, ~1.6]: a phase-sized argument
-                y2 = y * y
-                sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
-                    -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
-                cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
-                    2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
-                s2 = 2.0 * sn * cs
-                c2 = cs * cs - sn * sn
-                sr += c2 * c2 - s2 * s2
-                si += 2.0 * s2 * c2
+                c, s = _cis2pi(np.sqrt(d2[i] + 1e-12 * p) - 1.25)  # argument in [-1/2, 1/2], like a reduced phase
+                sr += c
+                si += s
             out[p] = sr + si
 
     d2 = np.random.default_rng(0).uniform(1.0, 2.5, n_elements)

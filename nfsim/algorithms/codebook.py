@@ -50,7 +50,7 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real, check_rng, check_scalar
 from ..physics import DMA, dbm_to_watt, element_distances
 from ..physics.dma import check_dma
-from ..physics.kernel import phasors
+from ..physics.kernel import _cis2pi, phasors
 from .grid import PolarGrid
 
 __all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "COMBINERS"]
@@ -369,17 +369,10 @@ def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h_re, 
             for n in range(h2.shape[0]):
                 cyc = np.sqrt(a + h2[n]) * cycles_per_m
                 cyc -= np.floor(cyc + 0.5)
-                y = cyc * 1.5707963267948966
-                y2 = y * y
-                sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
-                    -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
-                cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
-                    2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
-                s2 = 2.0 * sn * cs
-                c2 = cs * cs - sn * sn
+                re, im = _cis2pi(cyc)
                 # q = taper * exp(-2 pi j cyc) + offset
-                qr = taper[n] * (c2 * c2 - s2 * s2) + off_re[n]
-                qi = taper[n] * (-2.0 * s2 * c2) + off_im[n]
+                qr = taper[n] * re + off_re[n]
+                qi = taper[n] * (-im) + off_im[n]
                 acc_r += qr * hr_[n] + qi * hi_[n]
                 acc_i += qr * hi_[n] - qi * hr_[n]
                 acc_p += qr * qr + qi * qi

@@ -34,6 +34,24 @@ except ImportError:  # pragma: no cover
     _numba = None
 
 
+def _cis2pi(cyc):  # pragma: no cover - compiled by numba, inlined into the kernels
+    """(cos 2 pi c, sin 2 pi c) for c in [-1/2, 1/2]: quarter-angle Taylor polynomials (errors < 1e-11)
+    and two double-angle steps. No libm call, so the loops that inline it vectorise."""
+    y = cyc * 1.5707963267948966  # (2 pi c) / 4, in [-pi/4, pi/4]
+    y2 = y * y
+    sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
+        -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
+    cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
+        2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
+    s2 = 2.0 * sn * cs
+    c2 = cs * cs - sn * sn
+    return c2 * c2 - s2 * s2, 2.0 * s2 * c2
+
+
+if _numba is not None:
+    _cis2pi = _numba.njit(inline="always", fastmath=True, cache=True)(_cis2pi)
+
+
 def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by numba
     """sum_n w_n e^{j 2 pi (d_n/lambda - d_hat_n/lambda)} per point, fused in one pass, float64.
 
@@ -49,16 +67,9 @@ def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by 
         for i in range(n):
             cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - beam[i]  # rounding at an element: no NaN
             cyc -= np.floor(cyc + 0.5)
-            y = cyc * 1.5707963267948966  # (2 pi cyc) / 4
-            y2 = y * y
-            sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
-                -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
-            cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
-                2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
-            s2 = 2.0 * sn * cs
-            c2 = cs * cs - sn * sn
-            sr += w[i] * (c2 * c2 - s2 * s2)
-            si += w[i] * (2.0 * s2 * c2)
+            re, im = _cis2pi(cyc)
+            sr += w[i] * re
+            si += w[i] * im
         out[p] = sr * sr + si * si
 
 
@@ -69,15 +80,8 @@ def _fused_phasors(cycles, out):  # pragma: no cover - compiled by numba
     for i in range(flat_c.shape[0]):
         cyc = flat_c[i]
         cyc -= np.floor(cyc + 0.5)
-        y = cyc * 1.5707963267948966
-        y2 = y * y
-        sn = y * (1.0 + y2 * (-1.6666666666666666e-01 + y2 * (8.3333333333333333e-03 + y2 * (
-            -1.9841269841269841e-04 + y2 * (2.7557319223985891e-06 + y2 * -2.5052108385441720e-08)))))
-        cs = 1.0 + y2 * (-0.5 + y2 * (4.1666666666666667e-02 + y2 * (-1.3888888888888889e-03 + y2 * (
-            2.4801587301587302e-05 + y2 * (-2.7557319223985891e-07 + y2 * 2.0876756987868099e-09)))))
-        s2 = 2.0 * sn * cs
-        c2 = cs * cs - sn * sn
-        flat_o[i] = complex(c2 * c2 - s2 * s2, -2.0 * s2 * c2)
+        re, im = _cis2pi(cyc)
+        flat_o[i] = complex(re, -im)
 
 
 if _numba is not None:
