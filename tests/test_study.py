@@ -188,3 +188,11 @@ def test_chapter_scenarios_load():
         s = load_scenario(root / f"{name}.toml")
         assert s.points()
         assert s.trajectories == 1000 if name.startswith("paper") else s.trajectories >= 30  # the chapter's scale
+
+
+def test_record_first_writes_rerun_files_and_leaves_results_unchanged(tmp_path, serial):
+    run_study(load_scenario(_scenario(tmp_path)), tmp_path / "rec", workers=0, progress=False, record_first=1)
+    files = sorted(p.name for p in (tmp_path / "rec" / "recordings").glob("*.rrd"))
+    # the first trajectory of every point and scheme
+    assert files == [f"p{p:04d}-{s}-t000000.rrd" for p in (0, 1) for s in ("adaptive", "fixed")]
+    assert (tmp_path / "rec" / "summary.csv").read_bytes() == (serial / "summary.csv").read_bytes()
