@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -70,22 +71,52 @@ _SLOT_COLUMNS = (
     "u_hat_mps", "c_kappa_m", "interval_ttis", "depth_minus_m", "depth_plus_m", "width_rad", "los",
     "scatterer_r_m", "scatterer_phi_rad",
 )
+_TTI_COLUMNS = ("time_s", "tti", "r_m", "phi_rad", "x_m", "y_m", "focus_r_m", "focus_phi_rad", "gain", "snr_db",
+                "pilot", "los", "segment")
+# filled from the slot's track position and estimate after the loop
+_DERIVED_SLOT_COLUMNS = ("time_s", "r_m", "phi_rad", "position_error_m", "depth_minus_m", "depth_plus_m", "width_rad")
+_OUTCOME_COLUMNS = ("r_hat_m", "phi_hat_rad", "radius_m", "S_r", "points", "pilots_used", "air_time_s",
+                    "scatterer_r_m", "scatterer_phi_rad")
+_DECISION_COLUMNS = ("t_c_s", "u_measured_mps", "u_hat_mps", "c_kappa_m", "interval_ttis")
 
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
-    """One simulated run: ``tti`` and ``slots`` DataFrames, ``summary`` dict (module docstring)."""
+    """One simulated run: ``tti`` and ``slots`` DataFrames, ``summary`` dict (module docstring).
+
+    The tables are kept as numpy columns (``tti_columns``, ``slot_columns``, ``request_columns``)
+    and become DataFrames on first access: a study that needs only the summary, the slot sums and
+    the gains never pays for pandas (~10 ms a run).
+    """
 
     config: object
     seed: object
     trajectory: object
-    tti: pd.DataFrame
-    slots: pd.DataFrame
-    requests: pd.DataFrame
+    tti_columns: dict
+    slot_columns: dict
+    request_columns: dict
     summary: dict
     grids: tuple
     n_events: int
     wall_time_s: float
+
+    @cached_property
+    def tti(self) -> pd.DataFrame:
+        """The per-TTI table (module docstring)."""
+        return pd.DataFrame(self.tti_columns, columns=list(_TTI_COLUMNS))
+
+    @cached_property
+    def slots(self) -> pd.DataFrame:
+        """The per-slot table (module docstring)."""
+        frame = pd.DataFrame(self.slot_columns, columns=list(_SLOT_COLUMNS))
+        if frame.empty:
+            return pd.DataFrame({c: pd.Series(dtype=float) for c in _SLOT_COLUMNS})
+        return frame
+
+    @cached_property
+    def requests(self) -> pd.DataFrame:
+        """The UE's estimation requests: detect_tti, arrive_tti, reason, served."""
+        return pd.DataFrame(self.request_columns, columns=["detect_tti", "arrive_tti", "reason", "served"])
 
     def __repr__(self) -> str:
         s = self.summary
@@ -93,49 +124,67 @@ class RunResult:
                 f"n_estimations={s['n_estimations']}, mean_gain={s['mean_gain']:.4f})")
 
 
-def _slots_frame(config, link, slot_log) -> pd.DataFrame:
-    rows = []
-    tti_s = config.tti
+def _slot_columns(config, link, slot_log) -> dict[str, np.ndarray]:
+    """The per-slot table as numpy columns, in the order of ``_SLOT_COLUMNS``."""
+    n = len(slot_log)
+    nan = np.nan
+    cols = {c: [] for c in _SLOT_COLUMNS if c not in _DERIVED_SLOT_COLUMNS}
     for i, entry in enumerate(slot_log):
         k = entry["tti"]
-        r_t, phi_t = float(link.r[k]), float(link.phi[k])
-        out, dec, plan = entry["out"], entry["decision"], entry["plan"]
-        row = dict(slot=i, tti=k, time_s=k * tti_s, trigger=entry["trigger"], applied_tti=entry["applied"],
-                   r_m=r_t, phi_rad=phi_t, los=entry["los"])
+        out, dec = entry["out"], entry["decision"]
+        cols["slot"].append(i)
+        cols["tti"].append(k)
+        cols["trigger"].append(entry["trigger"])
+        cols["applied_tti"].append(entry["applied"])
+        cols["los"].append(entry["los"])
         if out is None:  # an exactly known initial position
-            row.update(r_hat_m=r_t, phi_hat_rad=phi_t, radius_m=0.0, S_r=0, points=0, pilots_used=0,
-                       air_time_s=0.0, scatterer_r_m=np.nan, scatterer_phi_rad=np.nan)
+            values = (float(link.r[k]), float(link.phi[k]), 0.0, 0, 0, 0, 0.0, nan, nan)
         else:
-            row.update(r_hat_m=out.r_hat, phi_hat_rad=out.phi_hat, radius_m=out.radius, S_r=out.n_levels,
-                       points=out.n_points, pilots_used=out.pilots_used, air_time_s=out.air_time,
-                       scatterer_r_m=out.scatterer[0], scatterer_phi_rad=out.scatterer[1])
+            values = (out.r_hat, out.phi_hat, out.radius, out.n_levels, out.n_points, out.pilots_used,
+                      out.air_time, out.scatterer[0], out.scatterer[1])
+        for name, v in zip(_OUTCOME_COLUMNS, values):
+            cols[name].append(v)
         if dec is None:
-            row.update(t_c_s=np.nan, u_measured_mps=np.nan, u_hat_mps=np.nan, c_kappa_m=np.nan, interval_ttis=0)
+            values = (nan, nan, nan, nan, 0)
         else:
             st = dec.state
-            row.update(t_c_s=st.t_c, u_measured_mps=dec.u_measured, u_hat_mps=st.u_pred,
-                       c_kappa_m=st.c_kappa, interval_ttis=dec.interval_ttis)
-        rows.append(row)
-    frame = pd.DataFrame(rows, columns=[c for c in _SLOT_COLUMNS if c not in ("position_error_m", "depth_minus_m",
-                                                                            "depth_plus_m", "width_rad")])
-    if frame.empty:
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in _SLOT_COLUMNS})
-    dx = frame.r_hat_m * np.cos(frame.phi_hat_rad) - frame.r_m * np.cos(frame.phi_rad)
-    dy = frame.r_hat_m * np.sin(frame.phi_hat_rad) - frame.r_m * np.sin(frame.phi_rad)
-    frame["position_error_m"] = np.hypot(dx, dy)
-    minus, plus = depth_limits(config.dma, frame.r_hat_m.to_numpy(), config.delta)
-    phi_hat = np.clip(frame.phi_hat_rad.to_numpy(), 0.0, np.pi)
-    if config.angular == "closed":
-        width = angular_width(config.dma, phi_hat, config.delta)
+            values = (st.t_c, dec.u_measured, st.u_pred, st.c_kappa, dec.interval_ttis)
+        for name, v in zip(_DECISION_COLUMNS, values):
+            cols[name].append(v)
+    ints = ("slot", "tti", "applied_tti", "S_r", "points", "pilots_used", "interval_ttis")
+    arrays = {c: np.asarray(v, dtype=np.int64 if c in ints else (bool if c == "los" else None))
+              for c, v in cols.items()}
+    if n == 0:
+        arrays = {c: np.empty(0, dtype=np.int64 if c in ints else float) for c in cols}
+        arrays["trigger"] = np.empty(0, dtype=object)
+        arrays["los"] = np.empty(0, dtype=bool)
+    for c in cols:
+        if c not in ints and c not in ("trigger", "los"):
+            arrays[c] = arrays[c].astype(float, copy=False)
+    k = arrays["tti"]
+    arrays["time_s"] = k * config.tti
+    r_t, phi_t = link.r[k], link.phi[k]
+    arrays["r_m"], arrays["phi_rad"] = r_t, phi_t
+    r_hat, phi_hat = arrays["r_hat_m"], arrays["phi_hat_rad"]
+    arrays["position_error_m"] = np.hypot(r_hat * np.cos(phi_hat) - r_t * np.cos(phi_t),
+                                          r_hat * np.sin(phi_hat) - r_t * np.sin(phi_t))
+    if n:
+        minus, plus = depth_limits(config.dma, r_hat, config.delta)
+        phi_c = np.clip(phi_hat, 0.0, np.pi)
+        if config.angular == "closed":
+            width = angular_width(config.dma, phi_c, config.delta)
+        else:
+            width = np.minimum(*angular_limits(config.dma, phi_c, config.delta))
+        minus, plus, width = (np.asarray(a, dtype=float).reshape(n) for a in (minus, plus, width))
     else:
-        width = np.minimum(*angular_limits(config.dma, phi_hat, config.delta))
-    frame["depth_minus_m"], frame["depth_plus_m"], frame["width_rad"] = minus, plus, width
-    return frame[list(_SLOT_COLUMNS)]
+        minus = plus = width = np.empty(0)
+    arrays["depth_minus_m"], arrays["depth_plus_m"], arrays["width_rad"] = minus, plus, width
+    return {c: arrays[c] for c in _SLOT_COLUMNS}
 
 
 def build_result(config, seed, trajectory, link, frame, slot_log, grids, policy, *, n_events: int,
                  start_wall: float) -> RunResult:
-    """Assemble the tables and the summary after ``env.run`` (module docstring)."""
+    """Assemble the columns and the summary after ``env.run`` (module docstring)."""
     arrays = link.finalise()
     n = link.n_tti
     k = np.arange(n)
@@ -147,39 +196,39 @@ def build_result(config, seed, trajectory, link, frame, slot_log, grids, policy,
     r0_true = dma.r0_from_r(link.r)
     base_db = snr_db(dma, r0_true, tx_power_dbm=config.dl_power_dbm, noise_dbm=config.noise_dbm)
     snr = base_db + 10 * np.log10(optimal_gain(dma)) + 10 * np.log10(np.maximum(effective, 1e-30))
-    tti = pd.DataFrame(dict(
+    tti = dict(
         time_s=k * tti_s, tti=k, r_m=link.r, phi_rad=link.phi, x_m=link.r * np.cos(link.phi),
         y_m=link.r * np.sin(link.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
         snr_db=snr, pilot=frame.pilot_mask(), los=los, segment=arrays["segment"],
-    ))
+    )
+    slots = _slot_columns(config, link, slot_log)
+    requests = dict(detect_tti=[q.detect_tti for q in link.requests], arrive_tti=[q.arrive_tti for q in link.requests],
+                    reason=[q.reason for q in link.requests], served=[q.served for q in link.requests])
 
-    slots = _slots_frame(config, link, slot_log)
-    requests = pd.DataFrame([dict(detect_tti=q.detect_tti, arrive_tti=q.arrive_tti, reason=q.reason,
-                                  served=q.served) for q in link.requests],
-                            columns=["detect_tti", "arrive_tti", "reason", "served"])
-
-    est = slots[slots.trigger != "initial"] if not slots.empty else slots
+    trigger = slots["trigger"]
+    est = trigger != "initial"
+    n_est = int(est.sum())
     duration_s = n * tti_s
-    overhead = float(est.air_time_s.sum()) / duration_s if len(est) else 0.0
-    from_last_initial = slots[slots.slot >= slots[slots.trigger == "initial"].slot.max()] if len(est) else est
-    intervals = np.diff(from_last_initial.tti.to_numpy()) * tti_s if len(from_last_initial) > 1 else np.array([])
+    overhead = float(slots["air_time_s"][est].sum()) / duration_s if n_est else 0.0
+    initial = np.flatnonzero(~est)
+    # time between consecutive slots from the last exactly known position on
+    intervals = np.diff(slots["tti"][initial[-1]:]) * tti_s if n_est and initial.size else np.array([])
     rate = np.log2(1.0 + 10.0 ** (snr / 10.0))
 
-    def mean_or_nan(series):
-        return float(series.mean()) if len(series) else float("nan")
+    def mean_est(name):
+        return float(slots[name][est].mean()) if n_est else float("nan")
 
     summary = dict(
         scheme=config.scheme, trajectory=getattr(trajectory, "name", "sampled"), seed=seed, r0_m=config.r0,
         kappa=config.kappa, delta=config.delta, duration_s=duration_s, n_tti=n,
         mean_gain=float(gain.mean()), p05_gain=float(np.percentile(gain, 5)), min_gain=float(gain.min()),
         frac_below_kappa=float(np.mean(gain < config.kappa)),
-        n_estimations=int(len(est)), n_outage_slots=int((slots.trigger == "outage").sum()) if len(slots) else 0,
-        n_outage_requests=int(len(requests)),
+        n_estimations=n_est, n_outage_slots=int((trigger == "outage").sum()),
+        n_outage_requests=len(link.requests),
         mean_interval_s=float(intervals.mean()) if intervals.size else float("nan"),
-        pilot_symbols=int(est.pilots_used.sum()) if len(est) else 0, pilot_overhead=overhead,
-        mean_radial_levels=mean_or_nan(est.S_r) if len(est) else float("nan"),
-        mean_points=mean_or_nan(est.points) if len(est) else float("nan"),
-        mean_position_error_m=mean_or_nan(est.position_error_m) if len(est) else float("nan"),
+        pilot_symbols=int(slots["pilots_used"][est].sum()), pilot_overhead=overhead,
+        mean_radial_levels=mean_est("S_r"), mean_points=mean_est("points"),
+        mean_position_error_m=mean_est("position_error_m"),
         mean_snr_db=float(snr.mean()), spectral_efficiency=float((1.0 - overhead) * rate.mean()),
         n_events=int(n_events), wall_time_s=time.perf_counter() - start_wall,
     )

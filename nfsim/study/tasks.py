@@ -97,10 +97,11 @@ def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
     s = dict(run.summary)
     s["seed"] = scenario.seed  # with (point, trajectory_index) this names the run's SeedSequence
     wall = s.pop("wall_time_s", float("nan"))
-    est = run.slots[run.slots.trigger != "initial"]
-    half = 0.5 * (est.depth_minus_m + est.depth_plus_m)
+    slots = run.slot_columns  # numpy columns: the run's DataFrames are never built here
+    est = slots["trigger"] != "initial"
+    half = 0.5 * (slots["depth_minus_m"][est] + slots["depth_plus_m"][est])
     finite = np.isfinite(half)
-    counts, _ = np.histogram(run.tti.gain.to_numpy(), bins=GAIN_BINS, range=(0.0, 1.0))
+    counts, _ = np.histogram(run.tti_columns["gain"], bins=GAIN_BINS, range=(0.0, 1.0))
     row = {
         "point": task.point_index,
         **{k: task.point[k] for k in scenario.swept},
@@ -108,11 +109,11 @@ def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
         "trajectory_index": j,
         **s,
         # pooled per-slot statistics (fixed-benchmark derivation, mean T_c over all slots)
-        "slots_n": int(len(est)),
-        "slots_sum_t_c_s": float(est.t_c_s.sum()),
+        "slots_n": int(est.sum()),
+        "slots_sum_t_c_s": float(slots["t_c_s"][est].sum()),
         "slots_n_depth": int(finite.sum()),
         "slots_sum_depth_m": float(half[finite].sum()),
-        "slots_sum_width_rad": float(est.width_rad.sum()),
+        "slots_sum_width_rad": float(slots["width_rad"][est].sum()),
         "gain_hist": counts.astype(np.int64),
         "wall_time_s": wall,
     }
