@@ -3,8 +3,9 @@
 Each estimation slot (nfsim.sim.engine) calls unvalidated internals: the compiled azimuth stepping
 and the trusted grid constructor (Algorithm 1), the fused burst channel, the fused sweep kernels
 and the tracker's scalar closed forms. They must give the same numbers as the public functions:
-bit for bit where the arithmetic is the same (grid, channel, tracker, beam gains), and to
-rounding where only a summation order differs (the sweep's sums over elements and strips).
+bit for bit where the arithmetic is the same (grid, LoS channel, tracker, beam gains), and to
+rounding where only a summation order differs (the sweep's sums over elements and strips) or a
+loop is fused with fastmath (the burst channel, ~1e-11).
 """
 
 import math
@@ -110,18 +111,30 @@ def test_trusted_grid_is_frozen_and_builds_its_level_tuples_on_demand():
         g.no_such_field
 
 
-def test_burst_channel_equals_channel_bit_for_bit():
+def test_burst_channel_equals_channel():
+    # _los is los_channel bit for bit; the fused burst (both positions in one compiled pass, with
+    # fastmath) is channel() to the phasor polynomial's accuracy (~1e-11), with the same draw
     rng = np.random.default_rng(14)
+    worst = 0.0
     for _ in range(100):
         r, phi = float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01))
         scat = (float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01)))
         seed = int(rng.integers(2**32))
         np.testing.assert_array_equal(_los(DMA0, r, phi), nfsim.los_channel(DMA0, r, phi))
-        np.testing.assert_array_equal(_burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed)),
-                                      nfsim.channel(DMA0, r, phi, [scat], rng=np.random.default_rng(seed)))
+        want = nfsim.channel(DMA0, r, phi, [scat], rng=np.random.default_rng(seed))
+        got_rng = np.random.default_rng(seed)
+        got = _burst_channel(DMA0, r, phi, scat, got_rng)
+        worst = max(worst, np.max(np.abs(got - want)) / np.max(np.abs(want)))
+        ref_rng = np.random.default_rng(seed)
+        nfsim.scatterer_channel(DMA0, r, phi, *scat, rng=ref_rng)
+        assert got_rng.uniform() == ref_rng.uniform()  # one draw, as scatterer_channel
         blocked = 0.1 * nfsim.los_channel(DMA0, r, phi) + nfsim.scatterer_channel(
             DMA0, r, phi, *scat, rng=np.random.default_rng(seed))
-        np.testing.assert_array_equal(_burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed), 0.1), blocked)
+        got = _burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed), 0.1)
+        worst = max(worst, np.max(np.abs(got - blocked)) / np.max(np.abs(blocked)))
+    assert worst < 1e-10
+    with pytest.raises(ValueError, match="scatterer_r"):
+        _burst_channel(DMA0, 10.0, 1.0, (10.0, 1.0), np.random.default_rng(0))
 
 
 def test_fused_sweep_matches_the_stored_combiners():

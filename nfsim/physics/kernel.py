@@ -52,16 +52,18 @@ if _numba is not None:
     _cis2pi = _numba.njit(inline="always", fastmath=True, cache=True)(_cis2pi)
 
 
-def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by numba
-    """sum_n w_n e^{j 2 pi (d_n/lambda - d_hat_n/lambda)} per point, fused in one pass, float64.
+def _fused_gains(r, phi, inv_lam2, bx, bc, beam, w, norm, out):  # pragma: no cover - compiled by numba
+    """min(|sum_n w_n e^{j 2 pi (d_n/lambda - d_hat_n/lambda)}|^2 / norm, 1) per point (r, phi), float64.
 
-    (d/lambda)^2 = a + b x_n + c_n; the phase is reduced to [-1/2, 1/2] cycles, the quarter
-    angle y in [-pi/4, pi/4] gets Taylor polynomials (errors < 1e-11) and two double-angle
-    steps give sin and cos of the full angle: no libm call, so LLVM vectorises the loop.
+    (d/lambda)^2 = a + b x_n + c_n with a = r^2 / lambda^2 and b = -2 r cos(phi) (per point, in
+    the loop: no temporaries); the phase is reduced to [-1/2, 1/2] cycles, the quarter angle y in
+    [-pi/4, pi/4] gets Taylor polynomials (errors < 1e-11) and two double-angle steps give sin and
+    cos of the full angle: no libm call in the element loop, so LLVM vectorises it.
     """
     n = bx.shape[0]
-    for p in range(a.shape[0]):
-        ap, bp = a[p], b[p]
+    for p in range(r.shape[0]):
+        ap = r[p] * r[p] * inv_lam2
+        bp = -2.0 * r[p] * math.cos(phi[p])
         sr = 0.0
         si = 0.0
         for i in range(n):
@@ -70,7 +72,8 @@ def _fused_gains(a, b, bx, bc, beam, w, out):  # pragma: no cover - compiled by 
             re, im = _cis2pi(cyc)
             sr += w[i] * re
             si += w[i] * im
-        out[p] = sr * sr + si * si
+        g = (sr * sr + si * si) / norm
+        out[p] = g if g < 1.0 else 1.0
 
 
 def _fused_phasors(cycles, out):  # pragma: no cover - compiled by numba
@@ -203,10 +206,9 @@ class BeamGain:
     def _gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """:meth:`__call__` (numba back-end) for checked 1-D float64 arrays r > 0 and phi."""
         out = np.empty(r.size)
-        _fused_gains(r * r * self._basis[0, 0], -2.0 * r * np.cos(phi), self._basis[1], self._basis[2],
-                     self._beam_cycles, self._w64, out)
-        out /= self._norm
-        return np.minimum(out, 1.0, out=out)
+        _fused_gains(r, phi, self._basis[0, 0], self._basis[1], self._basis[2], self._beam_cycles, self._w64,
+                     self._norm, out)
+        return out
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (broadcast together), in [0, 1]."""
@@ -215,10 +217,9 @@ class BeamGain:
         r, phi = r.ravel(), phi.ravel()
         out = np.empty(r.size)
         if self.backend == "numba":
-            inv_lam2 = self._basis[0, 0]
-            _fused_gains(r * r * inv_lam2, -2.0 * r * np.cos(phi), self._basis[1], self._basis[2], self._beam_cycles,
-                         self._w64, out)
-            return np.minimum(out / self._norm, 1.0).reshape(shape)
+            _fused_gains(np.ascontiguousarray(r), np.ascontiguousarray(phi), self._basis[0, 0], self._basis[1],
+                         self._basis[2], self._beam_cycles, self._w64, self._norm, out)
+            return out.reshape(shape)
         n, blk = self.dma.n_total, self._block
         cyc = np.empty((blk, n))
         tmp = np.empty((blk, n))
@@ -322,23 +323,66 @@ def _channel_constants(dma: DMA) -> tuple[np.ndarray, np.ndarray]:
     return c
 
 
+def _burst_into(r, phi, sr, sphi, d, w, los_amp, x, h2, lam, out):  # pragma: no cover - compiled by numba
+    """out = los_amp h_LoS(r, phi) + g h_LoS(sr, sphi), g = e^{-jw} e^{-jk d} lambda / (4 pi d), in one pass.
+
+    The arithmetic of :func:`_los_cycles` and the phasor polynomial per element for both
+    positions; d > 0 is the UE-scatterer distance.
+    """
+    k = 2.0 * np.pi / lam
+    c4 = lam / (4 * np.pi)
+    a = c4 / d
+    g = complex(math.cos(w), -math.sin(w)) * complex(math.cos(k * d), -math.sin(k * d)) * a
+    c, cs = math.cos(phi), math.cos(sphi)
+    inv_lam = 1.0 / lam
+    cu_amp = los_amp * c4
+    ne = h2.shape[0]
+    for i in range(x.shape[0]):
+        xi = x[i]
+        base = r * r - 2.0 * r * c * xi + xi * xi
+        base_s = sr * sr - 2.0 * sr * cs * xi + xi * xi
+        for n in range(ne):
+            du = math.sqrt(base + h2[n])
+            ds = math.sqrt(base_s + h2[n])
+            cu = du * inv_lam
+            cu -= np.floor(cu + 0.5)
+            ru, iu = _cis2pi(cu)
+            au = cu_amp / du
+            cs_ = ds * inv_lam
+            cs_ -= np.floor(cs_ + 0.5)
+            rs, is_ = _cis2pi(cs_)
+            as_ = c4 / ds
+            # e^{-j 2 pi c} = re - j im; g (rs - j is) as_
+            gr = as_ * (g.real * rs + g.imag * is_)
+            gi = as_ * (g.imag * rs - g.real * is_)
+            out[i * ne + n] = complex(au * ru + gr, -au * iu + gi)
+
+
+if _numba is not None:
+    _burst_into = _numba.njit(fastmath=True, cache=True, nogil=True, error_model="numpy")(_burst_into)
+
+
 def _burst_channel(dma: DMA, r: float, phi: float, scatterer: tuple[float, float], rng: np.random.Generator,
                    los_amplitude: float | None = None) -> np.ndarray:
     """h = a h_LoS(r, phi) + h_NLoS(scatterer) for checked floats: the simulator's burst channel.
 
     The same as ``channel(dma, r, phi, [scatterer], rng=rng)`` (``los_amplitude`` None) or
-    ``los_amplitude * los_channel(...) + scatterer_channel(...)``, one draw from ``rng`` (tested),
-    without validating the inputs again.
+    ``los_amplitude * los_channel(...) + scatterer_channel(...)``, one draw from ``rng``, without
+    validating the inputs again, fused in one compiled pass (within ~1e-15 relative, tested).
     """
-    sr, sphi = np.float64(scatterer[0]), np.float64(scatterer[1])
-    rr, pp = np.float64(r), np.float64(phi)
-    # g = e^{-jw} e^{-jk d_l} lambda / (4 pi d_l), as in scatterer_channel
-    d = np.hypot(rr * np.cos(pp) - sr * np.cos(sphi), rr * np.sin(pp) - sr * np.sin(sphi))
+    if _numba is None:  # pragma: no cover
+        from .channel import los_channel, scatterer_channel
+
+        los = los_channel(dma, r, phi)
+        scat = scatterer_channel(dma, r, phi, scatterer[0], scatterer[1], rng=rng)
+        return (los if los_amplitude is None else los_amplitude * los) + scat
+    r, phi, sr, sphi = float(r), float(phi), float(scatterer[0]), float(scatterer[1])
+    d = math.hypot(r * math.cos(phi) - sr * math.cos(sphi), r * math.sin(phi) - sr * math.sin(sphi))
     if not d > 0:
         raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
-    w = rng.uniform(-np.pi, np.pi, size=d.shape)
-    k, lam = dma.wavenumber, dma.wavelength
-    g = np.exp(-1j * w) * np.exp(-1j * k * d) * lam / (4 * np.pi * d)
-    scat = g[..., None] * _los(dma, sr, sphi)
-    los = _los(dma, rr, pp)
-    return (los if los_amplitude is None else los_amplitude * los) + scat
+    x, h2 = _channel_constants(dma)
+    w = rng.uniform(-np.pi, np.pi)  # the draw of scatterer_channel
+    out = np.empty(dma.n_total, dtype=np.complex128)
+    _burst_into(r, phi, sr, sphi, d, w, 1.0 if los_amplitude is None else float(los_amplitude), x, h2,
+                dma.wavelength, out)
+    return out

@@ -118,9 +118,13 @@ class Link:
         """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b)."""
         v = self.version
         sl = slice(a, b)
-        missing = self._gain_seg[sl] != v
-        if missing.any():
-            idx = np.arange(a, b)[missing]
+        seen = self._gain_seg[sl] == v
+        if not seen.any():  # the usual case, a stretch not evaluated with this beam yet: slices only
+            self._gain[sl] = self._beam(v)._gains(self.r[sl], self.phi[sl])
+            self._gain_seg[sl] = v
+            self.gain_calls += 1
+        elif not seen.all():
+            idx = np.arange(a, b)[~seen]
             self._gain[idx] = self._beam(v)._gains(self.r[idx], self.phi[idx])
             self._gain_seg[idx] = v
             self.gain_calls += 1
