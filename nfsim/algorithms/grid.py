@@ -687,6 +687,57 @@ def _nb_range_regions(ranges, r_lim, out):
         out[s, 1] = r + (r * r / (r_lim - r) if r < r_lim else math.inf)
 
 
+def _nb_sorted(reg):
+    for j in range(1, reg.shape[0]):
+        if reg[j, 0] < reg[j - 1, 0] or reg[j, 1] < reg[j - 1, 1]:
+            return False
+    return True
+
+
+def _nb_band_select(ranges, range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes):
+    """:func:`_level_extent` ("band") then :func:`_select`, per level, in one compiled loop.
+
+    Returns 0, or 1 / 2 when the range / azimuth regions are not sorted (the caller refuses). The
+    float64 operations of the numpy versions in their order; the kept block of each level by
+    binary search over the region edges (numpy's searchsorted "left" / "right").
+    """
+    if not _nb_sorted(range_regions):
+        return 1
+    if not _nb_sorted(azimuth_regions):
+        return 2
+    floor = max(r_hat - radius, r_floor)
+    top = r_hat + radius
+    tangent = math.sqrt(max(r_hat * r_hat - radius * radius, 0.0))
+    m = azimuth_regions.shape[0]
+    for s in range(ranges.shape[0]):
+        lo = max(range_regions[s, 0], floor)
+        hi = min(range_regions[s, 1], top)
+        hi = max(hi, lo)
+        r_star = min(max(tangent, lo), hi)
+        arg = (r_star * r_star + r_hat * r_hat - radius * radius) / (2 * r_star * r_hat)
+        half = math.acos(min(max(arg, -1.0), 1.0))
+        a, b = 0, m  # first upper edge >= phi_hat - half
+        x = phi_hat - half
+        while a < b:
+            c = (a + b) // 2
+            if azimuth_regions[c, 1] < x:
+                a = c + 1
+            else:
+                b = c
+        f = a
+        a, b = 0, m  # first lower edge > phi_hat + half
+        x = phi_hat + half
+        while a < b:
+            c = (a + b) // 2
+            if azimuth_regions[c, 0] <= x:
+                a = c + 1
+            else:
+                b = c
+        first[s] = f
+        sizes[s] = a - f if a > f else 0
+    return 0
+
+
 def _nb_points(ranges, azimuths, first, sizes, level_index, azimuth_index, points):
     """PolarGrid's per-point arrays: level s keeps azimuths first[s] .. first[s] + sizes[s] - 1."""
     k = 0
@@ -703,7 +754,7 @@ try:
     import numba as _numba
 except ImportError:  # pragma: no cover
     _numba = None
-    _step_azimuths = _nb_closed_regions = _nb_range_regions = _nb_points = None
+    _step_azimuths = _nb_closed_regions = _nb_range_regions = _nb_points = _nb_band_select = None
 else:
     _jit = _numba.njit(cache=True, nogil=True)
     _nb_f, _nb_solve, _nb_clip, _nb_upper, _nb_next, _nb_snap = (
@@ -711,6 +762,8 @@ else:
     _step_azimuths = _jit(_nb_step_azimuths)
     _nb_closed_regions = _jit(_nb_closed_regions)
     _nb_points = _jit(_nb_points)
+    _nb_sorted = _jit(_nb_sorted)
+    _nb_band_select = _jit(_nb_band_select)
     # error_model="numpy": r_lim - r > 0 where it divides, no zero-divisor branch needed
     _nb_range_regions = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_range_regions)
 
@@ -970,10 +1023,18 @@ def _assemble(ranges, range_regions, axis, r_hat, phi_hat, radius, delta, r_floo
             f"(got S_r * S_phi = {ranges.size} * {phis.size} for radius = {radius!r})"
         )
     azimuth_regions = axis.regions(phis)
-    _check_sorted("range_regions", range_regions)
-    _check_sorted("azimuth_regions", azimuth_regions)
-    half = _level_extent(ranges, range_regions, r_hat, radius, r_floor, opts["selection"])
-    first, sizes = _select(azimuth_regions, phi_hat, half)
+    if opts["selection"] == "band" and _nb_band_select is not None:
+        first = np.empty(ranges.size, dtype=np.intp)
+        sizes = np.empty(ranges.size, dtype=np.intp)
+        bad = _nb_band_select(ranges, range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes)
+        if bad:
+            _check_sorted("range_regions", range_regions)  # raises, naming the array
+            _check_sorted("azimuth_regions", azimuth_regions)
+    else:
+        _check_sorted("range_regions", range_regions)
+        _check_sorted("azimuth_regions", azimuth_regions)
+        half = _level_extent(ranges, range_regions, r_hat, radius, r_floor, opts["selection"])
+        first, sizes = _select(azimuth_regions, phi_hat, half)
     return PolarGrid._trusted(
         ranges, range_regions, phis, azimuth_regions, first, sizes, (r_hat, phi_hat), radius, delta,
         {**meta, **opts, "azimuth_extent": (phi_lo, phi_hi)},
