@@ -4,6 +4,7 @@ The public surface is re-exported here; see README.md. Layers import one way onl
 cli -> study -> sim -> algorithms -> physics.
 """
 
+from . import _simd  # noqa: F401  (before numba is imported: vector width of the compiled loops)
 from ._validate import NfsimTypeError, NfsimValueError
 from .algorithms import *  # noqa: F401,F403  (Alg. 1 grid, Alg. 2 hybrid sweep)
 from .algorithms import __all__ as _algorithms_all
