@@ -448,12 +448,27 @@ def _nb_best(scores, starts, sizes):
     return best_point
 
 
+def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, k):
+    """The end of one slot's sweep in one call: noise (:func:`_nb_received`), scan, then the estimate's index."""
+    ybar = np.empty_like(proj)
+    _nb_received(proj, x_u, power, sigma2, m, w, ybar)
+    scores = np.empty(phis.shape[0])
+    _nb_scan(ranges, phis, level, phi_c, x, co2, k, ybar, scores)
+    starts = np.empty_like(sizes)
+    acc = 0
+    for s in range(sizes.shape[0]):
+        starts[s] = acc
+        acc += sizes[s]
+    return _nb_best(scores, starts, sizes)
+
+
 try:  # numba is a dependency; without it every codebook stores its combiners
     import numba as _numba
 except ImportError:  # pragma: no cover
-    _nb_levels = _nb_scan = _nb_best = _nb_received = None
+    _nb_levels = _nb_scan = _nb_best = _nb_received = _nb_locate_tail = None
 else:
     _nb_levels = _numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
     _nb_scan = _numba.njit(cache=True, nogil=True)(_nb_scan)
     _nb_best = _numba.njit(cache=True, nogil=True)(_nb_best)
     _nb_received = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)
+    _nb_locate_tail = _numba.njit(cache=True, nogil=True)(_nb_locate_tail)

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validate import check_int, check_real, check_scalar
 from ..physics import DMA, dbm_to_watt
-from .codebook import SweepCodebook, _fused_levels, _fused_scan, _nb_best, _nb_received
+from .codebook import SweepCodebook, _constants, _fused_levels, _nb_locate_tail
 from .grid import PolarGrid, local_grid, polar_grid
 
 __all__ = ["SweepEstimate", "sweep", "refined_sweep"]
@@ -151,13 +151,11 @@ def _locate(dma: DMA, grid: PolarGrid, channel: np.ndarray, pilots: int, x_u: fl
     proj, power = _fused_levels(dma, grid, channel)
     # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
     w = rng.standard_normal(proj.shape + (2,))
-    ybar = np.empty_like(proj)
-    _nb_received(proj, x_u, power, sigma2, m, w, ybar)
-    scores = _fused_scan(dma, grid, ybar)
-    sizes = grid._sizes
-    starts = np.cumsum(sizes) - sizes
-    point = grid.points[_nb_best(scores, starts, sizes)]
-    return float(point[0]), float(point[1]), m * grid.S_r
+    x, _, _, _, _, k, co2 = _constants(dma)
+    pts = grid.points
+    best = _nb_locate_tail(proj, power, x_u, sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index, grid._sizes,
+                           grid.centre[1], x, co2, k)
+    return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
 
 
 def refined_sweep(
