@@ -137,7 +137,8 @@ def digital_combiner(dma: DMA, r, phi, *, combiner: str = "centred", phi_centre=
     if combiner == "centred":
         phi_c = np.broadcast_to(_phi_centre(combiner, phi_centre), r.shape)
         delta_path = _strip_centre_distances(dma, r, phi_c) - _strip_centre_distances(dma, r, phi)
-        return np.exp(1j * dma.wavenumber * delta_path)
+        # exp(jk delta) = exp(-2 pi j (-delta / lambda)): the phasor polynomial (~1e-11), as the fused scan
+        return phasors(-delta_path / dma.wavelength)
     x = dma.strip_offsets
     c = np.cos(phi)[..., None]
     return np.exp(1j * dma.wavenumber * (x * c + x * x * c * c / (2 * r[..., None])))
@@ -343,10 +344,10 @@ def _fused_levels(dma: DMA, grid: PolarGrid, h: np.ndarray) -> tuple[np.ndarray,
 
 def _fused_scan(dma: DMA, grid: PolarGrid, ybar: np.ndarray) -> np.ndarray:
     """|v_phi^H ybar_{r_s}|^2 for every kept point (centred law, one burst), shape (K,)."""
-    x, _, _, _, _, k, co2 = _constants(dma)
+    x, _, _, _, _, _, co2 = _constants(dma)
     scores = np.empty(grid.n_points)
     pts = grid.points
-    _nb_scan(grid.ranges, pts[:, 1], grid.level_index, grid.centre[1], x, co2, k,
+    _nb_scan(grid.ranges, pts[:, 1], grid.level_index, grid.centre[1], x, co2, dma.wavelength,
              np.ascontiguousarray(ybar, dtype=complex), scores)
     return scores
 
@@ -380,37 +381,50 @@ def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h_re, 
             power[s, i] = acc_p
 
 
-def _nb_scan(ranges, phis, level, phi_c, x, co2, k, ybar, scores):
+def _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores):
     """|sum_i conj(v_i) ybar_{s,i}|^2 per point, [v]_i = e^{jk(D_i(r_s, phi_c) - D_i(r_s, phi))}.
 
-    Compiled without fastmath: the distances and the libm cos/sin of v are those of
-    :func:`digital_combiner` bit for bit; only the order of the N_m-term sum differs.
+    Compiled without fastmath: the distances and the cycles -(D_c - D) / lambda are those of
+    :func:`digital_combiner` bit for bit, the phasor is its polynomial (no libm sin/cos). Strip
+    by strip, one loop over all points (each with its own sums, in the order i = 0..N_m-1): no
+    reduction crosses points, so it vectorises without reassociating anything.
     """
     n_m = x.shape[0]
-    s_cur = -1
-    dc = np.empty(n_m)
+    n_p = phis.shape[0]
+    n_s = ranges.shape[0]
     c_c = math.cos(phi_c)
-    for p in range(phis.shape[0]):
-        s = level[p]
-        r = ranges[s]
-        if s != s_cur:  # points are ordered level by level: D_i(r_s, phi_c) once per level
-            for i in range(n_m):
-                xi = x[i]
-                dc[i] = math.sqrt(r * r - 2 * r * c_c * xi + xi * xi + co2)
-            s_cur = s
-        c = math.cos(phis[p])
-        acc_r = 0.0
-        acc_i = 0.0
-        for i in range(n_m):
-            xi = x[i]
-            ph = k * (dc[i] - math.sqrt(r * r - 2 * r * c * xi + xi * xi + co2))
-            vr = math.cos(ph)
-            vi = math.sin(ph)
-            y = ybar[s, i]
+    rr = np.empty(n_p)
+    cos_p = np.empty(n_p)
+    for p in range(n_p):
+        rr[p] = ranges[level[p]]
+        cos_p[p] = math.cos(phis[p])
+    dc_level = np.empty(n_s)
+    dc = np.empty(n_p)
+    yr = np.empty(n_p)
+    yi = np.empty(n_p)
+    acc_r = np.zeros(n_p)
+    acc_i = np.zeros(n_p)
+    for i in range(n_m):
+        xi = x[i]
+        for s in range(n_s):
+            r = ranges[s]
+            dc_level[s] = math.sqrt(r * r - 2 * r * c_c * xi + xi * xi + co2)  # D_i(r_s, phi_c)
+        for p in range(n_p):
+            s = level[p]
+            dc[p] = dc_level[s]
+            yr[p] = ybar[s, i].real
+            yi[p] = ybar[s, i].imag
+        for p in range(n_p):
+            r = rr[p]
+            cyc = -(dc[p] - math.sqrt(r * r - 2 * r * cos_p[p] * xi + xi * xi + co2)) / lam
+            cyc -= np.floor(cyc + 0.5)
+            vr, im = _cis2pi(cyc)
+            vi = -im  # v = exp(-2 pi j cyc)
             # conj(v) y = (vr - j vi)(yr + j yi)
-            acc_r += vr * y.real + vi * y.imag
-            acc_i += vr * y.imag - vi * y.real
-        scores[p] = math.hypot(acc_r, acc_i) ** 2
+            acc_r[p] += vr * yr[p] + vi * yi[p]
+            acc_i[p] += vr * yi[p] - vi * yr[p]
+    for p in range(n_p):
+        scores[p] = math.hypot(acc_r[p], acc_i[p]) ** 2
 
 
 def _nb_received(proj, x_u, power, sigma2, m, w, out):
@@ -448,12 +462,12 @@ def _nb_best(scores, starts, sizes):
     return best_point
 
 
-def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, k):
+def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, lam):
     """The end of one slot's sweep in one call: noise (:func:`_nb_received`), scan, then the estimate's index."""
     ybar = np.empty_like(proj)
     _nb_received(proj, x_u, power, sigma2, m, w, ybar)
     scores = np.empty(phis.shape[0])
-    _nb_scan(ranges, phis, level, phi_c, x, co2, k, ybar, scores)
+    _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores)
     starts = np.empty_like(sizes)
     acc = 0
     for s in range(sizes.shape[0]):

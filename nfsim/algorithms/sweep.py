@@ -151,10 +151,10 @@ def _locate(dma: DMA, grid: PolarGrid, channel: np.ndarray, pilots: int, x_u: fl
     proj, power = _fused_levels(dma, grid, channel)
     # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
     w = rng.standard_normal(proj.shape + (2,))
-    x, _, _, _, _, k, co2 = _constants(dma)
+    x, _, _, _, _, _, co2 = _constants(dma)
     pts = grid.points
     best = _nb_locate_tail(proj, power, x_u, sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index, grid._sizes,
-                           grid.centre[1], x, co2, k)
+                           grid.centre[1], x, co2, dma.wavelength)
     return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
 
 
