@@ -198,3 +198,27 @@ def test_trusted_beam_gain_equals_the_validated_plan():
             r, phi = rng.uniform(1.5, 60.0, 50), rng.uniform(0.0, np.pi, 50)
             np.testing.assert_array_equal(BeamGain._trusted(dma, r_hat, phi_hat)._gains(r, phi),
                                           BeamGain(dma, r_hat, phi_hat)(r, phi))
+
+
+def test_compiled_radial_levels_equal_the_numpy_expression():
+    # steps 9-13 in closed form: levels 1 / (u1 - 2 j / r_lim), the last moved to 1 / uf if u <= 0
+    rng = np.random.default_rng(18)
+    for _ in range(3000):
+        r_lim = float(rng.uniform(5.0, 500.0))
+        r_start = float(rng.uniform(1.0, 100.0))
+        r_stop = r_start + float(rng.uniform(0.0, 3.0 * r_start))
+        got = grid_mod._dynamic_levels(r_lim, r_start, r_stop, 10**6)
+        u1, uf = 1.0 / r_start, 1.0 / r_stop
+        more = max(math.floor(((u1 - uf) * r_lim + 1.0) / 2.0), 0) if u1 - 1.0 / r_lim >= uf else 0
+        u = u1 - 2.0 * np.arange(more + 1) / r_lim
+        if u[-1] <= 0.0:
+            u[-1] = uf
+        np.testing.assert_array_equal(got, 1.0 / u)
+
+
+def test_dma_identity_hash_and_equality():
+    # the per-array caches key on DMA: equal fields <-> equal and same hash; a copy is found
+    a, b = nfsim.DMA(), nfsim.DMA()
+    assert a == b and hash(a) == hash(b) and {a: 1}[b] == 1
+    assert a != nfsim.DMA(n_elements=100) and a != a.replace(height=2.0)
+    assert (a == "DMA") is False

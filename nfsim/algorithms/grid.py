@@ -324,7 +324,11 @@ def _dynamic_levels(r_lim: float, r_start: float, r_stop: float, max_levels: int
             f"'radius' must give at most max_points = {max_levels} grid samples (got {more + 1} radial levels; "
             "raise max_points or min_range, or search a smaller circle)"
         )
-    u = u1 - 2.0 * np.arange(more + 1) / r_lim
+    if _nb_dynamic_ranges is not None:
+        out = np.empty(more + 1)
+        _nb_dynamic_ranges(u1, uf, r_lim, out)
+        return out
+    u = u1 - 2.0 * np.arange(more + 1) / r_lim  # pragma: no cover - numba missing
     if u[-1] <= 0.0:
         u[-1] = uf
     return 1.0 / u
@@ -687,6 +691,16 @@ def _nb_range_regions(ranges, r_lim, out):
         out[s, 1] = r + (r * r / (r_lim - r) if r < r_lim else math.inf)
 
 
+def _nb_dynamic_ranges(u1, uf, r_lim, out):
+    """1 / (u1 - 2 j / r_lim), j = 0..len(out)-1, the last at 1 / uf if its u is <= 0 (``_dynamic_levels``)."""
+    n = out.shape[0]
+    for j in range(n):
+        u = u1 - 2.0 * float(j) / r_lim
+        if j == n - 1 and u <= 0.0:
+            u = uf
+        out[j] = 1.0 / u
+
+
 def _nb_sorted(reg):
     for j in range(1, reg.shape[0]):
         if reg[j, 0] < reg[j - 1, 0] or reg[j, 1] < reg[j - 1, 1]:
@@ -755,6 +769,7 @@ try:
 except ImportError:  # pragma: no cover
     _numba = None
     _step_azimuths = _nb_closed_regions = _nb_range_regions = _nb_points = _nb_band_select = None
+    _nb_dynamic_ranges = None
 else:
     _jit = _numba.njit(cache=True, nogil=True)
     _nb_f, _nb_solve, _nb_clip, _nb_upper, _nb_next, _nb_snap = (
@@ -764,6 +779,8 @@ else:
     _nb_points = _jit(_nb_points)
     _nb_sorted = _jit(_nb_sorted)
     _nb_band_select = _jit(_nb_band_select)
+    # error_model="numpy": u > 0 where it divides (the last level is moved to uf > 0 otherwise)
+    _nb_dynamic_ranges = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_dynamic_ranges)
     # error_model="numpy": r_lim - r > 0 where it divides, no zero-divisor branch needed
     _nb_range_regions = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_range_regions)
 

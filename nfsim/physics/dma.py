@@ -67,6 +67,21 @@ class DMA:
         set_(self, "attenuation", _scalar("attenuation", self.attenuation, ge=0.0))
         set_(self, "relative_permittivity", _scalar("relative_permittivity", self.relative_permittivity, ge=1.0))
 
+    # -- identity: the per-array caches of the fast paths look a DMA up once or more per slot ---
+    def __eq__(self, other) -> bool:
+        if self is other:
+            return True
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return all(getattr(self, f.name) == getattr(other, f.name) for f in fields(self))
+
+    def __hash__(self) -> int:
+        h = self.__dict__.get("_hash")
+        if h is None:  # the fields are frozen: hash them once
+            h = hash(tuple(getattr(self, f.name) for f in fields(self)))
+            object.__setattr__(self, "_hash", h)
+        return h
+
     # -- construction helpers -------------------------------------------------------------------
     @classmethod
     def from_dict(cls, values: dict) -> "DMA":
