@@ -27,7 +27,9 @@ DMA0 = nfsim.DMA()
 def _disk(rng, r_hat, phi_hat, radius, n, floor):
     """n points uniform in the circle, kept in the half plane y > 0 and at r >= floor (what the grid searches)."""
     out_r, out_p = [], []
-    while sum(a.size for a in out_r) < n:
+    for _ in range(100):  # a circle of (almost) zero area on the axis y = 0 has no such points: give up
+        if sum(a.size for a in out_r) >= n:
+            break
         rad = radius * np.sqrt(rng.uniform(size=2 * n))
         th = rng.uniform(0, 2 * np.pi, 2 * n)
         x = r_hat * np.cos(phi_hat) + rad * np.cos(th)
@@ -181,6 +183,7 @@ def test_grid_invariants_and_coverage_property(r_hat, phi_hat, rel_radius, delta
     assert np.all((g.azimuths > 0) & (g.azimuths < np.pi)) and np.all(g.ranges > 0)
     if radius > 0:
         r, phi = _disk(np.random.default_rng(seed), r_hat, phi_hat, radius, 300, g.options["min_range"])
+        assert r.size > 0 or radius < 1e-9 or phi_hat in (0.0, np.pi)  # only a degenerate circle has none
         assert g.covers(r, phi).all()
 
 

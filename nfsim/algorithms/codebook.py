@@ -337,8 +337,7 @@ def _fused_levels(dma: DMA, grid: PolarGrid, h: np.ndarray) -> tuple[np.ndarray,
     hh = h.reshape(nm, ne)
     proj = np.empty((grid.S_r, nm), dtype=complex)
     power = np.empty((grid.S_r, nm))
-    _nb_levels(grid.ranges, math.cos(grid.centre[1]), x, h2, k / (2 * np.pi), taper, off_re, off_im,
-               np.ascontiguousarray(hh.real), np.ascontiguousarray(hh.imag), proj, power)
+    _nb_levels(grid.ranges, math.cos(grid.centre[1]), x, h2, k / (2 * np.pi), taper, off_re, off_im, hh, proj, power)
     return proj, power
 
 
@@ -352,33 +351,54 @@ def _fused_scan(dma: DMA, grid: PolarGrid, ybar: np.ndarray) -> np.ndarray:
     return scores
 
 
-def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h_re, h_im, proj, power):
+def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, proj, power):
     """Per level s and strip i: sum_n conj(q) h and sum_n |q|^2 with q = taper e^{-jk d} + offset.
 
     d = |(r_s, phi_c) - e_{i,n}| exactly; the phasor is the polynomial of
     :func:`nfsim.physics.kernel.phasors` (same reduction, same coefficients), inlined so the loop
-    over the N_e elements of a strip vectorises with its three sums.
+    over the N_e elements of a strip vectorises with its three sums. The level-independent
+    parts are taken out of that loop, once per burst: sum_n conj(q) h = sum_n e^{jk d} (taper h)
+    + sum_n conj(offset) h and |q|^2 = taper^2 + |offset|^2 + 2 taper Re(e^{-jk d} conj(offset)),
+    which leaves six multiply-adds per element and level (within ~1e-12 of the direct sums).
     """
+    n_m, ne = h.shape
+    th_r = np.empty((n_m, ne))
+    th_i = np.empty((n_m, ne))
+    c_r = np.zeros(n_m)
+    c_i = np.zeros(n_m)
+    for i in range(n_m):
+        for n in range(ne):
+            hr, hi = h[i, n].real, h[i, n].imag
+            th_r[i, n] = taper[n] * hr
+            th_i[i, n] = taper[n] * hi
+            # conj(offset) h
+            c_r[i] += off_re[n] * hr + off_im[n] * hi
+            c_i[i] += off_re[n] * hi - off_im[n] * hr
+    u_r = np.empty(ne)
+    u_i = np.empty(ne)
+    c_p = 0.0
+    for n in range(ne):
+        u_r[n] = 2.0 * taper[n] * off_re[n]
+        u_i[n] = 2.0 * taper[n] * off_im[n]
+        c_p += taper[n] * taper[n] + off_re[n] * off_re[n] + off_im[n] * off_im[n]
     for s in range(ranges.shape[0]):
         r = ranges[s]
         for i in range(x.shape[0]):
             a = r * r - 2.0 * r * cos_c * x[i] + x[i] * x[i]
-            hr_, hi_ = h_re[i], h_im[i]
+            tr_, ti_ = th_r[i], th_i[i]
             acc_r = 0.0
             acc_i = 0.0
             acc_p = 0.0
-            for n in range(h2.shape[0]):
+            for n in range(ne):
                 cyc = np.sqrt(a + h2[n]) * cycles_per_m
                 cyc -= np.floor(cyc + 0.5)
                 re, im = _cis2pi(cyc)
-                # q = taper * exp(-2 pi j cyc) + offset
-                qr = taper[n] * re + off_re[n]
-                qi = taper[n] * (-im) + off_im[n]
-                acc_r += qr * hr_[n] + qi * hi_[n]
-                acc_i += qr * hi_[n] - qi * hr_[n]
-                acc_p += qr * qr + qi * qi
-            proj[s, i] = complex(acc_r, acc_i)
-            power[s, i] = acc_p
+                # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
+                acc_r += re * tr_[n] - im * ti_[n]
+                acc_i += re * ti_[n] + im * tr_[n]
+                acc_p += re * u_r[n] - im * u_i[n]
+            proj[s, i] = complex(acc_r + c_r[i], acc_i + c_i[i])
+            power[s, i] = acc_p + c_p
 
 
 def _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores):
