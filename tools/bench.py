@@ -183,10 +183,12 @@ def bench_study(results, quick):
 
     root = Path(__file__).resolve().parents[1]
     # The paper_r0 study itself (9 distances, adaptive + pooled fixed benchmark), fewer tracks:
-    # ~30 s of work on one worker, in tasks of 4 tracks, cluster start-up included.
+    # ~40 s of work on one worker, in tasks of 4 tracks, cluster start-up included (with 16 tracks,
+    # ~20 s since the slot path got faster, the ~2 s of start-up and numba cache loading alone
+    # held the 2-worker ratio near 1.75).
     from nfsim.study import scenario_from_dict
 
-    n = 4 if quick else 16
+    n = 4 if quick else 32
     raw = load_scenario(root / "scenarios" / "paper_r0.toml").with_overrides(trajectories=n)._raw()
     raw["study"]["batch"] = 4
     scenario = scenario_from_dict(raw, source="bench")
