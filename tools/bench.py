@@ -183,9 +183,9 @@ def bench_study(results, quick):
 
     root = Path(__file__).resolve().parents[1]
     # The paper_r0 study itself (9 distances, adaptive + pooled fixed benchmark), fewer tracks:
-    # ~40 s of work on one worker, in tasks of 4 tracks, cluster start-up included (with 16 tracks,
-    # ~20 s since the slot path got faster, the ~2 s of start-up and numba cache loading alone
-    # held the 2-worker ratio near 1.75).
+    # ~40 s of work on one worker, in tasks of 4 tracks, cluster start-up (~2 s with the numba
+    # cache loading) included. With 512-bit vectors the single worker is ~18 % faster while two
+    # workers gain nothing, so the ratio is ~1.72 rather than ~2.0 (docs/performance.md).
     from nfsim.study import scenario_from_dict
 
     n = 4 if quick else 32
