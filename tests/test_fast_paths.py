@@ -3,7 +3,7 @@
 Each estimation slot (nfsim.sim.engine) calls unvalidated internals: the compiled azimuth stepping
 and the trusted grid constructor (Algorithm 1), the fused burst channel, the fused sweep kernels
 and the tracker's scalar closed forms. They must give the same numbers as the public functions:
-bit for bit where the arithmetic is the same (grid, LoS channel, tracker, beam gains), and to
+bit for bit where the arithmetic is the same (grid, tracker, beam gains), and to
 rounding where only a summation order differs (the sweep's sums over elements and strips) or a
 loop is fused with fastmath (the burst channel, ~1e-11).
 """
@@ -19,7 +19,7 @@ from nfsim.algorithms.codebook import SweepCodebook, digital_combiner
 from nfsim.algorithms.grid import _AzimuthAxis, _azimuth_samples_python, _polar_grid, _step_azimuths, _uniform_grid
 from nfsim.algorithms.sweep import _locate
 from nfsim.algorithms.tracking import AdaptivePolicy, _weights, predict_velocity, velocity_weights
-from nfsim.physics.kernel import BeamGain, _burst_channel, _los
+from nfsim.physics.kernel import BeamGain, _burst_channel
 
 DMA0 = nfsim.DMA()
 
@@ -112,15 +112,14 @@ def test_trusted_grid_is_frozen_and_builds_its_level_tuples_on_demand():
 
 
 def test_burst_channel_equals_channel():
-    # _los is los_channel bit for bit; the fused burst (both positions in one compiled pass, with
-    # fastmath) is channel() to the phasor polynomial's accuracy (~1e-11), with the same draw
+    # the fused burst (both positions in one compiled pass, with fastmath) is channel() to the
+    # phasor polynomial's accuracy (~1e-11), with the same draw
     rng = np.random.default_rng(14)
     worst = 0.0
     for _ in range(100):
         r, phi = float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01))
         scat = (float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01)))
         seed = int(rng.integers(2**32))
-        np.testing.assert_array_equal(_los(DMA0, r, phi), nfsim.los_channel(DMA0, r, phi))
         want = nfsim.channel(DMA0, r, phi, [scat], rng=np.random.default_rng(seed))
         got_rng = np.random.default_rng(seed)
         got = _burst_channel(DMA0, r, phi, scat, got_rng)

@@ -257,58 +257,6 @@ class BeamGain:
 # --------------------------------------------------------------------------------------------------
 # The burst channel of one simulated slot (nfsim.sim): h_LoS + one scatterer, without validation
 # --------------------------------------------------------------------------------------------------
-def _los_cycles(r, phi, x, h2, lam, cycles, amp):  # pragma: no cover - compiled by numba
-    """d_n / lambda and lambda / (4 pi d_n) for the exact element distances d_n of (r, phi).
-
-    Compiled without fastmath: the float64 operations of :func:`nfsim.los_channel` in its order
-    (``_squared_distances``, sqrt, then the two quotients), bit for bit; :func:`phasors` follows.
-    """
-    c = math.cos(phi)
-    ne = h2.shape[0]
-    four_pi = 4 * np.pi
-    for i in range(x.shape[0]):
-        xi = x[i]
-        base = r * r - 2.0 * r * c * xi + xi * xi
-        for n in range(ne):
-            d = math.sqrt(base + h2[n])
-            cycles[i * ne + n] = d / lam
-            amp[i * ne + n] = lam / (four_pi * d)
-
-
-def _scale_into(amp, ph):  # pragma: no cover - compiled by numba
-    """ph *= amp (real amplitude times complex phasor, as numpy's float * complex)."""
-    for n in range(ph.shape[0]):
-        ph[n] = complex(amp[n] * ph[n].real, amp[n] * ph[n].imag)
-
-
-def _los_into(r, phi, x, h2, lam, cycles, amp, out):  # pragma: no cover - compiled by numba
-    """The three steps of :func:`_los` in one call (each keeps its own compiled arithmetic)."""
-    _los_cycles(r, phi, x, h2, lam, cycles, amp)
-    _fused_phasors(cycles, out)
-    _scale_into(amp, out)
-
-
-if _numba is not None:
-    # error_model="numpy": no zero-divisor branch (d > 0), so the loop vectorises
-    _los_cycles = _numba.njit(cache=True, nogil=True, error_model="numpy")(_los_cycles)
-    _scale_into = _numba.njit(cache=True, nogil=True)(_scale_into)
-    _los_into = _numba.njit(cache=True, nogil=True)(_los_into)
-
-
-def _los(dma: DMA, r: float, phi: float) -> np.ndarray:
-    """:func:`nfsim.los_channel` at one checked position (r > 0, phi floats), fused: ~3 us instead of ~25."""
-    if _numba is None:  # pragma: no cover
-        from .channel import los_channel
-
-        return los_channel(dma, r, phi)
-    x, h2 = _channel_constants(dma)
-    cycles = np.empty(dma.n_total)
-    amp = np.empty(dma.n_total)
-    out = np.empty(dma.n_total, dtype=np.complex128)
-    _los_into(float(r), float(phi), x, h2, dma.wavelength, cycles, amp, out)
-    return out
-
-
 _CHANNEL_CONSTANTS: dict = {}
 
 
@@ -326,8 +274,8 @@ def _channel_constants(dma: DMA) -> tuple[np.ndarray, np.ndarray]:
 def _burst_into(r, phi, sr, sphi, d, w, los_amp, x, h2, lam, out):  # pragma: no cover - compiled by numba
     """out = los_amp h_LoS(r, phi) + g h_LoS(sr, sphi), g = e^{-jw} e^{-jk d} lambda / (4 pi d), in one pass.
 
-    The arithmetic of :func:`_los_cycles` and the phasor polynomial per element for both
-    positions; d > 0 is the UE-scatterer distance.
+    Per element and position: the exact distance (as ``nfsim.los_channel``), the phasor
+    polynomial of :func:`phasors` and lambda / (4 pi d); d > 0 is the UE-scatterer distance.
     """
     k = 2.0 * np.pi / lam
     c4 = lam / (4 * np.pi)
