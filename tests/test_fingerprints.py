@@ -1,0 +1,46 @@
+"""No number changes: a dozen varied runs hash to the values recorded before the simulator's redesign.
+
+``tests/data/fingerprints.json`` was written by ``tools/fingerprint.py --write`` on the code before
+issue 11 (commit bf43815). Every per-TTI, per-slot, request and summary value of each run is
+compared bit for bit (SimPy's event count and the wall time aside). A real bug fix that changes
+numbers must re-record the file in its own commit, naming what changed.
+"""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = json.loads((ROOT / "tests" / "data" / "fingerprints.json").read_text())
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location("nfsim_fingerprint", ROOT / "tools" / "fingerprint.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+TOOL = _tool()
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCE))
+def test_run_tables_are_bit_identical_to_the_recorded_ones(name):
+    current = TOOL.compute([name], reference=REFERENCE)
+    assert TOOL.diff({name: REFERENCE[name]}, current) == []
+
+
+def test_the_check_can_fail():
+    # a planted one-ulp change in one gain is seen
+    import numpy as np
+
+    import nfsim
+
+    fields, seed = TOOL.CASES["adaptive_25m"]
+    run = nfsim.simulate(nfsim.LinkConfig.from_dict(dict(fields)), seed=seed)
+    gain = run.tti_columns["gain"].copy()
+    gain[7] = np.nextafter(gain[7], 2.0)
+    assert TOOL.column_hash(gain) != REFERENCE["adaptive_25m"]["tti"]["gain"]
+    assert TOOL.column_hash(run.tti_columns["gain"]) == REFERENCE["adaptive_25m"]["tti"]["gain"]
