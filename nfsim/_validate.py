@@ -11,7 +11,8 @@ import numbers
 
 import numpy as np
 
-__all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real", "check_scalar", "short_repr"]
+__all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real", "check_scalar", "check_int",
+           "check_fraction", "check_rng", "check_choice", "check_keys", "short_repr"]
 
 
 class NfsimValueError(ValueError):
@@ -166,3 +167,26 @@ def check_rng(name: str, rng) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise NfsimTypeError(f"'{name}' must be a numpy.random.Generator (got {type(rng).__name__})")
     return rng
+
+
+def check_choice(name: str, value, choices, *, none: bool = False):
+    """One of a few named options: ``'name' must be 'a' or 'b' (got ...)`` / ``must be one of a, b, c``.
+
+    ``none=True`` also accepts None (and says so in the message).
+    """
+    if (none and value is None) or (isinstance(value, str) and value in choices):
+        return value
+    choices = tuple(choices)
+    if len(choices) == 2 and not none:
+        rule = f"{choices[0]!r} or {choices[1]!r}"
+    else:
+        rule = f"one of {', '.join(choices)}" + (" or None" if none else "")
+    raise NfsimValueError(f"'{name}' must be {rule} (got {short_repr(value)})")
+
+
+def check_keys(what: str, given, known) -> None:
+    """Refuse unknown keys of a mapping by name: ``unknown <what> field 'x' (known: a, b)``."""
+    unknown = sorted(set(given) - set(known), key=str)
+    if unknown:
+        listed = ", ".join(sorted(known)) or "none"
+        raise NfsimTypeError(f"unknown {what} field {short_repr(unknown[0])} (known: {listed})")

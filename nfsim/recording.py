@@ -8,9 +8,9 @@ What a recording holds (timelines ``tti``, a sequence, and ``time``, a duration 
     world/array           static: the DMA's element positions (Points3D)
     world/track           static: the true track in the UE plane z = 0 (LineStrips3D)
     world/ue              the UE's true position, one per TTI (Points3D)
-    world/beam            the DL beam focus, one per beam change (Points3D; per TTI for genie)
+    world/beam            the DL beam focus, one per beam change (Points3D; per TTI for a moving focus)
     world/grid            the search grid of each estimation slot (Points3D, one batch per slot)
-    world/search_circle   the search circle C(p_hat, c_hat) of each slot (LineStrips3D)
+    world/search_circle   the search circle C(p_hat, c_hat) each slot's plan searched (LineStrips3D)
     metrics/gain          relative gain G/G_opt, one per TTI (Scalars)
     metrics/kappa         the QoS threshold kappa (Scalars, first and last TTI)
     metrics/snr_db        DL SNR [dB], one per TTI (Scalars)
@@ -20,6 +20,8 @@ plus a saved default blueprint: the 3D scene beside the gain / SNR / T_c time se
 
 Rerun is imported only here, and only when a :class:`RerunRecorder` records: saving to a file
 opens no socket. (The ``rerun`` viewer CLI sends analytics unless the environment sets ``CI``.)
+This module imports nothing of nfsim: it reads a run's tables by their column names, so the
+simulator can hand any finished run to any recorder.
 """
 
 from __future__ import annotations
@@ -75,8 +77,10 @@ def _log_run(run, sink) -> None:
     sink.points("world/ue", k, tti_s, track, radius=0.05, color=(40, 200, 80))
 
     seg = tti.segment.to_numpy()
-    starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]) if cfg.scheme != "genie" else np.arange(len(tti))
-    focus = _xyz(tti.focus_r_m.to_numpy()[starts], tti.focus_phi_rad.to_numpy()[starts])
+    fr, fp = tti.focus_r_m.to_numpy(), tti.focus_phi_rad.to_numpy()
+    # a new segment, or a focus that moves within one (the genie, a beam steered along a track)
+    starts = np.flatnonzero(np.r_[True, (seg[1:] != seg[:-1]) | (fr[1:] != fr[:-1]) | (fp[1:] != fp[:-1])])
+    focus = _xyz(fr[starts], fp[starts])
     sink.points("world/beam", k[starts], tti_s, focus, radius=0.07, color=(255, 80, 60))
 
     slots = run.slots
@@ -87,8 +91,8 @@ def _log_run(run, sink) -> None:
         pts = _xyz(*np.concatenate(grids).T) if sum(lengths) else np.zeros((0, 3))
         sink.points("world/grid", est.tti.to_numpy(), tti_s, pts, lengths=lengths, radius=0.01,
                     color=(250, 200, 40))
-        prev = slots.shift(1)[slots.trigger != "initial"]
-        circles = [_circle(r, p, c) for r, p, c in zip(prev.r_hat_m, prev.phi_hat_rad, est.radius_m)]
+        # the circle each slot's plan searched (its centre and the radius swept)
+        circles = [_circle(r, p, c) for r, p, c in zip(est.centre_r_m, est.centre_phi_rad, est.radius_m)]
         sink.strips("world/search_circle", est.tti.to_numpy(), tti_s, circles, color=(250, 200, 40))
 
     sink.scalars("metrics/gain", k, tti_s, tti.gain.to_numpy())

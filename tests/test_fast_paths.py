@@ -1,11 +1,12 @@
-"""The simulator's per-slot fast paths against the public, validated reference paths they replace.
+"""The simulator's per-slot fast paths against the public, validated reference paths and the Python oracles.
 
-Each estimation slot (nfsim.sim.engine) calls unvalidated internals: the compiled azimuth stepping
-and the trusted grid constructor (Algorithm 1), the fused burst channel, the fused sweep kernels
-and the tracker's scalar closed forms. They must give the same numbers as the public functions:
-bit for bit where the arithmetic is the same (grid, tracker, beam gains), and to
-rounding where only a summation order differs (the sweep's sums over elements and strips) or a
-loop is fused with fastmath (the burst channel, ~1e-11).
+Each estimation slot (nfsim.sim) calls public plans: ``GridPlan`` (Algorithm 1, compiled stepping
+and selection), ``BurstChannel`` (the fused burst), ``SweepPlan`` (the fused sweep kernels) and the
+tracker's ``CoherencePlan``; the closed forms are one compiled kernel each
+(nfsim.physics.closed_forms). They must give the same numbers as the public functions and the
+slow Python oracles (tests/oracles.py): bit for bit where the arithmetic is the same (grid,
+tracker, closed forms), and to rounding where only a summation order differs (the sweep's sums
+over elements and strips) or a loop is fused with fastmath (the burst channel, ~1e-11).
 """
 
 import math
@@ -14,12 +15,13 @@ import numpy as np
 import pytest
 
 import nfsim
-from nfsim.algorithms import grid as grid_mod
+import oracles
 from nfsim.algorithms.codebook import SweepCodebook, digital_combiner
-from nfsim.algorithms.grid import _AzimuthAxis, _azimuth_samples_python, _polar_grid, _step_azimuths, _uniform_grid
-from nfsim.algorithms.sweep import _locate
-from nfsim.algorithms.tracking import AdaptivePolicy, _weights, predict_velocity, velocity_weights
-from nfsim.physics.kernel import BeamGain, _burst_channel
+from nfsim.algorithms.grid import azimuths as azimuth_mod
+from nfsim.algorithms.grid.levels import dynamic_levels
+from nfsim.algorithms.tracking import AdaptivePolicy, Estimate, Fix, predict_velocity, velocity_weights
+from nfsim.algorithms.tracking.alg2 import _weights
+from nfsim.physics import closed_forms
 
 DMA0 = nfsim.DMA()
 
@@ -32,39 +34,69 @@ def _circles(rng, n):
         yield r_hat, phi_hat, radius
 
 
+# -- the closed forms: one compiled kernel each, bit for bit the numpy expressions -----------------------------
+def test_closed_form_kernels_equal_the_numpy_expressions():
+    rng = np.random.default_rng(10)
+    r = np.concatenate([rng.uniform(0.01, 5000.0, 20000), [1.0, 2707.0, 1e-300, 1e300]])
+    for r_lim in (5.0, 138.7, 2707.3, float(nfsim.focus_limit_range(DMA0, 0.99))):
+        got, want = closed_forms.depth_closed_form(r, r_lim), oracles.depth_numpy(r, r_lim)
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)
+        reg = closed_forms.range_regions(r, r_lim)
+        np.testing.assert_array_equal(reg, np.stack([r - want[0], r + want[1]], axis=1))
+    phi = np.concatenate([rng.uniform(0.0, np.pi, 20000), [0.0, np.pi, 1e-310, np.pi / 2]])
+    for step in (1e-4, 0.0123, 0.5, 2.0):
+        np.testing.assert_array_equal(closed_forms.width_closed_form(phi, step), oracles.width_numpy(phi, step))
+    # broadcasting against an array of fractions, as the public functions do
+    kappa = np.array([[0.3], [0.5], [0.9]])
+    got = nfsim.depth_limits(DMA0, r[:50], kappa)
+    want = oracles.depth_numpy(r[:50], nfsim.focus_limit_range(DMA0, kappa))
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_coherence_plan_equals_coherence_distance_and_the_old_tracker():
+    rng = np.random.default_rng(16)
+    for angular in ("closed", "exact"):
+        for kappa in (0.3, 0.5, 0.9):
+            plan = nfsim.CoherencePlan(DMA0, kappa, angular=angular)
+            r_lim, step = float(nfsim.focus_limit_range(DMA0, kappa)), float(nfsim.cos_step(DMA0, kappa))
+            for _ in range(300):
+                r, phi = float(rng.uniform(1.0, 300.0)), float(rng.uniform(0.0, np.pi))
+                c = plan.distance(r, phi)
+                assert c == float(nfsim.coherence_distance(DMA0, r, phi, kappa, angular=angular))
+                assert c == oracles.coherence_python(r, phi, r_lim, step, angular)
+
+
+# -- Algorithm 1 ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["closed", "exact", "uniform"])
 @pytest.mark.parametrize("spacing", ["contiguous", "published"])
 def test_compiled_azimuth_stepping_equals_the_python_loop(kind, spacing):
     rng = np.random.default_rng(11)
     for _ in range(60):
         step = float(10 ** rng.uniform(-3.5, -0.3))
-        axis = _AzimuthAxis(kind, step, DMA0, 0.99)
+        axis = azimuth_mod.AzimuthAxis(kind, step)
+        ref = oracles.AxisReference(kind, step)
+        assert (axis.lo_valid, axis.hi_valid) == (ref.lo_valid, ref.hi_valid)
         lo = float(rng.uniform(0.0, np.pi))
         hi = float(rng.uniform(lo, np.pi))
-        want = _azimuth_samples_python(axis, lo, hi, spacing, 10**6)
-        got = _step_azimuths(grid_mod._KINDS[kind], axis.s, axis.lo_valid, axis.hi_valid, lo, hi,
-                             spacing == "published", 10**6)
-        np.testing.assert_array_equal(got, want)
+        want = oracles.azimuth_samples_python(ref, lo, hi, spacing, 10**6)
+        np.testing.assert_array_equal(azimuth_mod.azimuth_samples(axis, lo, hi, spacing, 10**6), want)
 
 
 def _reference_grid(g):
     """The same grid through the validating constructor, kept sets by testing every (level, azimuth) pair."""
-    half = grid_mod._level_extent(g.ranges, g.range_regions, g.centre[0], g.radius, g.options["min_range"],
-                                  g.options["selection"])
-    reg = g.azimuth_regions
-    keep = (reg[None, :, 1] >= g.centre[1] - half[:, None]) & (reg[None, :, 0] <= g.centre[1] + half[:, None])
-    kept = tuple(np.nonzero(row)[0] for row in keep)
-    return nfsim.PolarGrid(g.ranges, g.range_regions, g.azimuths, g.azimuth_regions, kept, g.centre, g.radius,
-                           g.delta, g.options)
+    return nfsim.PolarGrid(g.ranges, g.range_regions, g.azimuths, g.azimuth_regions, oracles.kept_sets(g), g.centre,
+                           g.radius, g.delta, g.options)
 
 
 @pytest.mark.parametrize("angular", ["closed", "exact"])
 @pytest.mark.parametrize("rule", ["covering", "published"])
-def test_trusted_grid_equals_the_validated_construction(angular, rule):
+def test_grid_plan_equals_the_validated_construction(angular, rule):
     rng = np.random.default_rng(12)
     for r_hat, phi_hat, radius in _circles(rng, 40):
         delta = float(rng.choice([0.8, 0.9, 0.99]))
-        g = _polar_grid(DMA0, r_hat, phi_hat, radius, delta, angular, rule, min(DMA0.aperture, r_hat))
+        g = nfsim.GridPlan.dynamic(DMA0, delta, angular=angular, rule=rule)(r_hat, phi_hat, radius)
         pub = nfsim.polar_grid(DMA0, r_hat, phi_hat, radius, delta, angular=angular, rule=rule)
         ref = _reference_grid(g)
         for name in ("ranges", "range_regions", "azimuths", "azimuth_regions", "points", "level_index",
@@ -87,18 +119,21 @@ def test_trusted_grid_equals_the_validated_construction(angular, rule):
             np.testing.assert_array_equal(g.azimuth_regions, want)
 
 
-def test_trusted_uniform_grid_equals_the_validated_construction():
+def test_uniform_grid_plan_equals_the_validated_construction():
     rng = np.random.default_rng(13)
     for r_hat, phi_hat, radius in _circles(rng, 30):
         dr, dphi = float(rng.uniform(0.02, 0.5)), float(rng.uniform(0.002, 0.05))
-        g = _uniform_grid(r_hat, phi_hat, radius, dr, dphi, 0.99, "covering", min(DMA0.aperture, r_hat))
+        g = nfsim.GridPlan.uniform(DMA0, dr, dphi, delta=0.99)(r_hat, phi_hat, radius)
         ref = _reference_grid(g)
         for name in ("ranges", "range_regions", "azimuths", "azimuth_regions", "points", "level_index"):
             np.testing.assert_array_equal(getattr(g, name), getattr(ref, name), err_msg=name)
+        pub = nfsim.uniform_grid(DMA0, r_hat, phi_hat, radius, dr, dphi, delta=0.99)
+        np.testing.assert_array_equal(g.points, pub.points)
 
 
-def test_trusted_grid_is_frozen_and_builds_its_level_tuples_on_demand():
-    g = _polar_grid(DMA0, 20.0, 1.0, 3.0, 0.99, "closed", "covering", DMA0.aperture)
+def test_grid_plan_checks_its_circle_and_builds_frozen_grids_with_lazy_level_tuples():
+    plan = nfsim.GridPlan.dynamic(DMA0, 0.99)
+    g = plan(20.0, 1.0, 3.0)
     assert "level_azimuth_index" not in vars(g)
     assert len(g.level_azimuth_index) == g.S_r == len(g.level_azimuths)
     assert g.level_azimuth_index is g.level_azimuth_index  # built once
@@ -109,12 +144,36 @@ def test_trusted_grid_is_frozen_and_builds_its_level_tuples_on_demand():
         g.delta = 0.5
     with pytest.raises(AttributeError):
         g.no_such_field
+    for args, message in (((0.0, 1.0, 1.0), "'r_hat' must be > 0"), ((5.0, 4.0, 1.0), "'phi_hat' must be"),
+                          ((5.0, 1.0, -1.0), "'radius' must be >= 0"), ((5.0, np.nan, 1.0), "'phi_hat' must be a number")):
+        with pytest.raises(ValueError, match=message):
+            plan(*args)
+    with pytest.raises(ValueError, match="'delta' must be in the open interval"):
+        nfsim.GridPlan.dynamic(DMA0, 1.5)
 
 
+def test_compiled_radial_levels_equal_the_numpy_expression():
+    # steps 9-13 in closed form: levels 1 / (u1 - 2 j / r_lim), the last moved to 1 / uf if u <= 0
+    rng = np.random.default_rng(18)
+    for _ in range(3000):
+        r_lim = float(rng.uniform(5.0, 500.0))
+        r_start = float(rng.uniform(1.0, 100.0))
+        r_stop = r_start + float(rng.uniform(0.0, 3.0 * r_start))
+        got = dynamic_levels(r_lim, r_start, r_stop, 10**6)
+        u1, uf = 1.0 / r_start, 1.0 / r_stop
+        more = max(math.floor(((u1 - uf) * r_lim + 1.0) / 2.0), 0) if u1 - 1.0 / r_lim >= uf else 0
+        u = u1 - 2.0 * np.arange(more + 1) / r_lim
+        if u[-1] <= 0.0:
+            u[-1] = uf
+        np.testing.assert_array_equal(got, 1.0 / u)
+
+
+# -- the burst and the sweep -----------------------------------------------------------------------------------
 def test_burst_channel_equals_channel():
     # the fused burst (both positions in one compiled pass, with fastmath) is channel() to the
     # phasor polynomial's accuracy (~1e-11), with the same draw
     rng = np.random.default_rng(14)
+    burst = nfsim.BurstChannel(DMA0)
     worst = 0.0
     for _ in range(100):
         r, phi = float(rng.uniform(1.5, 80.0)), float(rng.uniform(0.01, np.pi - 0.01))
@@ -122,22 +181,25 @@ def test_burst_channel_equals_channel():
         seed = int(rng.integers(2**32))
         want = nfsim.channel(DMA0, r, phi, [scat], rng=np.random.default_rng(seed))
         got_rng = np.random.default_rng(seed)
-        got = _burst_channel(DMA0, r, phi, scat, got_rng)
+        got = burst(r, phi, scat, rng=got_rng)
         worst = max(worst, np.max(np.abs(got - want)) / np.max(np.abs(want)))
         ref_rng = np.random.default_rng(seed)
         nfsim.scatterer_channel(DMA0, r, phi, *scat, rng=ref_rng)
         assert got_rng.uniform() == ref_rng.uniform()  # one draw, as scatterer_channel
         blocked = 0.1 * nfsim.los_channel(DMA0, r, phi) + nfsim.scatterer_channel(
             DMA0, r, phi, *scat, rng=np.random.default_rng(seed))
-        got = _burst_channel(DMA0, r, phi, scat, np.random.default_rng(seed), 0.1)
+        got = burst(r, phi, scat, rng=np.random.default_rng(seed), los_amplitude=0.1)
         worst = max(worst, np.max(np.abs(got - blocked)) / np.max(np.abs(blocked)))
     assert worst < 1e-10
     with pytest.raises(ValueError, match="scatterer_r"):
-        _burst_channel(DMA0, 10.0, 1.0, (10.0, 1.0), np.random.default_rng(0))
+        burst(10.0, 1.0, (10.0, 1.0), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="'r' and 'scatterer' must be finite"):
+        burst(-1.0, 1.0, (10.0, 1.0), rng=np.random.default_rng(0))
 
 
-def test_fused_sweep_matches_the_stored_combiners():
+def test_fused_sweep_matches_the_stored_combiners_and_the_sweep_plan_is_sweep():
     rng = np.random.default_rng(15)
+    plan = nfsim.SweepPlan(DMA0, pilots=200)
     for r_hat, phi_hat, radius in _circles(rng, 12):
         radius = min(radius, 0.3 * r_hat)
         g = nfsim.polar_grid(DMA0, r_hat, phi_hat, radius, 0.99)
@@ -157,62 +219,48 @@ def test_fused_sweep_matches_the_stored_combiners():
         v = digital_combiner(DMA0, g.points[:, 0], g.points[:, 1], phi_centre=g.centre[1])
         np.testing.assert_allclose(fused.scan(two), np.abs(np.conj(v[:, 3]) + 1j * np.conj(v[:, 5])) ** 2,
                                    rtol=1e-14, atol=1e-14)
-        # the engine's _locate is sweep's estimate with the same draw
+        # the simulator's SweepPlan is sweep's estimate with the same draw
         seed = int(rng.integers(2**32))
         est = nfsim.sweep(DMA0, g, h, rng=np.random.default_rng(seed))
-        x_u = float(np.sqrt(nfsim.dbm_to_watt(5.0)))
-        r, phi, used = _locate(DMA0, g, h, 200, x_u, float(nfsim.dbm_to_watt(-94.0)), np.random.default_rng(seed))
-        assert (r, phi, used) == (est.r, est.phi, est.pilots_used)
+        assert plan(g, h, rng=np.random.default_rng(seed)) == (est.r, est.phi, est.pilots_used)
+    g = nfsim.polar_grid(DMA0, 20.0, 1.0, 1.0, 0.99)
+    with pytest.raises(ValueError, match="'pilots' must be >= the number of radial levels"):
+        nfsim.SweepPlan(DMA0, pilots=1)(g, np.ones(DMA0.n_total, dtype=complex), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="'channel' must be a complex128 array"):
+        plan(g, np.ones(5, dtype=complex), rng=np.random.default_rng(0))
 
 
+# -- the tracker's step ---------------------------------------------------------------------------------------
 def test_policy_fast_paths_equal_the_public_functions():
-    rng = np.random.default_rng(16)
-    for angular in ("closed", "exact"):
-        pol = AdaptivePolicy(DMA0, angular=angular)
-        for _ in range(200):
-            r, phi = float(rng.uniform(1.0, 100.0)), float(rng.uniform(0.0, np.pi))
-            assert pol._coherence(r, phi) == pol.coherence_distance(r, phi)
     for gamma in (1.05, 2.0, 3.7):
         for n in (1, 2, 7, 255, 256, 257, 1200, 3000):
             np.testing.assert_array_equal(_weights(n, gamma), velocity_weights(n, gamma))
     # a tracker over many slots predicts what predict_velocity gives for the whole history
     pol = AdaptivePolicy(DMA0)
-    state = pol.start((10.0, 1.0, 0), (10.001, 1.0, 1), 5e-4).state
+    state = pol.start(Fix(10.0, 1.0, 0), Fix(10.001, 1.0, 1)).state
     for k in range(2, 400):
-        state = pol.update(state, 10.0 + 0.002 * k + 1e-4 * math.sin(k), 1.0 + 1e-4 * k, k, 5e-4).state
+        est = Estimate(10.0 + 0.002 * k + 1e-4 * math.sin(k), 1.0 + 1e-4 * k, k, "scheduled")
+        state = pol.update(state, est, k).state
         if k % 37 == 0:
-            assert state.u_pred == predict_velocity(state.speeds, pol.gamma, pol.u_th)
-            assert state.c_kappa == pol.coherence_distance(state.r_hat, state.phi_hat)
+            assert state.u_pred == predict_velocity(state.speeds, pol.params.gamma, pol.params.speed_threshold)
+            assert state.c_kappa == float(nfsim.coherence_distance(DMA0, state.r_hat, state.phi_hat, 0.5))
     # a state the policy has not seen (no memo) gives the same decision as one it has
-    fresh = AdaptivePolicy(DMA0).update(state, 11.0, 1.05, 400, 5e-4)
-    again = pol.update(state, 11.0, 1.05, 400, 5e-4)
+    est = Estimate(11.0, 1.05, 400, "scheduled")
+    fresh = AdaptivePolicy(DMA0).update(state, est, 400)
+    again = pol.update(state, est, 400)
     assert fresh == again
 
 
-def test_trusted_beam_gain_equals_the_validated_plan():
+def test_beam_gain_fast_path_is_its_call_and_checks_its_input():
     rng = np.random.default_rng(17)
     for dma in (DMA0, nfsim.DMA(attenuation=2.0)):
         for _ in range(20):
             r_hat, phi_hat = float(rng.uniform(1.5, 60.0)), float(rng.uniform(0.0, np.pi))
             r, phi = rng.uniform(1.5, 60.0, 50), rng.uniform(0.0, np.pi, 50)
-            np.testing.assert_array_equal(BeamGain._trusted(dma, r_hat, phi_hat)._gains(r, phi),
-                                          BeamGain(dma, r_hat, phi_hat)(r, phi))
-
-
-def test_compiled_radial_levels_equal_the_numpy_expression():
-    # steps 9-13 in closed form: levels 1 / (u1 - 2 j / r_lim), the last moved to 1 / uf if u <= 0
-    rng = np.random.default_rng(18)
-    for _ in range(3000):
-        r_lim = float(rng.uniform(5.0, 500.0))
-        r_start = float(rng.uniform(1.0, 100.0))
-        r_stop = r_start + float(rng.uniform(0.0, 3.0 * r_start))
-        got = grid_mod._dynamic_levels(r_lim, r_start, r_stop, 10**6)
-        u1, uf = 1.0 / r_start, 1.0 / r_stop
-        more = max(math.floor(((u1 - uf) * r_lim + 1.0) / 2.0), 0) if u1 - 1.0 / r_lim >= uf else 0
-        u = u1 - 2.0 * np.arange(more + 1) / r_lim
-        if u[-1] <= 0.0:
-            u[-1] = uf
-        np.testing.assert_array_equal(got, 1.0 / u)
+            beam = nfsim.BeamGain(dma, r_hat, phi_hat)
+            np.testing.assert_array_equal(beam.gains(r, phi), beam(r, phi))
+    with pytest.raises(ValueError, match="must be 1-D float64 arrays"):
+        nfsim.BeamGain(DMA0, 10.0, 1.0).gains([10.0], [1.0])
 
 
 def test_dma_identity_hash_and_equality():

@@ -219,7 +219,7 @@ def test_gains_in_unit_interval_and_one_at_the_focus(dma, u, phi, u_hat, phi_hat
     assert np.isfinite(og) and og > 0
 
 
-@pytest.mark.parametrize("backend", nfsim.physics.kernel.BACKENDS)
+@pytest.mark.parametrize("backend", nfsim.physics.beam_gain.BACKENDS)
 def test_gain_of_a_ue_on_an_element_is_finite(backend):
     """z0 = 0 puts element n = 0 of each strip in the UE plane; a UE there must not give NaN (it did)."""
     dma = nfsim.DMA(n_microstrips=2, n_elements=2, microstrip_spacing=LAM / 10, height=0.0)

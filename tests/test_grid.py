@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import nfsim
-from nfsim.algorithms.grid import _dynamic_levels
+from nfsim.algorithms.grid.levels import dynamic_levels as _dynamic_levels
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 DMA0 = nfsim.DMA()

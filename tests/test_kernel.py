@@ -1,4 +1,4 @@
-"""The fast per-TTI gain path (float32 trig on float64-reduced phases) against the complex128 reference."""
+"""The fast per-TTI gain paths (fixed and moving focus) against the complex128 reference relative_gain."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 import nfsim
 
 
-@pytest.mark.parametrize("backend", nfsim.physics.kernel.BACKENDS)
+@pytest.mark.parametrize("backend", nfsim.physics.beam_gain.BACKENDS)
 @pytest.mark.parametrize("seed", range(6))
 def test_beam_gain_matches_the_exact_reference(seed, backend):
     rng = np.random.default_rng(seed)
@@ -23,7 +23,7 @@ def test_beam_gain_matches_the_exact_reference(seed, backend):
     assert fast.shape == r.shape and np.all((fast >= 0) & (fast <= 1))
 
 
-@pytest.mark.parametrize("backend", nfsim.physics.kernel.BACKENDS)
+@pytest.mark.parametrize("backend", nfsim.physics.beam_gain.BACKENDS)
 def test_beam_gain_default_array_4000_tti_track(backend):
     dma = nfsim.DMA()
     k = np.arange(4000)
@@ -43,5 +43,36 @@ def test_beam_gain_broadcasts_and_validates(dma):
 
 
 def test_unknown_backend_is_refused(dma):
-    with pytest.raises(ValueError, match="'backend' must be one of"):
+    with pytest.raises(ValueError, match="'backend' must be 'numba' or 'numpy' \\(got 'cuda'\\)"):
         nfsim.BeamGain(dma, 10.0, 1.0, backend="cuda")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_moving_focus_matches_the_exact_reference(seed):
+    # each TTI against its own focus: a beam steered along a track behind the UE, lossy arrays too
+    rng = np.random.default_rng(100 + seed)
+    dma = nfsim.DMA(n_elements=int(rng.integers(50, 400)), n_microstrips=int(rng.integers(1, 16)),
+                    height=float(rng.uniform(-2, 2)), attenuation=float(rng.choice([0.0, 0.8])))
+    n = 500
+    r = rng.uniform(2, 60, n)
+    phi = rng.uniform(0.05, 3.1, n)
+    r_hat = r + rng.normal(0, 0.05, n) * np.where(rng.uniform(size=n) < 0.5, 1.0, 40.0)
+    r_hat = np.maximum(r_hat, 0.5)
+    phi_hat = phi + rng.normal(0, 0.01, n)
+    fast = nfsim.MovingBeamGain(dma)(r, phi, r_hat, phi_hat)
+    ref = nfsim.relative_gain(dma, r, phi, r_hat, phi_hat)
+    assert np.max(np.abs(fast - ref)) < 1e-9
+    # a focus that stands still is the fixed-focus plan
+    fixed = nfsim.BeamGain(dma, 20.0, 1.0).gains(r, phi)
+    moving = nfsim.MovingBeamGain(dma).gains(r, phi, np.full(n, 20.0), np.full(n, 1.0))
+    assert np.max(np.abs(fixed - moving)) < 1e-10
+
+
+def test_moving_focus_broadcasts_and_validates(dma):
+    plan = nfsim.MovingBeamGain(dma)
+    assert plan(np.full((2, 3), 10.0), 1.0, 10.0, 1.0).shape == (2, 3)
+    np.testing.assert_allclose(plan(10.0, 1.0, 10.0, 1.0), 1.0, atol=1e-9)
+    with pytest.raises(ValueError, match="'r_hat' must be > 0"):
+        plan(10.0, 1.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="one focus per position"):
+        plan.gains(np.ones(3), np.ones(3), np.ones(2), np.ones(2))

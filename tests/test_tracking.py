@@ -1,4 +1,8 @@
-"""Policy logic of Algorithm 2 and its benchmarks (nfsim.algorithms.tracking), chapter Sec. 4.3 + NOTES.md errata."""
+"""Policy logic of Algorithm 2 and its benchmarks (nfsim.algorithms.tracking), chapter Sec. 4.3 + NOTES.md errata.
+
+The policies follow the time-aware protocol of nfsim.algorithms.tracking.protocol: start(first, second),
+plan(state, now, trigger), update(state, estimate, now); a decision carries a beam schedule.
+"""
 
 import math
 
@@ -8,8 +12,14 @@ import pytest
 import nfsim
 from nfsim.algorithms.tracking import (
     AdaptivePolicy,
+    Alg2Params,
+    Estimate,
     EveryTTIPolicy,
+    Fix,
+    FixedFocus,
+    FixedParams,
     FixedPolicy,
+    FollowTruth,
     GeniePolicy,
     TrackerState,
     coherence_time,
@@ -86,12 +96,23 @@ def _radial_positions(dma, r0, speed, ttis):
     return r, np.full_like(r, np.pi / 2)
 
 
+def _start(policy, r, phi, k=(0, 1)):
+    return policy.start(Fix(r[0], phi[0], k[0]), Fix(r[1], phi[1], k[1]))
+
+
+def _update(policy, state, r, phi, k, trigger="scheduled"):
+    return policy.update(state, Estimate(r, phi, k, trigger), k)
+
+
 def test_start_seeds_u0_from_the_two_known_positions(dma, adaptive):
     r, phi = _radial_positions(dma, 25.0, 10.0, [0, 1])
-    dec = adaptive.start((r[0], phi[0], 0), (r[1], phi[1], 1), TTI)
+    dec = _start(adaptive, r, phi)
     st = dec.state
-    assert math.isclose(dec.u_measured, 10.0, rel_tol=1e-9)
-    assert st.speeds == (dec.u_measured,) and math.isclose(st.u_pred, 10.0, rel_tol=1e-9)
+    u = dec.report["u_measured_mps"]
+    assert math.isclose(u, 10.0, rel_tol=1e-9)
+    assert st.speeds == (u,) and math.isclose(st.u_pred, 10.0, rel_tol=1e-9)
+    assert dec.beam == FixedFocus(r[1], phi[1])  # the beam on the second known position
+    assert dec.report == {"t_c_s": st.t_c, "u_measured_mps": u, "u_hat_mps": st.u_pred, "c_kappa_m": st.c_kappa}
     c = float(nfsim.coherence_distance(dma, r[1], phi[1], 0.5))
     assert math.isclose(st.c_kappa, c, rel_tol=1e-12)
     assert math.isclose(st.t_c, c / (10.0 * 1.5), rel_tol=1e-9)
@@ -101,10 +122,11 @@ def test_start_seeds_u0_from_the_two_known_positions(dma, adaptive):
 
 def test_update_follows_alg2_steps_12_to_15(dma, adaptive):
     r, phi = _radial_positions(dma, 15.0, 8.0, [0, 1, 40, 90])
-    dec = adaptive.start((r[0], phi[0], 0), (r[1], phi[1], 1), TTI)
-    dec = adaptive.update(dec.state, r[2], phi[2], 40, TTI)
-    dec = adaptive.update(dec.state, r[3], phi[3], 90, TTI)
+    dec = _start(adaptive, r, phi)
+    dec = _update(adaptive, dec.state, r[2], phi[2], 40)
+    dec = _update(adaptive, dec.state, r[3], phi[3], 90)
     st = dec.state
+    assert dec.beam == FixedFocus(r[3], phi[3])  # the beam on the estimate
     # every measured speed is 8 m/s on this constant-speed radial track, so is the prediction
     np.testing.assert_allclose(st.speeds, 8.0, rtol=1e-9)
     assert math.isclose(st.u_pred, 8.0, rel_tol=1e-9)
@@ -115,31 +137,31 @@ def test_update_follows_alg2_steps_12_to_15(dma, adaptive):
 
 def test_slow_ue_is_floored_at_u_th(dma, adaptive):
     r, phi = _radial_positions(dma, 25.0, 0.5, [0, 1])
-    st = adaptive.start((r[0], phi[0], 0), (r[1], phi[1], 1), TTI).state
+    st = _start(adaptive, r, phi).state
     assert st.u_pred == 2.5
     assert math.isclose(st.t_c, st.c_kappa / (2.5 * 1.5), rel_tol=1e-12)
 
 
 def test_plan_radius_grows_on_consecutive_outages_and_is_capped(dma, adaptive):
     st = TrackerState(20.0, 1.2, 10, (10.0,), 10.0, 0.4, 0.02, 0)
-    plan = adaptive.plan(st)
+    plan = adaptive.plan(st, 15, "scheduled")
     assert plan.grid == "nonuniform" and math.isclose(plan.radius, 0.4 * 2.5)
     assert (plan.r_hat, plan.phi_hat, plan.delta) == (20.0, 1.2, 0.99)
-    assert math.isclose(adaptive.plan(st, outage=True).radius, 0.4 * 2.5 * 2.0)
+    assert math.isclose(adaptive.plan(st, 15, "outage").radius, 0.4 * 2.5 * 2.0)
     second = TrackerState(20.0, 1.2, 10, (10.0,), 10.0, 0.4, 0.02, 1)  # after one outage slot
-    assert math.isclose(adaptive.plan(second, outage=True).radius, 0.4 * 2.5 * 4.0)
+    assert math.isclose(adaptive.plan(second, 15, "outage").radius, 0.4 * 2.5 * 4.0)
     many = TrackerState(20.0, 1.2, 10, (10.0,), 10.0, 0.4, 0.02, 10)
-    assert math.isclose(adaptive.plan(many, outage=True).radius, 0.5 * 20.0)  # max_radius_fraction * r_hat
+    assert math.isclose(adaptive.plan(many, 15, "outage").radius, 0.5 * 20.0)  # max_radius_fraction * r_hat
     # a scheduled slot resets the streak
-    dec = adaptive.update(second, 20.01, 1.2, 20, TTI, outage=False)
+    dec = _update(adaptive, second, 20.01, 1.2, 20)
     assert dec.state.streak == 0
-    assert adaptive.update(second, 20.01, 1.2, 20, TTI, outage=True).state.streak == 2
+    assert _update(adaptive, second, 20.01, 1.2, 20, "outage").state.streak == 2
 
 
 def test_update_refuses_time_going_backwards(adaptive):
     st = TrackerState(20.0, 1.2, 10, (10.0,), 10.0, 0.4, 0.02, 0)
     with pytest.raises(ValueError, match="'tti' must follow the previous slot's TTI 10"):
-        adaptive.update(st, 20.0, 1.2, 10, TTI)
+        _update(adaptive, st, 20.0, 1.2, 10)
 
 
 def test_exact_angular_limits_change_c_kappa_off_broadside(dma):
@@ -155,49 +177,56 @@ def test_exact_angular_limits_change_c_kappa_off_broadside(dma):
 def test_every_tti_always_asks_for_the_next_tti(dma):
     pol = EveryTTIPolicy(dma)
     r, phi = _radial_positions(dma, 25.0, 10.0, [0, 1, 2])
-    dec = pol.start((r[0], phi[0], 0), (r[1], phi[1], 1), TTI)
+    dec = _start(pol, r, phi)
     assert dec.interval_ttis == 1
-    assert pol.update(dec.state, r[2], phi[2], 2, TTI).interval_ttis == 1
-    assert pol.plan(dec.state).radius == AdaptivePolicy(dma).plan(dec.state).radius
+    assert _update(pol, dec.state, r[2], phi[2], 2).interval_ttis == 1
+    assert pol.plan(dec.state, 2, "scheduled").radius == AdaptivePolicy(dma).plan(dec.state, 2, "scheduled").radius
 
 
 def test_fixed_keeps_its_interval_and_uniform_resolution(dma):
-    pol = FixedPolicy(dma, t_fix=0.0203, dr_fix=0.2, dphi_fix=0.011)
+    pol = FixedPolicy(dma, params=FixedParams(t_fix=0.0203, dr_fix=0.2, dphi_fix=0.011))
     r, phi = _radial_positions(dma, 10.0, 10.0, [0, 1, 41, 81])
-    dec = pol.start((r[0], phi[0], 0), (r[1], phi[1], 1), TTI)
+    dec = _start(pol, r, phi)
     intervals = [dec.interval_ttis]
     for k, rr in zip([41, 81], r[2:]):
-        dec = pol.update(dec.state, rr, np.pi / 2, k, TTI)
+        dec = _update(pol, dec.state, rr, np.pi / 2, k)
         intervals.append(dec.interval_ttis)
     assert intervals == [40, 40, 40]  # floor(20.3 ms / 0.5 ms)
-    plan = pol.plan(dec.state)
+    plan = pol.plan(dec.state, 81, "scheduled")
     assert (plan.grid, plan.dr, plan.dphi) == ("uniform", 0.2, 0.011)
     # the circle covers the displacement expected over T_fix, with Alg. 2's margins
     assert math.isclose(plan.radius, 2.5 * 1.5 * dec.state.u_pred * 0.0203, rel_tol=1e-12)
 
 
-def test_genie_does_not_estimate():
+def test_genie_does_not_estimate_and_follows_the_truth():
     g = GeniePolicy()
     assert g.name == "genie" and g.estimates is False
+    assert g.start().beam == FollowTruth()
 
 
 @pytest.mark.parametrize(
     "kwargs, message",
     [
         (dict(kappa=1.0), "'kappa' must be in the open interval (0, 1) (got 1.0)"),
-        (dict(gamma=1.0), "'gamma' must be > 1 (got 1.0)"),
-        (dict(u_th=0.0), "'speed_threshold' must be > 0 (got 0.0)"),
-        (dict(e_c=-0.1), "'radius_margin' must be >= 0 (got -0.1)"),
+        (dict(params=dict(gamma=1.0)), "'gamma' must be > 1 (got 1.0)"),
+        (dict(params=dict(speed_threshold=0.0)), "'speed_threshold' must be > 0 (got 0.0)"),
+        (dict(params=dict(radius_margin=-0.1)), "'radius_margin' must be >= 0 (got -0.1)"),
         (dict(angular="wide"), "'angular' must be 'closed' or 'exact' (got 'wide')"),
-        (dict(outage_growth=0.5), "'outage_growth' must be >= 1 (got 0.5)"),
+        (dict(params=dict(outage_growth=0.5)), "'outage_growth' must be >= 1 (got 0.5)"),
+        (dict(tti=0.0), "'tti' must be > 0 (got 0.0)"),
     ],
 )
 def test_bad_policy_parameters_are_refused_by_name(dma, kwargs, message):
     with pytest.raises(ValueError) as exc:
-        AdaptivePolicy(dma, **kwargs)
+        if "params" in kwargs:
+            AdaptivePolicy(dma, params=Alg2Params(**kwargs["params"]))
+        else:
+            AdaptivePolicy(dma, **kwargs)
     assert message in str(exc.value)
 
 
 def test_bad_fixed_parameters_are_refused_by_name(dma):
     with pytest.raises(ValueError, match=r"'t_fix' must be > 0 \(got 0.0\)"):
-        FixedPolicy(dma, t_fix=0.0)
+        FixedParams(t_fix=0.0)
+    with pytest.raises(ValueError, match=r"'t_fix', 'dr_fix' and 'dphi_fix' must be set for the fixed policy"):
+        FixedPolicy(dma, params=FixedParams(t_fix=0.01))

@@ -47,21 +47,20 @@ import math
 
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real, check_rng, check_scalar
-from ..physics import DMA, dbm_to_watt, element_distances
-from ..physics.dma import check_dma
-from ..physics.kernel import _cis2pi, phasors
+import numba
+
+from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_real, check_rng, check_scalar
+from ..physics import DMA, check_dma, dbm_to_watt, element_distances, phasors
+from ..physics.phasor import cis2pi
 from .grid import PolarGrid
 
-__all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "COMBINERS"]
+__all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "SweepPlan", "COMBINERS"]
 
 COMBINERS = ("centred", "exact", "fresnel")
 
 
 def _check_combiner(combiner: str) -> str:
-    if combiner not in COMBINERS:
-        raise NfsimValueError(f"'combiner' must be 'centred', 'exact' or 'fresnel' (got {combiner!r})")
-    return combiner
+    return check_choice("combiner", combiner, COMBINERS)
 
 
 def _analog_phase(dma: DMA, r: np.ndarray, combiner: str, phi_centre) -> np.ndarray:
@@ -166,8 +165,7 @@ class SweepCodebook:
     """
 
     def __init__(self, dma: DMA, grid: PolarGrid, *, combiner: str = "centred"):
-        if not isinstance(dma, DMA):
-            raise NfsimTypeError(f"'dma' must be an nfsim.DMA (got {type(dma).__name__})")
+        check_dma(dma)
         if not isinstance(grid, PolarGrid):
             raise NfsimTypeError(f"'grid' must be an nfsim.PolarGrid (got {type(grid).__name__})")
         self.dma, self.grid, self.combiner = dma, grid, _check_combiner(combiner)
@@ -178,7 +176,7 @@ class SweepCodebook:
         self._qbar_conj = None
         self._noise_power = None
         self._v_conj = None
-        self._fused = combiner == "centred" and _nb_levels is not None
+        self._fused = combiner == "centred"
         self._level_of_point = grid.level_index
         sizes = grid.level_sizes
         self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
@@ -246,6 +244,7 @@ class SweepCodebook:
         sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm)))
         y, noise_power = self._project(self._channel(channel))
         y = y * x_u
+        check_choice("noise", noise, ("direct", "elements"))
         if noise == "direct":
             return _add_noise(y, noise_power, sigma2, m, rng)
         if noise == "elements":
@@ -256,7 +255,6 @@ class SweepCodebook:
             n_b = w[..., 0] + 1j * w[..., 1]
             combined = np.einsum("sin,...smin->...smi", self._qbar_conj, n_b)
             return y + combined.mean(axis=-2)
-        raise NfsimValueError(f"'noise' must be 'direct' or 'elements' (got {noise!r})")
 
     def scan(self, ybar) -> np.ndarray:
         """|v_phi^H ybar_{b,r_s}|^2 for every kept point (Alg. 2 step 10), shape (..., K)."""
@@ -392,7 +390,7 @@ def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, pro
             for n in range(ne):
                 cyc = np.sqrt(a + h2[n]) * cycles_per_m
                 cyc -= np.floor(cyc + 0.5)
-                re, im = _cis2pi(cyc)
+                re, im = cis2pi(cyc)
                 # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
                 acc_r += re * tr_[n] - im * ti_[n]
                 acc_i += re * ti_[n] + im * tr_[n]
@@ -438,7 +436,7 @@ def _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores):
             r = rr[p]
             cyc = -(dc[p] - math.sqrt(r * r - 2 * r * cos_p[p] * xi + xi * xi + co2)) / lam
             cyc -= np.floor(cyc + 0.5)
-            vr, im = _cis2pi(cyc)
+            vr, im = cis2pi(cyc)
             vi = -im  # v = exp(-2 pi j cyc)
             # conj(v) y = (vr - j vi)(yr + j yi)
             acc_r[p] += vr * yr[p] + vi * yi[p]
@@ -496,13 +494,51 @@ def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, 
     return _nb_best(scores, starts, sizes)
 
 
-try:  # numba is a dependency; without it every codebook stores its combiners
-    import numba as _numba
-except ImportError:  # pragma: no cover
-    _nb_levels = _nb_scan = _nb_best = _nb_received = _nb_locate_tail = None
-else:
-    _nb_levels = _numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
-    _nb_scan = _numba.njit(cache=True, nogil=True)(_nb_scan)
-    _nb_best = _numba.njit(cache=True, nogil=True)(_nb_best)
-    _nb_received = _numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)
-    _nb_locate_tail = _numba.njit(cache=True, nogil=True)(_nb_locate_tail)
+_nb_levels = numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
+_nb_scan = numba.njit(cache=True, nogil=True)(_nb_scan)
+_nb_best = numba.njit(cache=True, nogil=True)(_nb_best)
+_nb_received = numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)
+_nb_locate_tail = numba.njit(cache=True, nogil=True)(_nb_locate_tail)
+
+
+class SweepPlan:
+    """The sweep of one burst, fast: Alg. 2 steps 4-11 with the "centred" combiner and the direct noise draw.
+
+    The link budget and the pilots are checked once, when the plan is built; each call takes one
+    grid and one channel (N,) and returns only the estimate: ``(r_hat, phi_hat, pilots_used)``,
+    without a :class:`nfsim.SweepEstimate`. The same kernels, the same noise draw (S_r x N_m x 2
+    standard normals) and the same ties as ``nfsim.sweep(dma, grid, channel, rng=rng)`` (tested).
+    The simulator's slots call it.
+
+    Parameters
+    ----------
+    dma : DMA
+    pilots : int
+        N_p; M = floor(N_p / S_r) per level (the grid must have S_r <= N_p).
+    tx_power_dbm, noise_dbm : float
+        P_u and sigma^2 (as :func:`nfsim.sweep`).
+    """
+
+    def __init__(self, dma: DMA, *, pilots: int = 200, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0):
+        self.dma = check_dma(dma)
+        self.pilots = check_int("pilots", pilots, ge=1)
+        self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm)))))
+        self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm)))
+
+    def __call__(self, grid: PolarGrid, channel: np.ndarray, *, rng: np.random.Generator) -> tuple[float, float, int]:
+        """(r_hat, phi_hat, M S_r) of the sweep of ``grid`` with the complex128 channel (N,); draws from ``rng``."""
+        dma = self.dma
+        if grid.S_r > self.pilots:
+            raise NfsimValueError(f"'pilots' must be >= the number of radial levels S_r = {grid.S_r} (got {self.pilots})")
+        if channel.dtype != np.complex128 or channel.shape != (dma.n_total,):
+            raise NfsimValueError(f"'channel' must be a complex128 array of N = {dma.n_total} elements "
+                                  f"(got {channel.dtype} with shape {channel.shape})")
+        m = self.pilots // grid.S_r
+        proj, power = _fused_levels(dma, grid, channel)
+        # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
+        w = rng.standard_normal(proj.shape + (2,))
+        x, _, _, _, _, _, co2 = _constants(dma)
+        pts = grid.points
+        best = _nb_locate_tail(proj, power, self.x_u, self.sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index,
+                               grid.level_sizes, grid.centre[1], x, co2, dma.wavelength)
+        return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validate import check_int, check_real, check_scalar
 from ..physics import DMA, dbm_to_watt
-from .codebook import SweepCodebook, _constants, _fused_levels, _nb_locate_tail
+from .codebook import SweepCodebook
 from .grid import PolarGrid, local_grid, polar_grid
 
 __all__ = ["SweepEstimate", "sweep", "refined_sweep"]
@@ -137,25 +137,6 @@ def sweep(
         ybar = codebook.received(channel, pilots_per_level=m, tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm,
                                  rng=rng, noise=noise)
     return _estimate(codebook, ybar, m)
-
-
-def _locate(dma: DMA, grid: PolarGrid, channel: np.ndarray, pilots: int, x_u: float, sigma2: float,
-            rng: np.random.Generator) -> tuple[float, float, int]:
-    """:func:`sweep` of one checked channel (N,) with the default "centred" combiner and direct noise.
-
-    The simulator's slot: only the estimate (r, phi) and M S_r, without a :class:`SweepEstimate`.
-    Inputs are trusted (``x_u`` = sqrt(P_u) [sqrt(W)], ``sigma2`` [W], S_r <= ``pilots``); the
-    same kernels, noise draw and ties as ``sweep(dma, grid, channel, rng=rng)`` (tested).
-    """
-    m = pilots // grid.S_r
-    proj, power = _fused_levels(dma, grid, channel)
-    # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
-    w = rng.standard_normal(proj.shape + (2,))
-    x, _, _, _, _, _, co2 = _constants(dma)
-    pts = grid.points
-    best = _nb_locate_tail(proj, power, x_u, sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index, grid._sizes,
-                           grid.centre[1], x, co2, dma.wavelength)
-    return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
 
 
 def refined_sweep(

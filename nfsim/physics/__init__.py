@@ -1,7 +1,9 @@
 """Physics layer: pure, vectorised functions on numpy arrays (SI units, radians). No state, no clock, no I/O."""
 
-from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch, zeta_kappa
+from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch, cos_step, zeta_kappa
+from .beam_gain import BeamGain, MovingBeamGain
 from .channel import (
+    BurstChannel,
     analog_weights,
     beamforming_gain,
     channel,
@@ -17,6 +19,8 @@ from .channel import (
     scatterer_channel,
 )
 from .coherence import (
+    ANGULAR,
+    CoherencePlan,
     beam_coherence_time,
     circle_correlation,
     coherence_distance,
@@ -36,12 +40,17 @@ from .depth import (
     range_correlation,
     range_correlation_factor,
 )
-from .dma import DMA
-from .kernel import BeamGain
+from .dma import DMA, check_dma
+from .phasor import phasors
 from .link import dbm_to_watt, path_loss, snr_db
 
-import types as _types
-
-__all__ = sorted(
-    name for name, value in dict(globals()).items() if not name.startswith("_") and not isinstance(value, _types.ModuleType)
-)
+__all__ = sorted([
+    "DMA", "angular_limits", "angular_width", "array_factor", "azimuth_mismatch", "cos_step", "zeta_kappa",
+    "BeamGain", "MovingBeamGain", "BurstChannel", "analog_weights", "beamforming_gain", "channel",
+    "element_distances", "focusing_vector", "fresnel_distances", "hybrid_beamformer", "lorentzian_weight",
+    "los_channel", "microstrip_propagation", "optimal_gain", "relative_gain", "scatterer_channel",
+    "CoherencePlan", "beam_coherence_time", "circle_correlation", "coherence_distance", "coherence_distance_exact",
+    "fastest_deterioration", "joint_correlation", "radial_samples_bound", "sampling_ratio", "a_kappa",
+    "attenuation_onset_elements", "depth_limits", "depth_limits_exact", "focus_limit_range", "mismatch_argument",
+    "range_correlation", "range_correlation_factor", "dbm_to_watt", "path_loss", "snr_db", "phasors",
+])

@@ -12,16 +12,20 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize
 
-from .._validate import NfsimValueError, check_fraction, check_int, check_real
+from .._validate import check_choice, check_fraction, check_int, check_real
+from .closed_forms import exact_limits, width_closed_form
 from .dma import DMA, check_dma
 
 __all__ = [
     "array_factor",
     "azimuth_mismatch",
     "zeta_kappa",
+    "cos_step",
     "angular_width",
     "angular_limits",
 ]
+
+FORMS = ("dirichlet", "sinc")
 
 
 def _check_phi(phi):
@@ -32,13 +36,12 @@ def array_factor(x, n_microstrips: int, *, form: str = "dirichlet") -> np.ndarra
     """L(x) of Statement 2: |sin x| / |N_m sin(x / N_m)| (``"dirichlet"``, exact) or |sin x| / |x| (``"sinc"``)."""
     x = np.abs(check_real("x", x))
     n_microstrips = check_int("n_microstrips", n_microstrips, ge=1)
+    check_choice("form", form, FORMS)
     with np.errstate(invalid="ignore", divide="ignore"):
         if form == "dirichlet":
             val = np.abs(np.sin(x)) / np.abs(n_microstrips * np.sin(x / n_microstrips))
-        elif form == "sinc":
-            val = np.abs(np.sin(x)) / x
         else:
-            raise NfsimValueError(f"'form' must be 'dirichlet' or 'sinc' (got {form!r})")
+            val = np.abs(np.sin(x)) / x
     return np.where(x == 0, 1.0, val)
 
 
@@ -69,14 +72,13 @@ def zeta_kappa(dma: DMA, kappa, *, form: str = "dirichlet") -> np.ndarray:
     """zeta_kappa: the smallest positive root of L^2(zeta) = kappa (below Statement 2). +inf if N_m = 1."""
     check_dma(dma)
     kappa = check_fraction("kappa", kappa)
-    if form not in ("dirichlet", "sinc"):
-        raise NfsimValueError(f"'form' must be 'dirichlet' or 'sinc' (got {form!r})")
+    check_choice("form", form, FORMS)
     vals = [_zeta_kappa(dma.n_microstrips, float(k), form) for k in kappa.ravel()]
     return np.asarray(vals).reshape(kappa.shape)
 
 
-def _cos_step(dma: DMA, kappa, form: str) -> np.ndarray:
-    """zeta_kappa lambda / (pi N_m d_m): the change of cos(phi) at which the gain falls to kappa."""
+def cos_step(dma: DMA, kappa, form: str = "dirichlet") -> np.ndarray:
+    """zeta_kappa lambda / (pi N_m d_m): the change of cos(phi) at which the gain falls to kappa (below eq. Dphi)."""
     return zeta_kappa(dma, kappa, form=form) * dma.wavelength / (np.pi * dma.n_microstrips * dma.microstrip_spacing)
 
 
@@ -90,10 +92,7 @@ def angular_width(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> np.ndarra
     """
     check_dma(dma)
     phi = _check_phi(phi)
-    step = _cos_step(dma, kappa, form)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        width = np.abs(step / np.sin(phi))
-    return np.where(np.sin(phi) == 0, np.inf, width)
+    return width_closed_form(phi, cos_step(dma, kappa, form))
 
 
 def angular_limits(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> tuple[np.ndarray, np.ndarray]:
@@ -106,9 +105,4 @@ def angular_limits(dma: DMA, phi, kappa, *, form: str = "dirichlet") -> tuple[np
     """
     check_dma(dma)
     phi = _check_phi(phi)
-    step = _cos_step(dma, kappa, form)
-    phi, step = np.broadcast_arrays(phi, step)
-    c = np.cos(phi)
-    plus = np.where(c - step >= -1.0, np.arccos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
-    minus = np.where(c + step <= 1.0, phi - np.arccos(np.clip(c + step, -1.0, 1.0)), phi)
-    return np.maximum(minus, 0.0), np.maximum(plus, 0.0)
+    return exact_limits(phi, cos_step(dma, kappa, form))

@@ -1,16 +1,21 @@
 """Exact near-field channel, focusing vectors and the DMA's hybrid beamformer (chapter Secs. 2-3.1).
 
 Every function here is pure and vectorised: positions broadcast against each other and the
-element axis (length N, flat index i N_e + n) comes last.
+element axis (length N, flat index i N_e + n) comes last. :class:`BurstChannel` is the fast path
+of :func:`channel` for the simulator's pilot bursts (LoS plus one scatterer, one compiled pass).
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_int, check_real, check_rng, check_scalar
+from .._validate import (NfsimTypeError, NfsimValueError, as_float_array, check_choice, check_int, check_real, check_rng,
+                         check_scalar)
 from .dma import DMA, check_dma
-from .kernel import phasors
+from .phasor import cis2pi, phasors
 
 __all__ = [
     "element_distances",
@@ -26,6 +31,7 @@ __all__ = [
     "beamforming_gain",
     "optimal_gain",
     "relative_gain",
+    "BurstChannel",
 ]
 
 # Rows of (points x elements) processed at once by the correlation: ~32 MB of complex128.
@@ -95,11 +101,9 @@ def focusing_vector(dma: DMA, r, phi, *, approximation: str = "exact") -> np.nda
 
 
 def _distances(dma, r, phi, approximation):
-    if approximation == "exact":
+    if check_choice("approximation", approximation, ("exact", "fresnel")) == "exact":
         return element_distances(dma, r, phi)
-    if approximation == "fresnel":
-        return fresnel_distances(dma, r, phi)
-    raise NfsimValueError(f"'approximation' must be 'exact' or 'fresnel' (got {approximation!r})")
+    return fresnel_distances(dma, r, phi)
 
 
 def los_channel(dma: DMA, r, phi) -> np.ndarray:
@@ -268,3 +272,87 @@ def relative_gain(dma: DMA, r, phi, r_hat, phi_hat) -> np.ndarray:
             terms *= weights
         out[sl] = np.abs(terms.sum(axis=-1)) ** 2
     return np.minimum(out / norm**2, 1.0).reshape(shape)
+
+
+# --------------------------------------------------------------------------------------------------
+# The burst channel of one simulated slot: h_LoS + one scatterer, in one compiled pass
+# --------------------------------------------------------------------------------------------------
+@numba.njit(fastmath=True, cache=True, nogil=True, error_model="numpy")
+def _burst_into(r, phi, sr, sphi, d, w, los_amp, x, h2, lam, out):  # pragma: no cover - compiled by numba
+    """out = los_amp h_LoS(r, phi) + g h_LoS(sr, sphi), g = e^{-jw} e^{-jk d} lambda / (4 pi d), in one pass.
+
+    Per element and position: the exact distance (as :func:`los_channel`), the phasor
+    polynomial of :func:`nfsim.physics.phasor.phasors` and lambda / (4 pi d); d > 0 is the
+    UE-scatterer distance.
+    """
+    k = 2.0 * np.pi / lam
+    c4 = lam / (4 * np.pi)
+    a = c4 / d
+    g = complex(math.cos(w), -math.sin(w)) * complex(math.cos(k * d), -math.sin(k * d)) * a
+    c, cs = math.cos(phi), math.cos(sphi)
+    inv_lam = 1.0 / lam
+    cu_amp = los_amp * c4
+    ne = h2.shape[0]
+    for i in range(x.shape[0]):
+        xi = x[i]
+        base = r * r - 2.0 * r * c * xi + xi * xi
+        base_s = sr * sr - 2.0 * sr * cs * xi + xi * xi
+        for n in range(ne):
+            du = math.sqrt(base + h2[n])
+            ds = math.sqrt(base_s + h2[n])
+            cu = du * inv_lam
+            cu -= np.floor(cu + 0.5)
+            ru, iu = cis2pi(cu)
+            au = cu_amp / du
+            cs_ = ds * inv_lam
+            cs_ -= np.floor(cs_ + 0.5)
+            rs, is_ = cis2pi(cs_)
+            as_ = c4 / ds
+            # e^{-j 2 pi c} = re - j im; g (rs - j is) as_
+            gr = as_ * (g.real * rs + g.imag * is_)
+            gi = as_ * (g.imag * rs - g.real * is_)
+            out[i * ne + n] = complex(au * ru + gr, -au * iu + gi)
+
+
+class BurstChannel:
+    """The UL channel of one pilot burst, h = a h_LoS(r, phi) + h_NLoS(scatterer): a plan for one array.
+
+    The same as ``channel(dma, r, phi, [scatterer], rng=rng)`` (``los_amplitude`` None) or
+    ``los_amplitude * los_channel(...) + scatterer_channel(...)``, with the same single draw from
+    ``rng`` (the reflection phase w), fused in one compiled pass (fastmath; within ~1e-11 of
+    :func:`channel`, tests/test_channel.py). The array is checked once, when the plan is built;
+    each call checks its scalars cheaply.
+
+    Examples
+    --------
+    >>> import numpy as np, nfsim
+    >>> dma = nfsim.DMA()
+    >>> burst = nfsim.BurstChannel(dma)
+    >>> h = burst(10.0, 1.2, (10.5, 1.1), rng=np.random.default_rng(1))
+    >>> ref = nfsim.channel(dma, 10.0, 1.2, [(10.5, 1.1)], rng=np.random.default_rng(1))
+    >>> bool(np.max(np.abs(h - ref)) < 1e-10 * np.max(np.abs(ref)))
+    True
+    """
+
+    def __init__(self, dma: DMA) -> None:
+        self.dma = check_dma(dma)
+        self._x, self._h2 = dma.strip_offsets, dma.element_heights**2
+
+    def __call__(self, r: float, phi: float, scatterer: tuple[float, float], *, rng: np.random.Generator,
+                 los_amplitude: float | None = None) -> np.ndarray:
+        """The burst channel (N,) for the UE at polar (r, phi) and one scatterer at polar ``scatterer``.
+
+        ``los_amplitude`` scales the LoS term (e.g. a blockage loss); None leaves it whole.
+        """
+        r, phi, sr, sphi = float(r), float(phi), float(scatterer[0]), float(scatterer[1])
+        if not (r > 0.0 and sr > 0.0 and math.isfinite(r + phi + sr + sphi)):
+            raise NfsimValueError(f"'r' and 'scatterer' must be finite with ranges > 0 (got r = {r!r}, "
+                                  f"scatterer = ({sr!r}, {sphi!r}))")
+        d = math.hypot(r * math.cos(phi) - sr * math.cos(sphi), r * math.sin(phi) - sr * math.sin(sphi))
+        if not d > 0:
+            raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
+        w = rng.uniform(-np.pi, np.pi)  # the draw of scatterer_channel
+        out = np.empty(self.dma.n_total, dtype=np.complex128)
+        _burst_into(r, phi, sr, sphi, d, w, 1.0 if los_amplitude is None else float(los_amplitude), self._x,
+                    self._h2, self.dma.wavelength, out)
+        return out

@@ -11,10 +11,11 @@ from __future__ import annotations
 import numpy as np
 from scipy import optimize
 
-from .._validate import NfsimValueError, check_fraction, check_int, check_real, check_scalar
-from .angular import angular_limits, angular_width, array_factor, azimuth_mismatch
+from .._validate import NfsimValueError, check_choice, check_fraction, check_int, check_real, check_scalar
+from .angular import array_factor, azimuth_mismatch, cos_step
 from .channel import relative_gain
-from .depth import a_kappa, depth_limits, mismatch_argument, range_correlation
+from .closed_forms import coherence_closed, coherence_closed_form
+from .depth import a_kappa, focus_limit_range, mismatch_argument, range_correlation
 from .dma import DMA, check_dma
 
 __all__ = [
@@ -26,7 +27,11 @@ __all__ = [
     "beam_coherence_time",
     "sampling_ratio",
     "radial_samples_bound",
+    "ANGULAR",
+    "CoherencePlan",
 ]
+
+ANGULAR = ("closed", "exact")  # eq. (Dphi) as published, or the exact azimuth limits
 
 
 def joint_correlation(dma: DMA, x, y) -> np.ndarray:
@@ -102,15 +107,10 @@ def coherence_distance(dma: DMA, r, phi, kappa, *, angular: str = "closed") -> n
     """
     check_dma(dma)
     r = check_real("r", r, gt=0.0)
-    minus, _ = depth_limits(dma, r, kappa)
-    if angular == "closed":
-        width = angular_width(dma, phi, kappa)
-    elif angular == "exact":
-        width = np.minimum(*angular_limits(dma, phi, kappa))
-    else:
-        raise NfsimValueError(f"'angular' must be 'closed' or 'exact' (got {angular!r})")
-    chord = 2 * r * np.sin(0.5 * np.minimum(width, np.pi))
-    return np.minimum(minus, np.abs(chord))
+    phi = check_real("phi", phi, ge=0.0, le=np.pi)
+    r_lim = focus_limit_range(dma, kappa)
+    check_choice("angular", angular, ANGULAR)
+    return coherence_closed_form(r, phi, r_lim, cos_step(dma, kappa), angular)
 
 
 def coherence_distance_exact(dma: DMA, r: float, phi: float, kappa: float, *, n_directions: int = 72) -> float:
@@ -202,3 +202,32 @@ def radial_samples_bound(dma: DMA, r, kappa, delta) -> np.ndarray:
         raise NfsimValueError(f"'delta' must be >= kappa in Statement 4 (got delta = {float(d.flat[j])!r}, kappa = {float(k.flat[j])!r})")
     eta = sampling_ratio(dma, kappa, delta)
     return eta + r * a_kappa(dma, kappa) ** 2 / (2 * dma.rayleigh_distance) * (eta - 1) + 1
+
+
+class CoherencePlan:
+    """c_kappa at many estimates for one array and kappa: the constants once, then floats (Alg. 2 step 14).
+
+    The same closed forms as :func:`coherence_distance` (:mod:`nfsim.physics.closed_forms`), with
+    r_lim,kappa and the cos(phi) step computed once; ``distance(r, phi)`` takes floats r > 0 and
+    phi in [0, pi] (a tracker's own estimates) and is not validated again.
+
+    Examples
+    --------
+    >>> import nfsim
+    >>> plan = nfsim.CoherencePlan(nfsim.DMA(), 0.5)
+    >>> plan.distance(20.0, 1.2) == float(nfsim.coherence_distance(nfsim.DMA(), 20.0, 1.2, 0.5))
+    True
+    """
+
+    def __init__(self, dma: DMA, kappa, *, angular: str = "closed") -> None:
+        check_dma(dma)
+        kappa = check_scalar("kappa", check_fraction("kappa", kappa))
+        self.angular = check_choice("angular", angular, ANGULAR)
+        self.r_lim = float(focus_limit_range(dma, kappa))
+        self.step = float(cos_step(dma, kappa))
+
+    def distance(self, r: float, phi: float) -> float:
+        """c_kappa = min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|} [m]."""
+        if self.angular == "closed":
+            return coherence_closed(r, phi, self.r_lim, self.step)
+        return float(coherence_closed_form(r, phi, self.r_lim, self.step, "exact"))

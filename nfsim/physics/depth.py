@@ -20,6 +20,7 @@ from scipy import optimize, special
 
 from .._validate import NfsimValueError, check_fraction, check_real, check_scalar
 from .channel import relative_gain
+from .closed_forms import depth_closed_form
 from .dma import DMA, check_dma
 
 __all__ = [
@@ -224,12 +225,7 @@ def depth_limits(dma: DMA, r, kappa, *, attenuation: float | None = None,
     """
     check_dma(dma)
     r = check_real("r", r, gt=0.0)
-    r_lim = focus_limit_range(dma, kappa, attenuation=attenuation, name=name)
-    r, r_lim = np.broadcast_arrays(r, r_lim)
-    minus = r * r / (r_lim + r)
-    with np.errstate(divide="ignore"):
-        plus = np.where(r < r_lim, r * r / np.where(r < r_lim, r_lim - r, 1.0), np.inf)
-    return minus, plus
+    return depth_closed_form(r, focus_limit_range(dma, kappa, attenuation=attenuation, name=name))
 
 
 def depth_limits_exact(dma: DMA, r, phi, kappa, *, r_max_factor: float = 100.0) -> tuple[np.ndarray, np.ndarray]:

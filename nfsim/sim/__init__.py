@@ -1,9 +1,12 @@
 """Simulation layer: the only place with a clock (SimPy on an integer TTI time base).
 
 ``simulate(LinkConfig(...), seed=...)`` runs one TDD link with beam tracking and returns a
-:class:`RunResult` (per-TTI and per-slot pandas tables and a summary).
+:class:`RunResult` (per-TTI and per-slot pandas tables and a summary). The processes: a
+:class:`~nfsim.sim.ue.UE` (track, LoS, blockages, watcher, requests) and a
+:class:`~nfsim.sim.base_station.BaseStation` (its front end, one tracker per UE).
 """
 
+from .base_station import BaseStation, FrontEnd
 from .config import TRAJECTORIES, LinkConfig
 from .engine import make_policy, make_trajectory, run_streams, simulate
 from .mobility import (
@@ -17,7 +20,11 @@ from .mobility import (
     sampled_trajectory,
     straight_trajectory,
 )
-from .results import SUMMARY_FIELDS, RunResult, fixed_parameters, summaries
+from .results import SUMMARY_FIELDS, RunResult, fixed_parameters, slot_sums, summaries
+from .schedulers import get_scheduler, register_scheduler, scheduler_names
+from .size import MAX_ELEMENTS, MAX_RUN_TTIS, RunSize, check_run_size, run_size
+from .streams import ue_streams
+from .ue import UE
 
 __all__ = [
     "LinkConfig",
@@ -26,10 +33,23 @@ __all__ = [
     "make_policy",
     "make_trajectory",
     "run_streams",
+    "ue_streams",
     "RunResult",
     "SUMMARY_FIELDS",
     "fixed_parameters",
+    "slot_sums",
     "summaries",
+    "UE",
+    "BaseStation",
+    "FrontEnd",
+    "register_scheduler",
+    "get_scheduler",
+    "scheduler_names",
+    "RunSize",
+    "run_size",
+    "check_run_size",
+    "MAX_RUN_TTIS",
+    "MAX_ELEMENTS",
     "Trajectory",
     "PolylineTrajectory",
     "CircleTrajectory",

@@ -1,7 +1,9 @@
 """The simulator's CLI commands: ``nfsim simulate ...`` (one run, prints its summary) and ``nfsim compare``.
 
-``nfsim compare`` (the default command of ``nfsim`` without arguments) runs the four schemes on
-the default DMA over the same seeded Bezier track and prints one line per scheme.
+``nfsim compare`` (the default command of ``nfsim`` without arguments) runs the registered
+schemes marked for comparison (the chapter's four) on the default DMA over the same seeded
+Bezier track and prints one line per scheme. Scheme names come from the registry
+(:func:`nfsim.scheme_names`), so a scheme registered before the parser is built is a choice.
 """
 
 from __future__ import annotations
@@ -9,13 +11,15 @@ from __future__ import annotations
 import argparse
 import math
 import time
+import tomllib
 
 import pandas as pd
 
+from ..algorithms.tracking import get_scheme, scheme_names, schemes
 from .config import TRAJECTORIES, LinkConfig
 from .engine import simulate
 
-__all__ = ["add_sim_commands", "compare_schemes", "format_summary", "COMPARE_COLUMNS"]
+__all__ = ["add_sim_commands", "compare_schemes", "format_summary", "COMPARE_COLUMNS", "default_schemes"]
 
 COMPARE_COLUMNS = ("mean_gain", "p05_gain", "frac_below_kappa", "n_estimations", "mean_interval_s",
                    "pilot_overhead", "spectral_efficiency", "mean_position_error_m", "wall_time_s")
@@ -35,9 +39,19 @@ def _link_args(p: argparse.ArgumentParser, *, duration: float | None) -> None:
 
 
 def _config(args, scheme: str) -> LinkConfig:
+    extra = {}
+    if getattr(args, "block", None):
+        extra["blockages"] = tuple(args.block)
+    if getattr(args, "option", None):
+        extra["scheme_options"] = {scheme: dict(args.option)}
     return LinkConfig(scheme=scheme, dma=args.make_dma(args), r0=args.r0, kappa=args.kappa, delta=args.delta,
                       pilots=args.pilots, trajectory=args.trajectory, speed=args.speed, duration=args.duration,
-                      tti=args.tti, **({"blockages": tuple(args.block)} if getattr(args, "block", None) else {}))
+                      tti=args.tti, **extra)
+
+
+def default_schemes() -> tuple[str, ...]:
+    """The registered schemes ``nfsim compare`` shows by default (those registered with ``compare=True``)."""
+    return tuple(spec.name for spec in schemes() if spec.compare)
 
 
 def format_summary(summary: dict) -> str:
@@ -54,18 +68,28 @@ def format_summary(summary: dict) -> str:
 
 
 def _simulate(args) -> int:
+    get_scheme(args.scheme)  # an unknown scheme: one line naming the registered ones
     run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record)
     print(format_summary(run.summary))
+    if run.derived:
+        d = run.derived
+        values = ", ".join(f"{k} = {v:.6g}" for k, v in d.items() if k not in ("source", "seed", "n_slots",
+                                                                           "source_wall_time_s"))
+        print(f"({values}: derived from {d['n_slots']} estimation slots of a {d['source']} run on the same track, "
+              f"seed {d['seed']}, {d['source_wall_time_s']:.2f} s, included in wall_time_s)")
     if args.record:
         print(f"recording written to {args.record}")
     return 0
 
 
-def compare_schemes(config: LinkConfig | None = None, seed: int = 1, schemes=("adaptive", "fixed", "every_tti", "genie")):
-    """Run each scheme on the same seeded track; one summary row per scheme (a DataFrame)."""
+def compare_schemes(config: LinkConfig | None = None, seed: int = 1, schemes=None):
+    """Run each scheme on the same seeded track; one summary row per scheme (a DataFrame).
+
+    ``schemes`` defaults to :func:`default_schemes`.
+    """
     config = LinkConfig(duration=0.5) if config is None else config
     rows = []
-    for scheme in schemes:
+    for scheme in default_schemes() if schemes is None else schemes:
         rows.append(simulate(config.replace(scheme=scheme), seed=seed).summary)
     return pd.DataFrame(rows).set_index("scheme")
 
@@ -74,7 +98,7 @@ def _compare(args) -> int:
     start = time.perf_counter()
     config = _config(args, "adaptive")
     table = compare_schemes(config, seed=args.seed)
-    print(f"Four schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
+    print(f"{len(table)} schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
           f"kappa = {config.kappa:g}, delta = {config.delta:g}, {table.n_tti.iloc[0]} TTIs of {config.tti * 1e3:g} ms "
           f"on the default DMA ({config.dma.n_microstrips} x {config.dma.n_elements} elements):")
     with pd.option_context("display.width", 200, "display.max_columns", 20, "display.float_format", "{:.4g}".format):
@@ -83,6 +107,18 @@ def _compare(args) -> int:
           "spectral_efficiency = (1 - overhead) E[log2(1 + SNR_DL)] [bit/s/Hz].")
     print(f"({time.perf_counter() - start:.1f} s; `nfsim simulate --help` for one run, `nfsim report` for the beam analysis)")
     return 0
+
+
+def _option(text: str) -> tuple[str, object]:
+    """NAME=VALUE, the value read as a TOML value (3, 0.5, true, "text", [1, 2]) or else as text."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE (got {text!r})")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return name.strip(), parsed
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -102,12 +138,16 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
     sim = sub.add_parser("simulate", help="simulate one TDD link with beam tracking and print its summary")
     add_dma_args(sim)
     _link_args(sim, duration=None)
-    sim.add_argument("--scheme", choices=("adaptive", "fixed", "every_tti", "genie"), default="adaptive")
+    names = scheme_names()
+    sim.add_argument("--scheme", choices=names, default="adaptive", metavar="SCHEME",
+                     help="tracking scheme: " + "; ".join(f"{n}: {get_scheme(n).description}" for n in names))
+    sim.add_argument("--option", type=_option, action="append", metavar="NAME=VALUE",
+                     help="a parameter of the scheme beyond the options above (repeatable), e.g. --option step=3")
     sim.add_argument("--record", default=None, metavar="FILE.rrd", help="write a Rerun recording of the run")
     sim.add_argument("--block", type=_pair, action="append", metavar="START,DURATION",
                      help="force a LoS blockage [s] (repeatable)")
     sim.set_defaults(func=_simulate, make_dma=make_dma)
-    cmp_ = sub.add_parser("compare", help="the four schemes on one track, as a table (the default command)")
+    cmp_ = sub.add_parser("compare", help="the schemes on one track, as a table (the default command)")
     add_dma_args(cmp_)
     _link_args(cmp_, duration=0.5)
     cmp_.set_defaults(func=_compare, make_dma=make_dma)

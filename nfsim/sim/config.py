@@ -12,21 +12,18 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_int, check_real
+from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_keys, check_scalar, short_repr
 from ..algorithms.codebook import COMBINERS
-from ..algorithms.tracking import SCHEMES
+from ..algorithms.grid import ANGULAR, RULES
+from ..algorithms.tracking import FixedParams, get_scheme
 from ..physics import DMA
 
 __all__ = ["LinkConfig", "TRAJECTORIES"]
 
 TRAJECTORIES = ("bezier", "straight", "circle")
-
-
-def _scalar(name: str, value, **bounds) -> float:
-    arr = check_real(name, value, **bounds)
-    if arr.ndim != 0:
-        raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
-    return float(arr)
+# the chapter's schemes read their parameters from these top-level fields (kept there for compatibility)
+_CHAPTER_PARAMS = tuple(f.name for f in fields(FixedParams))
+_scalar = check_scalar
 
 
 @dataclass(frozen=True)
@@ -35,8 +32,13 @@ class LinkConfig:
 
     Scheme and Algorithm 2 (defaults: the chapter's Sec. 5)
     -------------------------------------------------------
-    scheme : {"adaptive", "fixed", "every_tti", "genie"}
-        See :mod:`nfsim.algorithms.tracking`.
+    scheme : str
+        A registered scheme (:func:`nfsim.scheme_names`): the chapter's "adaptive", "fixed",
+        "every_tti", "genie" (:mod:`nfsim.algorithms.tracking`) or one registered by the user.
+    scheme_options : mapping of scheme name -> mapping
+        Parameters of schemes beyond the top-level fields below, by scheme name, e.g.
+        ``{"myscheme": {"step": 3}}`` (each validated by that scheme's own parameter class; only
+        the entry of ``scheme`` is used, the others are kept so that ``replace(scheme=...)`` works).
     dma : DMA
         The BS array (default: the chapter's Nm = 10, Ne = 200, lambda = 1 cm, z0 = 1 m).
     r0 : float
@@ -48,7 +50,7 @@ class LinkConfig:
         N_p, UL pilots per estimation burst (200); each of the S_r analog configurations gets
         M = floor(N_p / S_r) of them.
     gamma, speed_threshold, radius_margin, speed_margin : float
-        gamma (2), u_th (2.5 m/s), e_c (1.5), e_u (0.5) of Alg. 2.
+        gamma (2), u_th (2.5 m/s), e_c (1.5), e_u (0.5) of Alg. 2 (:class:`nfsim.algorithms.tracking.Alg2Params`).
     angular : {"closed", "exact"}
         Azimuth limit used for c_kappa and the grid: eq. (Dphi) as published, or the exact one.
     combiner : {"centred", "exact", "fresnel"} or None
@@ -119,7 +121,11 @@ class LinkConfig:
     t_fix, dr_fix, dphi_fix : float or None
         T_fix [s], Dr_fix [m], Dphi_fix [rad] of the ``fixed`` scheme. None: derived from an
         ``adaptive`` run with the same configuration and seed (NOTES.md "Benchmark": the mean of
-        T_c, of (Delta^- + Delta^+)/2 at delta and of Delta_delta(phi) over its estimation slots).
+        T_c, of (Delta^- + Delta^+)/2 at delta and of Delta_delta(phi) over its estimation slots),
+        recorded in ``RunResult.derived``.
+
+    The parameters of the run's scheme, validated, are ``config.params`` (an instance of the
+    scheme's parameter class).
     """
 
     scheme: str = "adaptive"
@@ -164,29 +170,21 @@ class LinkConfig:
     t_fix: float | None = None
     dr_fix: float | None = None
     dphi_fix: float | None = None
+    scheme_options: tuple = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        if self.scheme not in SCHEMES:
-            raise NfsimValueError(f"'scheme' must be one of {', '.join(SCHEMES)} (got {self.scheme!r})")
-        if self.trajectory not in TRAJECTORIES:
-            raise NfsimValueError(f"'trajectory' must be one of {', '.join(TRAJECTORIES)} (got {self.trajectory!r})")
-        if self.angular not in ("closed", "exact"):
-            raise NfsimValueError(f"'angular' must be 'closed' or 'exact' (got {self.angular!r})")
+        spec = get_scheme(self.scheme)
+        check_choice("trajectory", self.trajectory, TRAJECTORIES)
+        check_choice("angular", self.angular, ANGULAR)
         if isinstance(self.dma, dict):
             set_(self, "dma", DMA.from_dict(self.dma))
         if not isinstance(self.dma, DMA):
             raise NfsimTypeError(f"'dma' must be a DMA (got {type(self.dma).__name__})")
-        if self.combiner is not None and self.combiner not in COMBINERS:
-            raise NfsimValueError(f"'combiner' must be one of {', '.join(COMBINERS)} or None (got {self.combiner!r})")
-        if self.grid_rule not in ("covering", "published"):
-            raise NfsimValueError(f"'grid_rule' must be 'covering' or 'published' (got {self.grid_rule!r})")
+        check_choice("combiner", self.combiner, COMBINERS, none=True)
+        check_choice("grid_rule", self.grid_rule, tuple(RULES))
         checks = {
             "r0": dict(gt=abs(self.dma.centre_offset)),
-            "gamma": dict(gt=1.0),
-            "speed_threshold": dict(gt=0.0),
-            "radius_margin": dict(ge=0.0),
-            "speed_margin": dict(ge=0.0),
             # upper bounds (issue 7, here and below): far beyond any use, below where float64 distances
             # or 10^(dBm/10) powers overflow, a draw loop never ends or a track exhausts the memory
             "tx_power_dbm": dict(ge=-500.0, le=500.0),
@@ -204,8 +202,6 @@ class LinkConfig:
             "track_duration": dict(gt=0.0),
             "outage_gain": dict(ge=0.0, lt=1.0),
             "request_delay": dict(ge=0.0),
-            "outage_growth": dict(ge=1.0),
-            "max_radius_fraction": dict(gt=0.0, lt=1.0),
             "blockage_rate": dict(ge=0.0),
             "blockage_mean_duration": dict(gt=0.0),
             "blockage_loss_db": dict(ge=0.0),
@@ -226,11 +222,14 @@ class LinkConfig:
             raise NfsimValueError("'direction' must be +1 or -1 (got 0.0)")
         if self.duration is not None:
             set_(self, "duration", _scalar("duration", self.duration, gt=0.0))
-        for name, bounds in (("t_fix", dict(gt=0.0)), ("dr_fix", dict(gt=0.0)), ("dphi_fix", dict(gt=0.0, lt=float(np.pi)))):
-            value = getattr(self, name)
-            if value is not None:
-                set_(self, name, _scalar(name, value, **bounds))
+        # the chapter's scheme parameters, whatever the scheme: validated by their own class
+        chapter = FixedParams(**{name: getattr(self, name) for name in _CHAPTER_PARAMS})
+        for name in _CHAPTER_PARAMS:
+            set_(self, name, getattr(chapter, name))
         set_(self, "blockages", _blockages(self.blockages))
+        options = _scheme_options(self.scheme_options)
+        set_(self, "scheme_options", options)
+        set_(self, "params", _params(self, spec, dict(options).get(self.scheme, ())))
 
     # -- construction helpers -------------------------------------------------------------------
     @classmethod
@@ -238,10 +237,7 @@ class LinkConfig:
         """Build from a mapping (e.g. a TOML table), refusing unknown keys by name; ``dma`` may be a mapping."""
         if not isinstance(values, dict):
             raise NfsimTypeError(f"'values' must be a dict (got {type(values).__name__})")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise NfsimTypeError(f"unknown LinkConfig field '{unknown[0]}' (known: {', '.join(sorted(known))})")
+        check_keys("LinkConfig", values, {f.name for f in fields(cls)})
         return cls(**values)
 
     def to_dict(self) -> dict:
@@ -249,6 +245,7 @@ class LinkConfig:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["dma"] = {f.name: getattr(self.dma, f.name) for f in fields(self.dma)}
         out["blockages"] = [list(b) for b in self.blockages]
+        out["scheme_options"] = {name: dict(opts) for name, opts in self.scheme_options}
         return out
 
     def replace(self, **changes) -> "LinkConfig":
@@ -259,6 +256,10 @@ class LinkConfig:
             raise NfsimTypeError(f"unknown LinkConfig field '{unknown[0]}'")
         values.update(changes)
         return LinkConfig(**values)
+
+    def options_for(self, scheme: str) -> dict:
+        """The ``scheme_options`` entry of one scheme, as a dict (empty if none)."""
+        return dict(dict(self.scheme_options).get(scheme, ()))
 
     # -- derived integer timing ---------------------------------------------------------------
     @property
@@ -273,6 +274,44 @@ class LinkConfig:
         """TTIs occupied by a burst: ceil((S_r reconfigurations + pilots) air time / tti), at least one."""
         air = n_levels * self.reconfiguration_time + pilots_used * self.pilot_symbol_time
         return max(1, math.ceil(air / self.tti - 1e-9))
+
+
+_LINK_FIELDS = frozenset(f.name for f in fields(LinkConfig))
+
+
+def _frozen_value(value):
+    """TOML arrays become tuples so that a config stays hashable."""
+    if isinstance(value, list):
+        return tuple(_frozen_value(v) for v in value)
+    return value
+
+
+def _scheme_options(value) -> tuple:
+    """``scheme_options`` as sorted (scheme, ((name, value), ...)) pairs: hashable, order-independent."""
+    if isinstance(value, tuple) and all(isinstance(v, tuple) and len(v) == 2 for v in value):
+        value = {name: dict(opts) for name, opts in value}
+    if not isinstance(value, dict):
+        raise NfsimTypeError(f"'scheme_options' must be a mapping of scheme name -> mapping (got {short_repr(value)})")
+    out = []
+    for name, opts in value.items():
+        spec = get_scheme(name)
+        if not isinstance(opts, dict):
+            raise NfsimTypeError(f"'scheme_options.{name}' must be a mapping of parameters (got {short_repr(opts)})")
+        for key in opts:
+            if key in _LINK_FIELDS:
+                raise NfsimValueError(f"'scheme_options.{name}.{key}' is a LinkConfig field: set LinkConfig.{key} instead")
+        check_keys(f"'{name}' parameter", opts, [n for n in spec.param_names if n not in _LINK_FIELDS])
+        out.append((name, tuple(sorted((k, _frozen_value(v)) for k, v in opts.items()))))
+    return tuple(sorted(out))
+
+
+def _params(config: "LinkConfig", spec, options: tuple):
+    """The scheme's parameters: its fields that are LinkConfig fields from there, the others from its options."""
+    values = dict(options)
+    for name in spec.param_names:
+        if name in _LINK_FIELDS:
+            values[name] = getattr(config, name)
+    return spec.make_params(values)
 
 
 def _blockages(value) -> tuple:

@@ -1,13 +1,19 @@
-"""One simulated link: :func:`simulate` builds the processes, runs SimPy and returns a :class:`RunResult`.
+"""One simulated link: :func:`simulate` builds the UE and the base station, runs SimPy and returns a :class:`RunResult`.
 
 Time base: the SimPy clock is the TTI index, an integer (``env.now == k`` is TTI k, starting at
-``k * tti`` seconds). Every duration of :class:`LinkConfig` is converted once to whole TTIs here
+``k * tti`` seconds). Every duration of :class:`LinkConfig` is converted once to whole TTIs
 (rounded up where it is a delay, down where it is the coherence interval of Fig. "UL_protocol").
 
-Random streams: ``numpy.random.SeedSequence(seed).spawn(4)`` gives independent generators for
-the trajectory, the scatterers (position and reflection phase), the receive noise of the sweeps
-and the blockages, so the same seed gives identical tables, and e.g. switching the blockage on
-does not change the trajectory.
+The processes of a run (docs/architecture.md): the BS's tracker of each UE
+(:meth:`nfsim.sim.base_station.BaseStation.track`), the UE's watcher and its blockages
+(:class:`nfsim.sim.ue.UE`). They talk through events: the BS serves the UE a beam (the UE's
+``changed`` event), the UE's request reaches the BS (an interrupt of the tracker's wait), bursts
+hold the BS's front end. A one-UE run is a cell of one UE.
+
+Random streams (:mod:`nfsim.sim.streams`): per UE, independent generators for the trajectory, the
+scatterers (position and reflection phase), the receive noise of the sweeps and the blockages,
+so the same seed gives identical tables, and e.g. switching the blockage on does not change the
+trajectory.
 
 Channel of a burst (chapter Sec. 5): the exact LoS channel at the UE's true position of the
 burst's first TTI (the UE stands still during the burst) plus one scatterer drawn uniformly in
@@ -21,38 +27,31 @@ import math
 import time
 
 import numpy as np
+import simpy
 
-from .._validate import NfsimTypeError, NfsimValueError, check_int
-from ..algorithms.grid import _polar_grid, _uniform_grid
-from ..algorithms.sweep import _locate, sweep
-from ..algorithms.tracking import AdaptivePolicy, EveryTTIPolicy, FixedPolicy, GeniePolicy
-from ..physics import dbm_to_watt
-from ..physics.kernel import _burst_channel
+from .._validate import NfsimTypeError, NfsimValueError
+from ..algorithms.tracking import get_scheme
+from .base_station import BaseStation, Estimator
 from .config import LinkConfig
 from .mobility import Trajectory, bezier_trajectory, circle_trajectory, straight_trajectory
-from .processes import (CountingEnvironment, Frame, Link, SlotOutcome, blockage_process, bs_tracker,
-                        frame_process, genie_tracker, ue_motion, ue_watcher)
-from .results import RunResult, build_result, fixed_parameters
+from .results import RunResult, build_result, slot_sums
+from .size import check_run_size
+from .streams import run_streams
+from .ue import UE
 
-__all__ = ["simulate", "make_trajectory", "make_policy", "run_streams"]
-
-# A grid with more radial levels than pilots cannot be swept (M = floor(N_p / S_r) >= 1): the
-# radius is shrunk by this factor until it fits.
-_SHRINK = 0.8
+__all__ = ["simulate", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment"]
 
 
-def run_streams(seed) -> dict[str, np.random.Generator]:
-    """The run's independent random streams, spawned from ``seed`` (an int >= 0 or a SeedSequence)."""
-    if isinstance(seed, np.random.SeedSequence):
-        ss = seed
-    else:
-        ss = np.random.SeedSequence(check_int("seed", seed, ge=0))
-    names = ("trajectory", "scatterer", "noise", "blockage")
-    # the children SeedSequence.spawn would give, built without mutating ``ss``: the same seed
-    # object passed twice gives the same streams
-    children = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (i,), pool_size=ss.pool_size)
-                for i in range(len(names))]
-    return {name: np.random.default_rng(child) for name, child in zip(names, children)}
+class CountingEnvironment(simpy.Environment):
+    """A SimPy environment that counts the events it processes (``n_events``)."""
+
+    def __init__(self) -> None:
+        super().__init__(initial_time=0)
+        self.n_events = 0
+
+    def step(self) -> None:
+        self.n_events += 1
+        super().step()
 
 
 def make_trajectory(config: LinkConfig, rng: np.random.Generator) -> Trajectory:
@@ -69,81 +68,8 @@ def make_trajectory(config: LinkConfig, rng: np.random.Generator) -> Trajectory:
 
 
 def make_policy(config: LinkConfig):
-    """The scheme's policy object (:mod:`nfsim.algorithms.tracking`)."""
-    if config.scheme == "genie":
-        return GeniePolicy()
-    common = dict(dma=config.dma, kappa=config.kappa, delta=config.delta, gamma=config.gamma,
-                  u_th=config.speed_threshold, e_c=config.radius_margin, e_u=config.speed_margin,
-                  angular=config.angular, outage_growth=config.outage_growth,
-                  max_radius_fraction=config.max_radius_fraction)
-    if config.scheme == "adaptive":
-        return AdaptivePolicy(**common)
-    if config.scheme == "every_tti":
-        return EveryTTIPolicy(**common)
-    if None in (config.t_fix, config.dr_fix, config.dphi_fix):
-        raise NfsimValueError("'t_fix', 'dr_fix' and 'dphi_fix' must be set for the fixed policy (got None)")
-    return FixedPolicy(**common, t_fix=config.t_fix, dr_fix=config.dr_fix, dphi_fix=config.dphi_fix)
-
-
-class _Estimator:
-    """Alg. 2 steps 3-11 for one slot: grid, burst channel, hybrid sweep."""
-
-    def __init__(self, config: LinkConfig, link: Link, streams: dict, grids: list):
-        self.config, self.link, self.grids = config, link, grids
-        self.rng_scatterer = streams["scatterer"]
-        self.rng_noise = streams["noise"]
-        self.blocked_amplitude = 10.0 ** (-config.blockage_loss_db / 20.0)
-        self.sweep_kwargs = dict(pilots=config.pilots, tx_power_dbm=config.tx_power_dbm, noise_dbm=config.noise_dbm)
-        if config.combiner is not None:
-            self.sweep_kwargs["combiner"] = config.combiner
-        # The slot's inputs are checked once here (the config) or come from the tracker's own
-        # estimates, so each slot calls the unvalidated internals of polar_grid, channel and
-        # sweep: the same arithmetic, without ~50 re-validations per slot (tests/test_fast_paths.py).
-        self.fast_sweep = config.combiner in (None, "centred")
-        self.x_u = float(np.sqrt(float(dbm_to_watt(config.tx_power_dbm))))
-        self.sigma2 = float(dbm_to_watt(config.noise_dbm))
-        self.aperture = config.dma.aperture
-
-    def _grid(self, plan, radius):
-        cfg = self.config
-        # min_range left at its default, the aperture D (as polar_grid / uniform_grid)
-        r_floor = min(self.aperture, plan.r_hat)
-        if plan.grid == "uniform":
-            return _uniform_grid(float(plan.r_hat), float(plan.phi_hat), float(radius), float(plan.dr),
-                                 float(plan.dphi), float(plan.delta), cfg.grid_rule, r_floor)
-        return _polar_grid(cfg.dma, float(plan.r_hat), float(plan.phi_hat), float(radius), float(plan.delta),
-                           cfg.angular, cfg.grid_rule, r_floor)
-
-    def _scatterer(self, plan, radius) -> tuple[float, float]:
-        """A point uniform in the disc C(p_hat, radius), redrawn until it lies in front of the array (y > 0)."""
-        xc, yc = plan.r_hat * math.cos(plan.phi_hat), plan.r_hat * math.sin(plan.phi_hat)
-        rng = self.rng_scatterer
-        while True:
-            rho = radius * math.sqrt(rng.uniform())
-            ang = rng.uniform(0.0, 2 * math.pi)
-            x, y = xc + rho * math.cos(ang), yc + rho * math.sin(ang)
-            if y > 0:
-                return math.hypot(x, y), math.atan2(y, x)
-
-    def __call__(self, plan, k: int, los: bool) -> SlotOutcome:
-        cfg = self.config
-        radius = plan.radius
-        grid = self._grid(plan, radius)
-        while grid.S_r > cfg.pilots:  # keep M = floor(N_p / S_r) >= 1
-            radius *= _SHRINK
-            grid = self._grid(plan, radius)
-        r_t, phi_t = float(self.link.r[k]), float(self.link.phi[k])
-        scat = self._scatterer(plan, max(radius, 1e-9))
-        # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
-        h = _burst_channel(cfg.dma, r_t, phi_t, scat, self.rng_scatterer, None if los else self.blocked_amplitude)
-        if self.fast_sweep:
-            r_hat, phi_hat, pilots_used = _locate(cfg.dma, grid, h, cfg.pilots, self.x_u, self.sigma2, self.rng_noise)
-        else:
-            est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
-            r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
-        self.grids.append(grid.points)
-        air = grid.S_r * cfg.reconfiguration_time + pilots_used * cfg.pilot_symbol_time
-        return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat)
+    """The policy of the config's scheme, from the registry (:mod:`nfsim.algorithms.tracking.registry`)."""
+    return get_scheme(config.scheme).policy(config, config.params)
 
 
 def _blockage_intervals(config: LinkConfig, rng: np.random.Generator, n_tti: int) -> list[tuple[int, int]]:
@@ -171,6 +97,66 @@ def _blockage_intervals(config: LinkConfig, rng: np.random.Generator, n_tti: int
     return [(a, b) for a, b in merged]
 
 
+def _seed_value(seed):
+    """The seed as the summary shows it: the int, or 'entropy:spawn,key' for a SeedSequence."""
+    if isinstance(seed, np.random.SeedSequence):
+        key = ",".join(str(k) for k in seed.spawn_key)
+        return seed.entropy if not key else f"{seed.entropy}:{key}"
+    return seed
+
+
+def _derive(config: LinkConfig, spec, seed, trajectory: Trajectory, duration: float):
+    """A benchmark's missing parameters from its source scheme run on the same track and seed, and the record."""
+    derivation = spec.derivation
+    source = simulate(config.replace(scheme=derivation.source), seed, trajectory=trajectory)
+    sums = slot_sums(source.slot_columns)
+    if sums["slots_n"] == 0:
+        names = ", ".join(f"'{f}'" for f in derivation.fields[:-1]) + f" and '{derivation.fields[-1]}'"
+        raise NfsimValueError(
+            f"{names} must be given when the {derivation.source} run they are derived from makes no estimation "
+            f"in {duration:g} s (got None)"
+        )
+    values = derivation.parameters(sums)
+    missing = {f: values[f] for f in derivation.fields if getattr(config.params, f) is None}
+    fields = {f: v for f, v in missing.items() if hasattr(config, f)}
+    options = {f: v for f, v in missing.items() if f not in fields}
+    if options:
+        merged = {name: dict(opts) for name, opts in config.scheme_options}
+        merged.setdefault(config.scheme, {}).update(options)
+        fields["scheme_options"] = merged
+    config = config.replace(**fields)
+    derived = dict(source=derivation.source, seed=_seed_value(seed), n_slots=sums["slots_n"],
+                   source_wall_time_s=source.wall_time_s, **missing)
+    return config, derived
+
+
+def _run_cell(members, n_tti: int, *, scheduler: str = "fifo"):
+    """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
+
+    Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
+    """
+    env = CountingEnvironment()
+    bs = BaseStation(env, scheduler=scheduler)
+    served = []
+    k = np.arange(n_tti)
+    for index, (config, trajectory, streams) in enumerate(members):
+        policy = make_policy(config)
+        r, phi = trajectory.polar(k * config.tti)
+        ue = UE(env, index, config.dma, np.asarray(r, dtype=float), np.asarray(phi, dtype=float),
+                outage_gain=config.outage_gain, request_delay_ttis=config.request_delay_ttis)
+        grids: list[np.ndarray] = []
+        blockages = _blockage_intervals(config, streams["blockage"], n_tti)
+        estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
+        tracker = bs.add(ue, policy, estimator, config)
+        if policy.estimates:  # a UE served by a tracker that never estimates has nothing to request
+            env.process(ue.watch())
+        if blockages:
+            env.process(ue.blockages(blockages))
+        served.append((ue, tracker, grids))
+    env.run(until=n_tti)
+    return env, bs, served
+
+
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
              record=None, recorder=None) -> RunResult:
     """Simulate one TDD link with beam tracking, TTI by TTI, event-driven (chapter Secs. 4.3-5).
@@ -193,15 +179,17 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     -------
     RunResult
         ``.tti`` (per-TTI DataFrame), ``.slots`` (per-estimation-slot DataFrame), ``.summary``
-        (dict), ``.requests``, ``.grids``, ``.n_events``. See :mod:`nfsim.sim.results` for the
-        columns and the definitions of overhead and spectral efficiency.
+        (dict), ``.requests``, ``.grids``, ``.n_events``, ``.derived``. See :mod:`nfsim.sim.results`
+        for the columns and the definitions of overhead and spectral efficiency.
 
     Notes
     -----
-    The ``fixed`` scheme without ``t_fix``/``dr_fix``/``dphi_fix`` first runs ``adaptive`` with the
-    same configuration, seed and track and takes the missing values from its slots
-    (:func:`nfsim.sim.results.fixed_parameters`, the per-run average); its ``wall_time_s`` includes
-    that run.
+    A run's size is estimated before it starts (:mod:`nfsim.sim.size`): a run beyond the limits or
+    the machine's free memory is refused in one line. The ``fixed`` scheme without
+    ``t_fix``/``dr_fix``/``dphi_fix`` first runs ``adaptive`` with the same configuration, seed and
+    track and takes the missing values from its slots (NOTES.md "Benchmark", the per-run average);
+    ``RunResult.derived`` records them, the source scheme and its slot count, and ``wall_time_s``
+    includes that run.
     """
     start_wall = time.perf_counter()
     if config is None:
@@ -211,12 +199,9 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     elif not isinstance(config, LinkConfig):
         raise NfsimTypeError(f"'config' must be a LinkConfig or a dict (got {type(config).__name__})")
     streams = run_streams(seed)
-    if isinstance(seed, np.random.SeedSequence):
-        key = ",".join(str(k) for k in seed.spawn_key)
-        seed_value = seed.entropy if not key else f"{seed.entropy}:{key}"
-    else:
-        seed_value = seed
+    seed_value = _seed_value(seed)
     if trajectory is None:
+        check_run_size(config)  # before drawing the track: its duration is bounded by the config
         trajectory = make_trajectory(config, streams["trajectory"])
     elif not isinstance(trajectory, Trajectory):
         raise NfsimTypeError(f"'trajectory' must be an nfsim Trajectory (got {type(trajectory).__name__})")
@@ -225,57 +210,19 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     # so one study setting can apply to every track of a sweep.
     duration = trajectory.duration if config.duration is None else min(config.duration, trajectory.duration)
     n_tti = int(math.floor(duration / config.tti + 1e-9)) + 1
+    check_run_size(config, n_tti=n_tti)
     if n_tti < config.initial_gap_ttis + 2:
         raise NfsimValueError(
             f"'duration' must span at least {config.initial_gap_ttis + 2} TTIs of {config.tti:g} s (got {duration!r})"
         )
-
-    if config.scheme == "fixed" and None in (config.t_fix, config.dr_fix, config.dphi_fix):
-        pilot_run = simulate(config.replace(scheme="adaptive"), seed, trajectory=trajectory)
-        if not (pilot_run.slots.trigger != "initial").any():
-            raise NfsimValueError(
-                "'t_fix', 'dr_fix' and 'dphi_fix' must be given when the adaptive run they are derived from "
-                f"makes no estimation in {duration:g} s (got None)"
-            )
-        derived = fixed_parameters(pilot_run.slots)
-        config = config.replace(**{k: (v if getattr(config, k) is None else getattr(config, k))
-                                   for k, v in derived.items()})
-
-    policy = make_policy(config)
-    k = np.arange(n_tti)
-    r, phi = trajectory.polar(k * config.tti)
-    r, phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
-
-    env = CountingEnvironment()
-    link = Link(env, config.dma, r, phi, outage_gain=config.outage_gain)
-    frame = Frame(env, n_tti)
-    grids: list[np.ndarray] = []
-    slot_log: list[dict] = []
-
-    def log_slot(kk, trigger, out, decision, plan):
-        slot_log.append(dict(tti=int(kk), trigger=trigger, out=out, decision=decision, plan=plan,
-                             los=bool(link.los), applied=int(env.now)))
-
-    blockages = _blockage_intervals(config, streams["blockage"], n_tti)
-    if policy.estimates:
-        estimator = _Estimator(config, link, streams, grids)
-        link.bs = env.process(bs_tracker(env, link, frame, policy, estimator, tti_s=config.tti,
-                                         initial_gap=config.initial_gap_ttis, burst_ttis=config.burst_ttis,
-                                         log_slot=log_slot))
-        env.process(frame_process(env, frame))
-        env.process(ue_watcher(env, link, config.request_delay_ttis))
-    else:
-        link.bs = env.process(genie_tracker(env, link))
-    legs = np.unique(np.ceil(np.asarray(trajectory.leg_times)[1:-1] / config.tti - 1e-9).astype(np.int64))
-    legs = legs[(legs > 0) & (legs < n_tti)]
-    ue_state = {"leg": 0}
-    env.process(ue_motion(env, ue_state, legs))
-    if blockages:
-        env.process(blockage_process(env, link, blockages))
-    env.run(until=n_tti)
-
-    run = build_result(config, seed_value, trajectory, link, frame, slot_log, grids, policy,
-                       n_events=env.n_events, start_wall=start_wall)
+    spec = get_scheme(config.scheme)
+    derived = None
+    if spec.derivation is not None and spec.derivation.needed(config.params):
+        config, derived = _derive(config, spec, seed, trajectory, duration)
+    env, bs, served = _run_cell([(config, trajectory, streams)], n_tti)
+    ue, tracker, grids = served[0]
+    run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
+                       start_wall=start_wall, derived=derived)
     if record is not None:
         from ..recording import RerunRecorder
 

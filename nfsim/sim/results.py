@@ -1,23 +1,28 @@
 """Results of one run: the per-TTI table, the per-slot table and the summary (pandas).
 
-Per-TTI table (``RunResult.tti``), one row per TTI k
-    time_s, tti; r_m, phi_rad, x_m, y_m (true UE position); focus_r_m, focus_phi_rad (the DL beam
+Per-TTI table (``RunResult.tti``), one row per TTI k (and UE)
+    ue (the UE's index in its cell, 0 for a one-UE run); time_s, tti; r_m, phi_rad, x_m, y_m (true UE position); focus_r_m, focus_phi_rad (the DL beam
     focus serving that TTI); gain (exact relative gain G/G_opt of that beam at the true position,
     ``nfsim.relative_gain``); snr_db (DL SNR, below); pilot (the TTI carries UL pilots); los
     (LoS not blocked); segment (index of the beam serving it).
 
 Per-slot table (``RunResult.slots``), one row per estimation slot
-    slot, tti (the burst's first TTI), time_s, trigger ("initial": one of the two exactly known
+    ue; slot, tti (the burst's first TTI), time_s, trigger ("initial": one of the two exactly known
     positions, "scheduled": T_c elapsed, "outage": an UE request cut the wait short), applied_tti
     (first TTI served by the new beam), r_m/phi_rad (true position), r_hat_m/phi_hat_rad (the
-    estimate), position_error_m (distance in the UE plane), radius_m (search circle c_hat),
+    estimate), position_error_m (distance in the UE plane), centre_r_m / centre_phi_rad and grid_kind
+    (the plan: the search circle's centre and "nonuniform" / "uniform"; empty for the initial
+    positions), radius_m (the search circle's radius c_hat as swept, after any shrinking to fit
+    the pilots),
     S_r (radial levels = analog reconfigurations), points (grid points searched), pilots_used
     (M S_r), air_time_s (S_r reconfigurations + pilots), t_c_s (T_c(t) of Alg. 2 from this slot's
     estimate; ``fixed`` computes it too but schedules T_fix, see interval_ttis), u_measured_mps (u_t of Alg. 2 step 12), u_hat_mps (the prediction
     u_hat_{t+1}), c_kappa_m, interval_ttis (TTIs to the next scheduled slot), depth_minus_m /
     depth_plus_m / width_rad (Delta^-_delta, Delta^+_delta at r_hat and Delta_delta at phi_hat: the
     decision region a grid point there would have; used to derive the fixed benchmark), los,
-    scatterer_r_m / scatterer_phi_rad.
+    scatterer_r_m / scatterer_phi_rad. t_c_s, u_measured_mps, u_hat_mps and c_kappa_m are what the
+    scheme reports (``Decision.report``; NaN for a scheme that reports none); a scheme's other
+    reported values become further columns.
 
 Summary (``RunResult.summary``, a dict)
     scheme, trajectory, seed, r0_m, kappa, delta, duration_s (n_tti * tti), n_tti; mean_gain,
@@ -54,9 +59,11 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
+from ..algorithms.tracking import benchmark_parameters
 from ..physics import angular_limits, angular_width, depth_limits, optimal_gain, snr_db
 
-__all__ = ["RunResult", "build_result", "fixed_parameters", "summaries", "SUMMARY_FIELDS"]
+__all__ = ["RunResult", "build_result", "fixed_parameters", "slot_sums", "summaries", "SUMMARY_FIELDS",
+           "SLOT_COLUMNS", "TTI_COLUMNS"]
 
 SUMMARY_FIELDS = (
     "scheme", "trajectory", "seed", "r0_m", "kappa", "delta", "duration_s", "n_tti", "mean_gain", "p05_gain",
@@ -65,19 +72,21 @@ SUMMARY_FIELDS = (
     "spectral_efficiency", "n_events", "wall_time_s",
 )
 
-_SLOT_COLUMNS = (
+SLOT_COLUMNS = (
     "slot", "tti", "time_s", "trigger", "applied_tti", "r_m", "phi_rad", "r_hat_m", "phi_hat_rad",
     "position_error_m", "radius_m", "S_r", "points", "pilots_used", "air_time_s", "t_c_s", "u_measured_mps",
     "u_hat_mps", "c_kappa_m", "interval_ttis", "depth_minus_m", "depth_plus_m", "width_rad", "los",
-    "scatterer_r_m", "scatterer_phi_rad",
+    "scatterer_r_m", "scatterer_phi_rad", "ue", "centre_r_m", "centre_phi_rad", "grid_kind",
 )
-_TTI_COLUMNS = ("time_s", "tti", "r_m", "phi_rad", "x_m", "y_m", "focus_r_m", "focus_phi_rad", "gain", "snr_db",
-                "pilot", "los", "segment")
+TTI_COLUMNS = ("time_s", "tti", "r_m", "phi_rad", "x_m", "y_m", "focus_r_m", "focus_phi_rad", "gain", "snr_db",
+               "pilot", "los", "segment", "ue")
 # filled from the slot's track position and estimate after the loop
-_DERIVED_SLOT_COLUMNS = ("time_s", "r_m", "phi_rad", "position_error_m", "depth_minus_m", "depth_plus_m", "width_rad")
+_DERIVED_SLOT_COLUMNS = ("time_s", "r_m", "phi_rad", "position_error_m", "depth_minus_m", "depth_plus_m", "width_rad",
+                         "ue")
 _OUTCOME_COLUMNS = ("r_hat_m", "phi_hat_rad", "radius_m", "S_r", "points", "pilots_used", "air_time_s",
                     "scatterer_r_m", "scatterer_phi_rad")
-_DECISION_COLUMNS = ("t_c_s", "u_measured_mps", "u_hat_mps", "c_kappa_m", "interval_ttis")
+_REPORT_COLUMNS = ("t_c_s", "u_measured_mps", "u_hat_mps", "c_kappa_m")
+_PLAN_COLUMNS = ("centre_r_m", "centre_phi_rad", "grid_kind")
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,24 +108,25 @@ class RunResult:
     grids: tuple
     n_events: int
     wall_time_s: float
+    derived: dict | None = None
 
     @cached_property
     def tti(self) -> pd.DataFrame:
         """The per-TTI table (module docstring)."""
-        return pd.DataFrame(self.tti_columns, columns=list(_TTI_COLUMNS))
+        return pd.DataFrame(self.tti_columns, columns=list(self.tti_columns))
 
     @cached_property
     def slots(self) -> pd.DataFrame:
         """The per-slot table (module docstring)."""
-        frame = pd.DataFrame(self.slot_columns, columns=list(_SLOT_COLUMNS))
+        frame = pd.DataFrame(self.slot_columns, columns=list(self.slot_columns))
         if frame.empty:
-            return pd.DataFrame({c: pd.Series(dtype=float) for c in _SLOT_COLUMNS})
+            return pd.DataFrame({c: pd.Series(dtype=float) for c in self.slot_columns})
         return frame
 
     @cached_property
     def requests(self) -> pd.DataFrame:
         """The UE's estimation requests: detect_tti, arrive_tti, reason, served."""
-        return pd.DataFrame(self.request_columns, columns=["detect_tti", "arrive_tti", "reason", "served"])
+        return pd.DataFrame(self.request_columns, columns=["ue", "detect_tti", "arrive_tti", "reason", "served"])
 
     def __repr__(self) -> str:
         s = self.summary
@@ -124,46 +134,60 @@ class RunResult:
                 f"n_estimations={s['n_estimations']}, mean_gain={s['mean_gain']:.4f})")
 
 
-def _slot_columns(config, link, slot_log) -> dict[str, np.ndarray]:
-    """The per-slot table as numpy columns, in the order of ``_SLOT_COLUMNS``."""
+def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
+    """The per-slot table of one UE as numpy columns, in the order of ``SLOT_COLUMNS`` (then any extra reports)."""
     n = len(slot_log)
     nan = np.nan
-    cols = {c: [] for c in _SLOT_COLUMNS if c not in _DERIVED_SLOT_COLUMNS}
+    cols = {c: [] for c in SLOT_COLUMNS if c not in _DERIVED_SLOT_COLUMNS}
+    extra: dict[str, list] = {}
     for i, entry in enumerate(slot_log):
         k = entry["tti"]
-        out, dec = entry["out"], entry["decision"]
+        out, dec, plan = entry["out"], entry["decision"], entry["plan"]
         cols["slot"].append(i)
         cols["tti"].append(k)
         cols["trigger"].append(entry["trigger"])
         cols["applied_tti"].append(entry["applied"])
         cols["los"].append(entry["los"])
         if out is None:  # an exactly known initial position
-            values = (float(link.r[k]), float(link.phi[k]), 0.0, 0, 0, 0, 0.0, nan, nan)
+            values = (float(ue.r[k]), float(ue.phi[k]), 0.0, 0, 0, 0, 0.0, nan, nan)
         else:
             values = (out.r_hat, out.phi_hat, out.radius, out.n_levels, out.n_points, out.pilots_used,
                       out.air_time, out.scatterer[0], out.scatterer[1])
         for name, v in zip(_OUTCOME_COLUMNS, values):
             cols[name].append(v)
-        if dec is None:
-            values = (nan, nan, nan, nan, 0)
+        report = {} if dec is None else dec.report
+        for name in _REPORT_COLUMNS:
+            cols[name].append(report.get(name, nan))
+        for name, v in report.items():
+            if name not in _REPORT_COLUMNS:
+                extra.setdefault(name, [nan] * i).append(v)
+        for name in extra:
+            if len(extra[name]) < i + 1:
+                extra[name].append(nan)
+        cols["interval_ttis"].append(0 if dec is None else dec.interval_ttis)
+        if plan is None:
+            values = (nan, nan, "")
         else:
-            st = dec.state
-            values = (st.t_c, dec.u_measured, st.u_pred, st.c_kappa, dec.interval_ttis)
-        for name, v in zip(_DECISION_COLUMNS, values):
+            values = (plan.r_hat, plan.phi_hat, plan.grid)
+        for name, v in zip(_PLAN_COLUMNS, values):
             cols[name].append(v)
     ints = ("slot", "tti", "applied_tti", "S_r", "points", "pilots_used", "interval_ttis")
+    objects = ("trigger", "grid_kind")
     arrays = {c: np.asarray(v, dtype=np.int64 if c in ints else (bool if c == "los" else None))
               for c, v in cols.items()}
     if n == 0:
         arrays = {c: np.empty(0, dtype=np.int64 if c in ints else float) for c in cols}
-        arrays["trigger"] = np.empty(0, dtype=object)
+        for c in objects:
+            arrays[c] = np.empty(0, dtype=object)
         arrays["los"] = np.empty(0, dtype=bool)
     for c in cols:
-        if c not in ints and c not in ("trigger", "los"):
+        if c not in ints and c not in objects and c != "los":
             arrays[c] = arrays[c].astype(float, copy=False)
+    for c in objects:
+        arrays[c] = arrays[c].astype(object, copy=False)
     k = arrays["tti"]
     arrays["time_s"] = k * config.tti
-    r_t, phi_t = link.r[k], link.phi[k]
+    r_t, phi_t = ue.r[k], ue.phi[k]
     arrays["r_m"], arrays["phi_rad"] = r_t, phi_t
     r_hat, phi_hat = arrays["r_hat_m"], arrays["phi_hat_rad"]
     arrays["position_error_m"] = np.hypot(r_hat * np.cos(phi_hat) - r_t * np.cos(phi_t),
@@ -179,31 +203,53 @@ def _slot_columns(config, link, slot_log) -> dict[str, np.ndarray]:
     else:
         minus = plus = width = np.empty(0)
     arrays["depth_minus_m"], arrays["depth_plus_m"], arrays["width_rad"] = minus, plus, width
-    return {c: arrays[c] for c in _SLOT_COLUMNS}
+    arrays["ue"] = np.full(n, ue.index, dtype=np.int64)
+    out = {c: arrays[c] for c in SLOT_COLUMNS}
+    for name, values in extra.items():
+        out[name] = np.asarray(values)
+    return out
 
 
-def build_result(config, seed, trajectory, link, frame, slot_log, grids, policy, *, n_events: int,
-                 start_wall: float) -> RunResult:
-    """Assemble the columns and the summary after ``env.run`` (module docstring)."""
-    arrays = link.finalise()
-    n = link.n_tti
+def slot_sums(slots) -> dict:
+    """The estimation slots' sums a benchmark is derived from, additive over runs (NOTES.md "Benchmark").
+
+    ``slots``: a run's slot columns (or table). slots_n (estimation slots), slots_sum_t_c_s (sum of
+    T_c), slots_n_depth / slots_sum_depth_m (count and sum of the finite (Delta^- + Delta^+)/2 at
+    delta), slots_sum_width_rad (sum of Delta_delta(phi_hat)). Study tasks store them per run.
+    """
+    trigger = np.asarray(slots["trigger"])
+    est = trigger != "initial"
+    half = 0.5 * (np.asarray(slots["depth_minus_m"])[est] + np.asarray(slots["depth_plus_m"])[est])
+    finite = np.isfinite(half)
+    return {"slots_n": int(est.sum()), "slots_sum_t_c_s": float(np.asarray(slots["t_c_s"])[est].sum()),
+            "slots_n_depth": int(finite.sum()), "slots_sum_depth_m": float(half[finite].sum()),
+            "slots_sum_width_rad": float(np.asarray(slots["width_rad"])[est].sum())}
+
+
+def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_events: int, start_wall: float,
+                 derived: dict | None = None) -> RunResult:
+    """Assemble one UE's columns and summary after ``env.run`` (module docstring)."""
+    arrays = ue.finalise()
+    n = ue.n_tti
     k = np.arange(n)
     tti_s = config.tti
     dma = config.dma
     gain = arrays["gain"]
     los = arrays["los"]
     effective = np.where(los, gain, gain * 10.0 ** (-config.blockage_loss_db / 10.0))
-    r0_true = dma.r0_from_r(link.r)
+    r0_true = dma.r0_from_r(ue.r)
     base_db = snr_db(dma, r0_true, tx_power_dbm=config.dl_power_dbm, noise_dbm=config.noise_dbm)
     snr = base_db + 10 * np.log10(optimal_gain(dma)) + 10 * np.log10(np.maximum(effective, 1e-30))
     tti = dict(
-        time_s=k * tti_s, tti=k, r_m=link.r, phi_rad=link.phi, x_m=link.r * np.cos(link.phi),
-        y_m=link.r * np.sin(link.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
-        snr_db=snr, pilot=frame.pilot_mask(), los=los, segment=arrays["segment"],
+        time_s=k * tti_s, tti=k, r_m=ue.r, phi_rad=ue.phi, x_m=ue.r * np.cos(ue.phi),
+        y_m=ue.r * np.sin(ue.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
+        snr_db=snr, pilot=front_end.busy_ttis(n), los=los, segment=arrays["segment"],
+        ue=np.full(n, ue.index, dtype=np.int64),
     )
-    slots = _slot_columns(config, link, slot_log)
-    requests = dict(detect_tti=[q.detect_tti for q in link.requests], arrive_tti=[q.arrive_tti for q in link.requests],
-                    reason=[q.reason for q in link.requests], served=[q.served for q in link.requests])
+    slots = _slot_columns(config, ue, tracker.slot_log)
+    requests = dict(ue=np.full(len(ue.requests), ue.index, dtype=np.int64),
+                    detect_tti=[q.detect_tti for q in ue.requests], arrive_tti=[q.arrive_tti for q in ue.requests],
+                    reason=[q.reason for q in ue.requests], served=[q.served for q in ue.requests])
 
     trigger = slots["trigger"]
     est = trigger != "initial"
@@ -224,7 +270,7 @@ def build_result(config, seed, trajectory, link, frame, slot_log, grids, policy,
         mean_gain=float(gain.mean()), p05_gain=float(np.percentile(gain, 5)), min_gain=float(gain.min()),
         frac_below_kappa=float(np.mean(gain < config.kappa)),
         n_estimations=n_est, n_outage_slots=int((trigger == "outage").sum()),
-        n_outage_requests=len(link.requests),
+        n_outage_requests=len(ue.requests),
         mean_interval_s=float(intervals.mean()) if intervals.size else float("nan"),
         pilot_symbols=int(slots["pilots_used"][est].sum()), pilot_overhead=overhead,
         mean_radial_levels=mean_est("S_r"), mean_points=mean_est("points"),
@@ -233,25 +279,19 @@ def build_result(config, seed, trajectory, link, frame, slot_log, grids, policy,
         n_events=int(n_events), wall_time_s=time.perf_counter() - start_wall,
     )
     return RunResult(config, seed, trajectory, tti, slots, requests, summary, tuple(grids), int(n_events),
-                     summary["wall_time_s"])
+                     summary["wall_time_s"], derived)
 
 
-def fixed_parameters(slots: pd.DataFrame) -> dict[str, float]:
+def fixed_parameters(slots) -> dict[str, float]:
     """T_fix, Dr_fix, Dphi_fix from the estimation slots of adaptive runs (NOTES.md "Benchmark").
 
     T_fix = E[T_c,kappa], Dr_fix = E[(Delta^-_delta(r_hat) + Delta^+_delta(r_hat)) / 2] and
     Dphi_fix = E[Delta_delta(phi_hat)], the means over every non-initial slot of ``slots`` (one run's
-    table, or several concatenated: then it is the average over all their slots, which NOTES.md
-    warns is dominated by the short ranges where slots are dense).
+    table or columns, or several concatenated: then it is the average over all their slots, which
+    NOTES.md warns is dominated by the short ranges where slots are dense). The formula is the
+    fixed scheme's :func:`nfsim.algorithms.tracking.benchmark_parameters`.
     """
-    est = slots[slots.trigger != "initial"]
-    if est.empty:
-        from .._validate import NfsimValueError
-
-        raise NfsimValueError("'slots' must hold at least one estimation slot (got only initial ones)")
-    half = 0.5 * (est.depth_minus_m + est.depth_plus_m)
-    half = half[np.isfinite(half)]
-    return dict(t_fix=float(est.t_c_s.mean()), dr_fix=float(half.mean()), dphi_fix=float(est.width_rad.mean()))
+    return benchmark_parameters(slot_sums(slots))
 
 
 def summaries(runs) -> pd.DataFrame:

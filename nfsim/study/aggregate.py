@@ -9,7 +9,7 @@ from .scenario import Scenario
 from .storage import StudyError
 from .tasks import GAIN_BINS
 
-__all__ = ["summary_table", "aggregate", "derive_fixed", "hist_quantile"]
+__all__ = ["summary_table", "aggregate", "derive", "derive_fixed", "hist_quantile"]
 
 _INTERNAL = ("point", "gain_hist", "wall_time_s", "slots_n", "slots_sum_t_c_s", "slots_n_depth", "slots_sum_depth_m",
              "slots_sum_width_rad")
@@ -68,26 +68,39 @@ def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def derive_fixed(adaptive: pd.DataFrame, how: str) -> dict[int, dict]:
-    """T_fix = E[T_c], Dr_fix = E[(Delta^- + Delta^+)_99 / 2], Dphi_fix = E[Delta_99] over adaptive slots.
+def derive(frame: pd.DataFrame, scheme: str, how: str) -> dict[int, dict]:
+    """The parameters of benchmark ``scheme`` derived from its source scheme's rows of ``frame``.
 
-    ``how="per_point"``: the expectation at each parameter point (the fixed benchmark of point P
-    uses only the adaptive slots of P); ``"pooled"``: one set over every slot of the study (NOTES.md:
-    dominated by the short ranges, where slots are dense). Returns {point index: LinkConfig fields}.
+    ``how="per_point"``: at each parameter point from the source runs of that point only;
+    ``"pooled"``: one set over every source slot of the study (NOTES.md: for the fixed benchmark,
+    dominated by the short ranges, where slots are dense). The formula is the scheme's own
+    (``Derivation.parameters``, e.g. :func:`nfsim.algorithms.tracking.benchmark_parameters`), fed
+    with the slot sums of :func:`nfsim.sim.slot_sums` added over the runs. Returns
+    {point index: derived parameters}.
     """
+    from ..algorithms.tracking import get_scheme
+
+    derivation = get_scheme(scheme).derivation
+    source = frame[frame.scheme == derivation.source]
+    keys = ("slots_n", "slots_sum_t_c_s", "slots_n_depth", "slots_sum_depth_m", "slots_sum_width_rad")
+
     def one(grp):
-        n = grp.slots_n.sum()
-        nd = grp.slots_n_depth.sum()
-        if n == 0 or nd == 0:
+        sums = {k: grp[k].sum() for k in keys}
+        if sums["slots_n"] == 0 or sums["slots_n_depth"] == 0:
             where = "" if how == "pooled" else f" at point {int(grp.point.iloc[0])}"
+            given = ", ".join(f"link.{f}" for f in derivation.fields[:-1]) + f" and link.{derivation.fields[-1]}"
             raise StudyError(
-                f"the adaptive runs have no estimation slot to derive the fixed benchmark from{where}: lengthen "
-                "'link.duration', or set fixed.derive = 'given' with link.t_fix, link.dr_fix and link.dphi_fix"
+                f"the {derivation.source} runs have no estimation slot to derive the {scheme} benchmark from{where}: "
+                f"lengthen 'link.duration', or set {scheme}.derive = 'given' with {given}"
             )
-        return dict(t_fix=float(grp.slots_sum_t_c_s.sum() / n), dr_fix=float(grp.slots_sum_depth_m.sum() / nd),
-                    dphi_fix=float(grp.slots_sum_width_rad.sum() / n))
+        return derivation.parameters(sums)
 
     if how == "pooled":
-        values = one(adaptive)
-        return {int(p): dict(values) for p in adaptive.point.unique()}
-    return {int(p): one(grp) for p, grp in adaptive.groupby("point")}
+        values = one(source)
+        return {int(p): dict(values) for p in source.point.unique()}
+    return {int(p): one(grp) for p, grp in source.groupby("point")}
+
+
+def derive_fixed(adaptive: pd.DataFrame, how: str) -> dict[int, dict]:
+    """The fixed benchmark's T_fix, Dr_fix, Dphi_fix from adaptive rows (:func:`derive` for ``"fixed"``)."""
+    return derive(adaptive, "fixed", how)

@@ -11,7 +11,19 @@ from .storage import StudyError
 
 __all__ = ["draw_figures"]
 
-_STYLE = {"adaptive": ("k", "-"), "fixed": ("tab:blue", "--"), "every_tti": ("tab:green", "-."), "genie": ("tab:gray", ":")}
+_CYCLE = ("tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:red")
+
+
+def _style(scheme: str) -> tuple[str, str]:
+    """(colour, line style) of a scheme: its registered style, else one from a cycle (a scheme unknown here too)."""
+    from ..algorithms.tracking import scheme_names, schemes
+
+    styles = {spec.name: spec.style for spec in schemes() if spec.style}
+    if scheme in styles:
+        return styles[scheme]
+    names = list(scheme_names())
+    j = names.index(scheme) if scheme in names else sum(map(ord, scheme))
+    return _CYCLE[j % len(_CYCLE)], "-"
 
 
 def _plt():
@@ -40,7 +52,7 @@ def _gain_vs(ax, agg, x, band, schemes):
         sub = agg[agg.scheme == scheme].sort_values(x)
         if sub.empty:
             continue
-        color, ls = _STYLE.get(scheme, ("tab:purple", "-"))
+        color, ls = _style(scheme)
         ax.plot(sub[x], sub.mean_gain, color=color, ls=ls, marker="o", ms=4, label=f"{scheme}: mean gain")
         ax.fill_between(sub[x], sub[lo], sub[hi], color=color, alpha=0.15, lw=0)
     ax.set_ylabel("relative gain G / G_opt")
@@ -50,12 +62,16 @@ def _gain_vs(ax, agg, x, band, schemes):
 
 def _kappa(agg, manifest, plt):
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    _gain_vs(ax, agg, "kappa", ("gain_p025", "gain_p975"), ["adaptive"])
+    schemes = [s for s in manifest["schemes"] if s in set(agg.scheme)]
+    _gain_vs(ax, agg, "kappa", ("gain_p025", "gain_p975"), schemes)
     ax.plot(agg.kappa, agg.kappa, color="0.5", lw=0.8, ls=":", label="kappa")
     ax.set_xlabel("kappa (QoS gain fraction)")
     ax2 = ax.twinx()
-    sub = agg[agg.scheme == "adaptive"].sort_values("kappa")
-    ax2.plot(sub.kappa, 1e3 * sub.mean_t_c_s, color="tab:red", marker="s", ms=4, label="mean T_c")
+    for scheme in schemes:
+        sub = agg[agg.scheme == scheme].sort_values("kappa")
+        if sub.mean_t_c_s.notna().any():
+            ax2.plot(sub.kappa, 1e3 * sub.mean_t_c_s, color="tab:red", ls=_style(scheme)[1], marker="s", ms=4,
+                     label=f"{scheme}: mean T_c")
     ax2.set_ylabel("mean T_c over estimation slots [ms]", color="tab:red")
     ax.set_title(f"{manifest['name']}: mean gain with its 95 % band, and mean T_c")
     _legend(ax, ax2)
@@ -70,7 +86,7 @@ def _r0(agg, manifest, plt):
     ax2 = ax.twinx()
     for scheme in schemes:
         sub = agg[agg.scheme == scheme].sort_values("r0")
-        ax2.plot(sub.r0, 1e3 * sub.mean_interval_s, color="tab:red", ls=_STYLE.get(scheme, ("", "-"))[1], marker="^",
+        ax2.plot(sub.r0, 1e3 * sub.mean_interval_s, color="tab:red", ls=_style(scheme)[1], marker="^",
                  ms=4, label=f"{scheme}: mean interval")
     ax2.set_ylabel("mean estimation interval [ms]", color="tab:red")
     ax2.set_yscale("log")
@@ -91,7 +107,7 @@ def _overhead(agg, manifest, plt):
             sub = grp[grp.scheme == scheme].sort_values(x)
             if sub.empty:
                 continue
-            color, ls = _STYLE.get(scheme, ("tab:purple", "-"))
+            color, ls = _style(scheme)
             label = None if scheme in labelled else scheme  # one legend entry per scheme
             labelled.add(scheme)
             axes[0].plot(sub[x], 100 * sub.mean_pilot_overhead, color=color, ls=ls, marker="o", ms=3, label=label)

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .aggregate import aggregate, derive_fixed, summary_table
+from .aggregate import aggregate, derive, summary_table
 from .scenario import Scenario
 from .storage import StudyDir, StudyError
+from ..algorithms.tracking import get_scheme
 from .tasks import Task, plan_tasks, run_task
 
 __all__ = ["run_study", "StudyError"]
@@ -161,17 +162,22 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
 
         if todo:
             backend = _Serial() if (workers == 0 and not scheduler) else _Dask(workers, scheduler)
+        derived_schemes = [t.scheme for t in tasks if t.stage(scenario) == 1]
+        derived_schemes = list(dict.fromkeys(derived_schemes))
         for stage in (0, 1):
-            stage_tasks = [t for t in todo if t.stage == stage]
+            stage_tasks = [t for t in todo if t.stage(scenario) == stage]
             if not stage_tasks:
                 continue
-            fixed_by_point = {}
-            if stage == 1 and scenario.derive != "given":
+            derived_by = {}
+            if stage == 1:
                 if failures:
-                    break  # the benchmark needs every adaptive result
-                adaptive = study.read_parts([t.task_id for t in tasks if t.scheme == "adaptive"])
-                fixed_by_point = derive_fixed(adaptive, scenario.derive)
-            jobs = [(t, (scenario, t, fixed_by_point.get(t.point_index), record_dir, record_first)) for t in stage_tasks]
+                    break  # the benchmark needs every result of its source scheme
+                for scheme in derived_schemes:
+                    source = get_scheme(scheme).derivation.source
+                    rows = study.read_parts([t.task_id for t in tasks if t.scheme == source])
+                    derived_by[scheme] = derive(rows, scheme, scenario.derive)
+            jobs = [(t, (scenario, t, derived_by.get(t.scheme, {}).get(t.point_index), record_dir, record_first))
+                    for t in stage_tasks]
             backend.run(jobs, on_done, on_error)
         if failures:
             task, exc = failures[0]
@@ -180,11 +186,10 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
                 f"finished parts are kept in {study.parts}: re-run the same command to retry the rest"
             )
         frame = study.read_parts([t.task_id for t in plan_tasks(scenario)])
-        if "fixed" in scenario.schemes and scenario.derive != "given":
-            adaptive = frame[frame.scheme == "adaptive"]
-            fixed = derive_fixed(adaptive, scenario.derive)
-            rows = [dict(point=p, **v) for p, v in sorted(fixed.items())]
-            study.write_csv("fixed_parameters.csv", pd.DataFrame(rows))
+        for scheme in derived_schemes:
+            values = derive(frame, scheme, scenario.derive)
+            rows = [dict(point=p, **v) for p, v in sorted(values.items())]
+            study.write_csv(f"{scheme}_parameters.csv", pd.DataFrame(rows))
         study.write_csv("summary.csv", summary_table(frame, scenario))
         study.write_csv("aggregate.csv", aggregate(frame, scenario))
         return dict(tasks=len(tasks), ran=len(todo), reused=len(tasks) - len(todo))

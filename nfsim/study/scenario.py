@@ -13,16 +13,23 @@ Layout (every table but [study] optional)::
     seed = 2026                  # root of every random stream
     trajectories = 1000          # per parameter point (override: --trajectories)
     batch = 20                   # trajectories per task (>= ~1 s of work each)
-    schemes = ["adaptive", "fixed"]
+    schemes = ["adaptive", "fixed"]  # registered scheme names (nfsim.scheme_names())
     figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "none"
 
     [dma]                        # nfsim.DMA fields
     [link]                       # nfsim.LinkConfig fields (the base point)
-    [sweep]                      # LinkConfig (or "dma.<field>") -> list of values; cartesian product
-    r0 = [5.0, 15.0, 25.0]
+    [schemes.<name>]             # a scheme's own parameters (beyond the [link] fields), by scheme
+    [sweep]                      # LinkConfig (or "dma.<field>", or "<scheme>.<parameter>") -> list of
+    r0 = [5.0, 15.0, 25.0]       # values; cartesian product
 
-    [fixed]                      # how the fixed benchmark gets T_fix, Dr_fix, Dphi_fix
+    [fixed]                      # how a derived benchmark (the fixed one) gets T_fix, Dr_fix, Dphi_fix
     derive = "per_point"         # "per_point" | "pooled" | "given" (use link.t_fix etc.)
+
+Schemes come from the registry (:mod:`nfsim.algorithms.tracking.registry`): a scheme registered
+in the process (or through the ``nfsim.schemes`` entry point) is a valid name. A scheme whose
+parameters are derived from another's slots takes its derivation from a table named after it
+(``[fixed]``). Every point is checked for its size (:func:`nfsim.sim.check_run_size`) before
+any work.
 """
 
 from __future__ import annotations
@@ -42,7 +49,14 @@ __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 FIGURES = ("kappa", "r0", "overhead", "none")
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure"}
-_TABLES = {"study", "dma", "link", "sweep", "fixed"}
+_TABLES = {"study", "dma", "link", "sweep", "schemes"}
+
+
+def _derived_tables() -> set[str]:
+    """The tables of benchmark schemes whose parameters are derived (``[fixed]``)."""
+    from ..algorithms.tracking import schemes
+
+    return {spec.name for spec in schemes() if spec.derivation is not None}
 
 
 class ScenarioError(NfsimValueError):
@@ -65,6 +79,7 @@ class Scenario:
     sweep: tuple[tuple[str, tuple], ...]
     derive: str
     source: str = "<dict>"
+    scheme_options: dict = None
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -76,19 +91,30 @@ class Scenario:
         keys = self.swept
         return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in self.sweep))]
 
-    def link_config(self, point: dict, scheme: str):
-        """The LinkConfig of one point and scheme (validated)."""
+    def link_config(self, point: dict, scheme: str, *, derived: dict | None = None):
+        """The LinkConfig of one point and scheme (validated); ``derived``: a benchmark's derived parameters."""
         from ..sim import LinkConfig
 
         link = dict(self.link)
         dma = dict(self.dma)
+        options = {name: dict(opts) for name, opts in (self.scheme_options or {}).items()}
         for key, value in point.items():
             if key.startswith("dma."):
                 dma[key[4:]] = value
+            elif "." in key:  # <scheme>.<parameter>
+                name, _, param = key.partition(".")
+                options.setdefault(name, {})[param] = value
             else:
                 link[key] = value
+        for key, value in (derived or {}).items():
+            if key in LinkConfig.__dataclass_fields__:
+                link[key] = value
+            else:
+                options.setdefault(scheme, {})[key] = value
         link["scheme"] = scheme
         link["dma"] = dma
+        if options:
+            link["scheme_options"] = options
         return LinkConfig.from_dict(link)
 
     def fingerprint(self) -> str:
@@ -102,6 +128,8 @@ class Scenario:
             "derive": self.derive,
             "batch": self.batch,
         }
+        if self.scheme_options:  # absent from the files of earlier versions: their hashes stay
+            body["scheme_options"] = self.scheme_options
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -127,7 +155,8 @@ class Scenario:
             "dma": dict(self.dma),
             "link": dict(self.link),
             "sweep": {k: list(v) for k, v in self.sweep},
-            "fixed": {"derive": self.derive},
+            **{name: {"derive": self.derive} for name in self.schemes if name in _derived_tables()},
+            **({"schemes": {k: dict(v) for k, v in self.scheme_options.items()}} if self.scheme_options else {}),
         }
 
 
@@ -163,22 +192,6 @@ def _same(values) -> list:
     return [v if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v) for v in values]  # 15 == 15.0
 
 
-# One run of the simulator must stay bounded: a slip such as speed = 1e-6 or tti = 1e-12 would
-# otherwise make every task run for days (5000 s of simulated time at the chapter's 0.5 ms TTI).
-MAX_RUN_TTIS = 10**7
-MAX_ELEMENTS = 10**6  # N = N_m N_e: every TTI costs ~N operations (the chapter's array has 2000)
-
-
-def _run_ttis(config) -> float:
-    """An upper bound on the TTIs of one run: min(duration, the track's duration) / tti."""
-    if config.trajectory == "bezier":
-        # a Bezier curve is no longer than its control polygon: n_control - 1 legs across the box
-        track = (config.n_control - 1) * 2 * math.sqrt(2) * config.spread / config.speed
-    else:
-        track = config.track_duration
-    return (track if config.duration is None else min(config.duration, track)) / config.tti
-
-
 def _int(source, key, value, lo, hi=None) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise _err(source, key, "an integer", value)
@@ -190,15 +203,16 @@ def _int(source, key, value, lo, hi=None) -> int:
 
 def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     """Validate a parsed scenario mapping (see :func:`load_scenario`)."""
-    from ..algorithms.tracking import SCHEMES
+    from ..algorithms.tracking import get_scheme, scheme_names
     from ..physics import DMA
-    from ..sim import LinkConfig
+    from ..sim import LinkConfig, check_run_size
 
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: the scenario must be a TOML table (got {type(raw).__name__})")
+    tables = _TABLES | _derived_tables()
     for table in raw:
-        if table not in _TABLES:
-            raise ScenarioError(f"{source}: unknown table '[{table}]' (known: {', '.join(sorted(_TABLES))})")
+        if table not in tables:
+            raise ScenarioError(f"{source}: unknown table '[{table}]' (known: {', '.join(sorted(tables))})")
         if not isinstance(raw[table], dict):
             raise _err(source, table, "a table", raw[table])
     study = raw.get("study")
@@ -222,9 +236,10 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     schemes = study.get("schemes", ["adaptive"])
     if not isinstance(schemes, list) or not schemes or not all(isinstance(s, str) for s in schemes):
         raise _err(source, "study.schemes", "a non-empty list of scheme names", schemes)
+    known = scheme_names()
     for s in schemes:
-        if s not in SCHEMES:
-            raise _err(source, "study.schemes", f"a list of {', '.join(SCHEMES)}", s)
+        if s not in known:
+            raise _err(source, "study.schemes", f"a list of {', '.join(known)}", s)
     if len(set(schemes)) != len(schemes):
         raise _err(source, "study.schemes", "a list without repeats", schemes)
     figure = study.get("figure", "none")
@@ -236,13 +251,21 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     for key in ("scheme", "dma"):
         if key in link:
             raise ScenarioError(f"{source}: 'link.{key}' is not allowed here (use study.schemes / the [dma] table)")
-    fixed = raw.get("fixed", {})
-    for key in fixed:
-        if key != "derive":
-            raise ScenarioError(f"{source}: unknown key 'fixed.{key}' (known: derive)")
-    derive = fixed.get("derive", "per_point")
-    if derive not in DERIVE:
-        raise _err(source, "fixed.derive", f"one of {', '.join(DERIVE)}", derive)
+    derive = "per_point"
+    for name in sorted(_derived_tables() & set(raw)):
+        for key in raw[name]:
+            if key != "derive":
+                raise ScenarioError(f"{source}: unknown key '{name}.{key}' (known: derive)")
+        derive = raw[name].get("derive", "per_point")
+        if derive not in DERIVE:
+            raise _err(source, f"{name}.derive", f"one of {', '.join(DERIVE)}", derive)
+    scheme_options = {}
+    for name, opts in raw.get("schemes", {}).items():
+        if name not in known:
+            raise _err(source, f"schemes.{name}", f"a table named after a scheme ({', '.join(known)})", name)
+        if not isinstance(opts, dict):
+            raise _err(source, f"schemes.{name}", "a table of the scheme's parameters", opts)
+        scheme_options[name] = dict(opts)
 
     sweep_raw = raw.get("sweep", {})
     sweep = []
@@ -252,6 +275,13 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         if key.startswith("dma."):
             if key[4:] not in dma_fields:
                 raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (DMA fields: {', '.join(sorted(dma_fields))})")
+        elif "." in key:
+            name, _, param = key.partition(".")
+            if name not in schemes:
+                raise ScenarioError(f"{source}: unknown key 'sweep.{key}' ('{name}' is not in study.schemes)")
+            own = [p for p in get_scheme(name).param_names if p not in link_fields]
+            if param not in own:
+                raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (parameters of {name}: {', '.join(own) or 'none'})")
         elif key not in link_fields:
             raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (not a LinkConfig field; DMA fields take 'dma.')")
         if not isinstance(values, list):
@@ -264,14 +294,14 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
-                        derive=derive, source=source)
+                        derive=derive, source=source, scheme_options=scheme_options)
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
     except (NfsimValueError, NfsimTypeError) as exc:
         raise ScenarioError(f"{source}: [dma] {exc}") from None
     try:
-        LinkConfig.from_dict({**link, "dma": dict(dma)})
+        LinkConfig.from_dict({**link, "dma": dict(dma), **({"scheme_options": scheme_options} if scheme_options else {})})
     except (NfsimValueError, NfsimTypeError) as exc:
         raise ScenarioError(f"{source}: [link] {exc}") from None
     n_points = math.prod(len(v) for _, v in sweep)
@@ -284,18 +314,23 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
                 config = scenario.link_config(point, scheme)
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
-            n_tti = _run_ttis(config)
             at = f"[sweep] at {where}" if where else "[link]"
-            if config.dma.n_total > MAX_ELEMENTS:
-                raise ScenarioError(
-                    f"{source}: {at}: the DMA must have at most {MAX_ELEMENTS:.0e} elements N_m N_e "
-                    f"(got {config.dma.n_microstrips} x {config.dma.n_elements})"
-                )
-            if not n_tti <= MAX_RUN_TTIS:
-                raise ScenarioError(
-                    f"{source}: {at}: one run must span at most {MAX_RUN_TTIS:.0e} TTIs (got {n_tti:.3g}): shorten "
-                    "'duration' or 'track_duration', or raise 'speed' or 'tti'"
-                )
-    if "fixed" in schemes and derive != "given" and "adaptive" not in schemes:
-        raise ScenarioError(f"{source}: 'fixed.derive' = {derive!r} needs 'adaptive' in study.schemes (or derive = 'given')")
+            estimates = get_scheme(scheme).policy(config, config.params).estimates if not _needs_derivation(
+                config) else True
+            try:  # the size of one run, before any work (its memory checked against one run at a time)
+                check_run_size(config, estimates=estimates)
+            except NfsimValueError as exc:
+                raise ScenarioError(f"{source}: {at}: {exc}") from None
+    for name in schemes:
+        derivation = get_scheme(name).derivation
+        if derivation is not None and derive != "given" and derivation.source not in schemes:
+            raise ScenarioError(f"{source}: '{name}.derive' = {derive!r} needs '{derivation.source}' in study.schemes "
+                                "(or derive = 'given')")
     return scenario
+
+
+def _needs_derivation(config) -> bool:
+    from ..algorithms.tracking import get_scheme
+
+    derivation = get_scheme(config.scheme).derivation
+    return derivation is not None and derivation.needed(config.params)

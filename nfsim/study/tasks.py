@@ -44,10 +44,11 @@ class Task:
     def task_id(self) -> str:
         return f"p{self.point_index:04d}-{self.scheme}-b{self.batch:05d}"
 
-    @property
-    def stage(self) -> int:
-        """0: runs first; 1: the fixed benchmark that needs the adaptive results of stage 0."""
-        return 1 if self.scheme == "fixed" else 0
+    def stage(self, scenario: Scenario) -> int:
+        """0: runs first; 1: a benchmark whose parameters are derived from a stage-0 scheme's results."""
+        from ..algorithms.tracking import get_scheme
+
+        return 1 if get_scheme(self.scheme).derivation is not None and scenario.derive != "given" else 0
 
 
 def plan_tasks(scenario: Scenario) -> list[Task]:
@@ -70,8 +71,9 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
              record_first: int = 0) -> pd.DataFrame:
     """Simulate a task's trajectories; one row per trajectory (summary + swept params + pooled stats).
 
-    ``fixed`` carries the derived T_fix / Dr_fix / Dphi_fix for the fixed benchmark. Runs of the
-    first ``record_first`` trajectories are recorded to ``record_dir`` as Rerun files.
+    ``fixed`` carries the parameters derived for a benchmark scheme (e.g. T_fix / Dr_fix / Dphi_fix
+    of the fixed benchmark). Runs of the first ``record_first`` trajectories are recorded to
+    ``record_dir`` as Rerun files.
     """
     import os
 
@@ -80,9 +82,7 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
     fault = os.environ.get("NFSIM_FAULT_TASKS", "")  # fault injection for the resume tests
     if task.task_id in fault.split(","):
         raise RuntimeError(f"injected fault in task {task.task_id}")
-    config = scenario.link_config(task.point, task.scheme)
-    if task.scheme == "fixed" and fixed:
-        config = config.replace(**fixed)
+    config = scenario.link_config(task.point, task.scheme, derived=fixed)
     rows = []
     for j in task.trajectories:
         record = None
@@ -94,13 +94,11 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
 
 
 def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
+    from ..sim import slot_sums
+
     s = dict(run.summary)
     s["seed"] = scenario.seed  # with (point, trajectory_index) this names the run's SeedSequence
     wall = s.pop("wall_time_s", float("nan"))
-    slots = run.slot_columns  # numpy columns: the run's DataFrames are never built here
-    est = slots["trigger"] != "initial"
-    half = 0.5 * (slots["depth_minus_m"][est] + slots["depth_plus_m"][est])
-    finite = np.isfinite(half)
     counts, _ = np.histogram(run.tti_columns["gain"], bins=GAIN_BINS, range=(0.0, 1.0))
     row = {
         "point": task.point_index,
@@ -108,12 +106,9 @@ def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
         "scheme": task.scheme,
         "trajectory_index": j,
         **s,
-        # pooled per-slot statistics (fixed-benchmark derivation, mean T_c over all slots)
-        "slots_n": int(est.sum()),
-        "slots_sum_t_c_s": float(slots["t_c_s"][est].sum()),
-        "slots_n_depth": int(finite.sum()),
-        "slots_sum_depth_m": float(half[finite].sum()),
-        "slots_sum_width_rad": float(slots["width_rad"][est].sum()),
+        # pooled per-slot statistics (a benchmark's derivation, mean T_c over all slots); the run's
+        # numpy columns: its DataFrames are never built here
+        **slot_sums(run.slot_columns),
         "gain_hist": counts.astype(np.int64),
         "wall_time_s": wall,
     }

@@ -1,0 +1,28 @@
+"""Beam-tracking schemes (chapter Sec. 4.3): the policy protocol, the registry, Algorithm 2 and its benchmarks.
+
+Pure logic, no clock: a policy takes what the BS knows and the current TTI and returns a decision
+(where to search, when, and where the beam points until then); the simulator (``nfsim.sim``)
+owns time and calls it (:mod:`.protocol`). Each scheme is registered once (:mod:`.registry`):
+``adaptive`` (:mod:`.adaptive`), ``fixed`` (:mod:`.fixed`), ``every_tti`` (:mod:`.every_tti`),
+``genie`` (:mod:`.genie`).
+"""
+
+# the chapter's four schemes, registered in this order (the order of CLI choices and messages)
+from .adaptive import AdaptivePolicy
+from .alg2 import (Alg2Params, Alg2Policy, TrackerState, coherence_time, interval_ttis, measured_speed,
+                   predict_velocity, search_radius, velocity_weights)
+from .fixed import FixedParams, FixedPolicy, benchmark_parameters
+from .every_tti import EveryTTIPolicy
+from .genie import GeniePolicy
+from .protocol import (NEVER, TRIGGERS, BeamSchedule, Decision, Estimate, Fix, FixedFocus, FollowTruth, LinearFocus,
+                       Policy, SearchPlan)
+from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_scheme, scheme_names, schemes,
+                       unregister_scheme)
+
+__all__ = [
+    "velocity_weights", "predict_velocity", "measured_speed", "search_radius", "coherence_time", "interval_ttis",
+    "Alg2Params", "Alg2Policy", "TrackerState", "AdaptivePolicy", "EveryTTIPolicy", "FixedParams", "FixedPolicy",
+    "benchmark_parameters", "GeniePolicy", "Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule",
+    "FixedFocus", "FollowTruth", "LinearFocus", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation", "NoParams",
+    "register_scheme", "unregister_scheme", "get_scheme", "scheme_names", "schemes",
+]

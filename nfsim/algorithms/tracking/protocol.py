@@ -1,0 +1,176 @@
+"""What a tracking policy sees and says: the protocol between the simulator's base station and a scheme.
+
+A policy is pure logic (no clock of its own): the BS calls it with the current TTI and it returns
+decisions. Time is the integer TTI index of the simulator (``now``); a policy built for a link
+knows the TTI length in seconds (its ``tti``) to convert.
+
+- ``start(first, second)``: seed the tracker with two exactly known positions (chapter Sec. 5;
+  NOTES.md "Initial conditions"); returns the first :class:`Decision`.
+- ``plan(state, now, trigger)``: where the burst that starts now searches (a :class:`SearchPlan`);
+  ``trigger`` is ``"scheduled"`` (the policy's own schedule came due) or ``"outage"`` (a UE
+  request cut the wait short).
+- ``update(state, estimate, now)``: the sweep's :class:`Estimate` of that burst arrives at the TTI
+  the burst ends (``now``); returns the next :class:`Decision`.
+
+A :class:`Decision` carries the policy's new state (opaque to the simulator: only the policy reads
+it), when the next burst is due, the per-slot values the scheme reports (columns of the slot
+table) and a **beam schedule**: what the DL beam does from the TTI the decision is applied on
+until the next decision. A schedule may hold one focus (:class:`FixedFocus`, the chapter's
+trackers), follow the true position (:class:`FollowTruth`, the genie bound) or move between
+estimations (:class:`LinearFocus`: a beam steered along a predicted straight track, refocused
+every few TTIs). ``estimates = False`` marks a policy that never sweeps (the genie).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule", "FixedFocus", "FollowTruth",
+           "LinearFocus", "TRIGGERS", "NEVER"]
+
+TRIGGERS = ("scheduled", "outage")
+NEVER = 2**62  # an interval that never comes due (e.g. T_c infinite)
+
+
+@dataclass(frozen=True)
+class Fix:
+    """An exactly known position (r [m], phi [rad]) at TTI ``tti``."""
+
+    r: float
+    phi: float
+    tti: int
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """The outcome of one burst's sweep, as the policy sees it.
+
+    r, phi : the estimate p_hat_t [m, rad]; tti : the burst's first TTI (the UE stands still during
+    the burst); trigger : what started the burst; grid : the :class:`nfsim.PolarGrid` swept
+    (its decision regions bound the estimate's error).
+    """
+
+    r: float
+    phi: float
+    tti: int
+    trigger: str
+    grid: object = None
+
+
+@dataclass(frozen=True)
+class SearchPlan:
+    """Where the next burst searches: the circle C(p_hat, radius) and the grid that samples it.
+
+    ``grid`` is ``"nonuniform"`` (Algorithm 1 at resolution ``delta``) or ``"uniform"`` (fixed steps
+    2 ``dr`` in range and 2 ``dphi`` in azimuth, the benchmark). (r_hat, phi_hat) is the centre.
+    """
+
+    r_hat: float
+    phi_hat: float
+    radius: float
+    grid: str
+    delta: float
+    dr: float | None = None
+    dphi: float | None = None
+
+
+class BeamSchedule:
+    """What the DL beam does over time, from the TTI a decision is applied on (module docstring).
+
+    ``focus_at(ttis, r, phi)`` gives the focus (r_hat, phi_hat) at integer TTIs (the true positions
+    r, phi of those TTIs are passed for schedules that follow them); ``refocus_ttis(a, b)`` the TTIs
+    in [a, b) at which the beam is reconfigured (each one an analog reconfiguration).
+    """
+
+    def focus_at(self, ttis: np.ndarray, r: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def refocus_ttis(self, start: int, stop: int) -> np.ndarray:
+        """TTIs in [start, stop) after the first at which the focus changes (none for a fixed focus)."""
+        return np.zeros(0, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class FixedFocus(BeamSchedule):
+    """One focus (r, phi) until the next decision: the beam of Algorithm 2 and its benchmarks."""
+
+    r: float
+    phi: float
+
+    def focus_at(self, ttis, r, phi):
+        n = np.shape(ttis)[0]
+        return np.full(n, self.r), np.full(n, self.phi)
+
+
+@dataclass(frozen=True)
+class FollowTruth(BeamSchedule):
+    """The focus is the UE's true position in every TTI (the genie; no pilots)."""
+
+    def focus_at(self, ttis, r, phi):
+        return np.asarray(r, dtype=float).copy(), np.asarray(phi, dtype=float).copy()
+
+
+@dataclass(frozen=True)
+class LinearFocus(BeamSchedule):
+    """A beam steered along a straight track in the UE plane, refocused every ``every`` TTIs.
+
+    From TTI ``start`` the focus is the point (x0 + vx t, y0 + vy t) at t = (k - start) tti seconds,
+    held for ``every`` TTIs at a time (k = start, start + every, ...), e.g. a predicted constant-
+    velocity track. Each refocus after the first is one analog reconfiguration.
+    """
+
+    start: int
+    x0: float
+    y0: float
+    vx: float
+    vy: float
+    tti: float
+    every: int = 1
+
+    def focus_at(self, ttis, r=None, phi=None):
+        k = np.asarray(ttis, dtype=np.int64)
+        held = self.start + ((k - self.start) // self.every) * self.every
+        t = (held - self.start) * self.tti
+        x = self.x0 + self.vx * t
+        y = np.maximum(self.y0 + self.vy * t, 1e-9)  # the focus stays in front of the array
+        return np.hypot(x, y), np.arctan2(y, x)
+
+    def refocus_ttis(self, start: int, stop: int) -> np.ndarray:
+        first = self.start + self.every * max(1, math.ceil((start - self.start) / self.every))
+        return np.arange(first, stop, self.every, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What a policy decides after a slot (or at the start).
+
+    state : the policy's own state (opaque to the simulator); interval_ttis : TTIs from the
+    estimate's slot to the next scheduled slot (>= 1; :data:`NEVER` for none); beam : the DL beam's
+    schedule from the TTI the decision is applied on; report : the per-slot values the scheme
+    reports, by slot-table column (e.g. ``t_c_s``, ``u_hat_mps``; absent columns are NaN).
+    """
+
+    state: object
+    interval_ttis: int
+    beam: BeamSchedule
+    report: dict = field(default_factory=dict)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """The protocol every scheme's policy follows (module docstring)."""
+
+    estimates: bool
+
+    def start(self, first: Fix, second: Fix) -> Decision:  # pragma: no cover - protocol
+        ...
+
+    def plan(self, state, now: int, trigger: str) -> SearchPlan:  # pragma: no cover - protocol
+        ...
+
+    def update(self, state, estimate: Estimate, now: int) -> Decision:  # pragma: no cover - protocol
+        ...

@@ -1,0 +1,268 @@
+"""The base station: one DMA front end shared by its UEs' pilot bursts, and one tracker process per UE.
+
+The DMA holds one set of Lorentzian weights at a time, so UL pilot bursts (their S_r analog
+reconfigurations and their pilots) are serialised by the :class:`FrontEnd`, a SimPy-style
+resource: a burst requests it, holds it for the burst's TTIs and releases it; a request that
+finds it busy waits in a queue and is granted, by an event, in the order a scheduler
+(:mod:`nfsim.sim.schedulers`) picks when it frees. A free front end is granted within the same
+instant (no event), so a one-UE cell runs exactly the event sequence of a single link.
+
+Per UE, :meth:`BaseStation.track` is the chapter's BS (Fig. "UL_protocol"): two exactly known
+initial positions, then scheduled or requested estimation slots. Each slot: the policy's plan
+(Alg. 2 step 2), the grid, the burst channel and the hybrid sweep (steps 3-11, :class:`Estimator`;
+the UE stands still at its position of the burst's first TTI), the burst occupies ``burst_ttis``
+TTIs, the policy's update (steps 12-15) gives the next decision, whose beam serves from the TTI in
+which the burst ends. The wait for the next slot is cut short by an ``Interrupt`` when a UE
+request reaches the BS (:meth:`Tracker.receive`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import simpy
+
+from ..algorithms import GridPlan, SweepPlan, sweep
+from ..algorithms.tracking import Estimate, Fix, FixedFocus
+from ..physics import BurstChannel, dbm_to_watt
+from .schedulers import get_scheduler
+
+__all__ = ["BaseStation", "FrontEnd", "Tracker", "Estimator", "SlotOutcome", "Burst"]
+
+# A grid with more radial levels than pilots cannot be swept (M = floor(N_p / S_r) >= 1): the
+# radius is shrunk by this factor until it fits.
+_SHRINK = 0.8
+
+
+@dataclass
+class SlotOutcome:
+    """What the estimator returns for one burst."""
+
+    r_hat: float
+    phi_hat: float
+    n_levels: int
+    n_points: int
+    pilots_used: int
+    air_time: float
+    radius: float
+    grid_points: np.ndarray
+    scatterer: tuple[float, float]
+    grid: object = None
+
+
+@dataclass(frozen=True)
+class Burst:
+    """One UL pilot burst on the front end: whose, from which TTI, for how many TTIs, its air time [s]."""
+
+    ue: int
+    start: int
+    ttis: int
+    air_time: float
+
+
+class Estimator:
+    """Alg. 2 steps 3-11 for one UE's slot: grid, burst channel, hybrid sweep (with that UE's random streams)."""
+
+    def __init__(self, config, streams: dict, grids: list, ue) -> None:
+        self.config, self.ue, self.grids = config, ue, grids
+        self.rng_scatterer = streams["scatterer"]
+        self.rng_noise = streams["noise"]
+        self.blocked_amplitude = 10.0 ** (-config.blockage_loss_db / 20.0)
+        self.sweep_kwargs = dict(pilots=config.pilots, tx_power_dbm=config.tx_power_dbm, noise_dbm=config.noise_dbm)
+        if config.combiner is not None:
+            self.sweep_kwargs["combiner"] = config.combiner
+        # the slot's fast paths, checked once here: each slot calls them on the tracker's own estimates
+        self.fast_sweep = SweepPlan(config.dma, pilots=config.pilots, tx_power_dbm=config.tx_power_dbm,
+                                    noise_dbm=config.noise_dbm) if config.combiner in (None, "centred") else None
+        self.burst = BurstChannel(config.dma)
+        self._plans: dict = {}
+
+    def _grid(self, plan, radius):
+        key = (plan.grid, plan.delta, plan.dr, plan.dphi)
+        builder = self._plans.get(key)
+        if builder is None:
+            cfg = self.config
+            if plan.grid == "uniform":
+                builder = GridPlan.uniform(cfg.dma, plan.dr, plan.dphi, rule=cfg.grid_rule, delta=plan.delta)
+            else:
+                builder = GridPlan.dynamic(cfg.dma, plan.delta, angular=cfg.angular, rule=cfg.grid_rule)
+            self._plans[key] = builder
+        return builder(plan.r_hat, plan.phi_hat, radius)
+
+    def _scatterer(self, plan, radius) -> tuple[float, float]:
+        """A point uniform in the disc C(p_hat, radius), redrawn until it lies in front of the array (y > 0)."""
+        xc, yc = plan.r_hat * math.cos(plan.phi_hat), plan.r_hat * math.sin(plan.phi_hat)
+        rng = self.rng_scatterer
+        while True:
+            rho = radius * math.sqrt(rng.uniform())
+            ang = rng.uniform(0.0, 2 * math.pi)
+            x, y = xc + rho * math.cos(ang), yc + rho * math.sin(ang)
+            if y > 0:
+                return math.hypot(x, y), math.atan2(y, x)
+
+    def __call__(self, plan, k: int, los: bool) -> SlotOutcome:
+        cfg = self.config
+        radius = plan.radius
+        grid = self._grid(plan, radius)
+        while grid.S_r > cfg.pilots:  # keep M = floor(N_p / S_r) >= 1
+            radius *= _SHRINK
+            grid = self._grid(plan, radius)
+        r_t, phi_t = float(self.ue.r[k]), float(self.ue.phi[k])
+        scat = self._scatterer(plan, max(radius, 1e-9))
+        # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
+        h = self.burst(r_t, phi_t, scat, rng=self.rng_scatterer, los_amplitude=None if los else self.blocked_amplitude)
+        if self.fast_sweep is not None:
+            r_hat, phi_hat, pilots_used = self.fast_sweep(grid, h, rng=self.rng_noise)
+        else:
+            est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
+            r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
+        self.grids.append(grid.points)
+        air = grid.S_r * cfg.reconfiguration_time + pilots_used * cfg.pilot_symbol_time
+        return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat, grid)
+
+
+class FrontEnd:
+    """The DMA's one analog front end, shared by the UEs' UL bursts (module docstring).
+
+    ``request(tracker, now)`` returns None when the front end is free now (taken at once) or an
+    event that succeeds when it is granted; ``hold(tracker, start, ttis, air_time)`` is the burst
+    (a process fragment: ``yield from``); ``release(tracker, free_from)`` frees it from a TTI on.
+    ``bursts`` logs every burst; ``busy_ttis`` the TTIs in which the front end sweeps.
+    """
+
+    def __init__(self, env: simpy.Environment, scheduler: str = "fifo") -> None:
+        self.env = env
+        self.scheduler = get_scheduler(scheduler)
+        self.holder = None
+        self.free_from = 0
+        self.queue: list[tuple[object, int, int, simpy.Event]] = []  # (tracker, since, order, event)
+        self._order = 0
+        self.bursts: list[Burst] = []
+
+    def request(self, tracker, now: int):
+        if self.holder is None and now >= self.free_from and not self.queue:
+            self.holder = tracker
+            return None
+        event = self.env.event()
+        self.queue.append((tracker, now, self._order, event))
+        self._order += 1
+        return event
+
+    def hold(self, tracker, start: int, ttis: int, air_time: float):
+        """The burst on air for ``ttis`` TTIs from ``start``.
+
+        Its first step ends the instant (a zero timeout): the other processes woken in this TTI
+        run before the burst's outcome is applied, as in the chapter's frame, where the burst's
+        estimate serves DL only from the TTI the burst ends.
+        """
+        self.bursts.append(Burst(tracker.ue.index, int(start), int(ttis), float(air_time)))
+        yield self.env.timeout(0)
+        if ttis > 1:
+            yield self.env.timeout(ttis - 1)
+
+    def release(self, tracker, free_from: int) -> None:
+        """The holder's burst is over; the front end takes the next burst from TTI ``free_from`` on."""
+        self.holder = None
+        self.free_from = int(free_from)
+        if self.queue:
+            wait = max(0, self.free_from - int(self.env.now))
+            self.env.timeout(wait).callbacks.append(self._grant)
+
+    def _grant(self, _event) -> None:
+        if self.holder is not None or not self.queue:
+            return
+        j = self.scheduler(self.queue, int(self.env.now))
+        tracker, _, _, event = self.queue.pop(j)
+        self.holder = tracker
+        event.succeed()
+
+    def busy_ttis(self, n_tti: int) -> np.ndarray:
+        """The TTIs that carry a UL pilot burst (of any UE), as a bool mask of length n_tti."""
+        mask = np.zeros(n_tti, dtype=bool)
+        for b in self.bursts:
+            mask[b.start:b.start + b.ttis] = True
+        return mask
+
+
+class Tracker:
+    """The BS's tracker of one UE: the UE's policy, its next scheduled slot and the slot log."""
+
+    def __init__(self, ue, policy, estimator, config) -> None:
+        self.ue, self.policy, self.estimator, self.config = ue, policy, estimator, config
+        self.next_slot = 0
+        self.waiting = False
+        self.process: simpy.Process | None = None
+        self.slot_log: list[dict] = []
+        ue.tracker = self
+
+    def receive(self, request) -> None:
+        """A UE request reaches the BS: it cuts the wait for the next slot short, unless that slot is due anyway."""
+        if self.waiting and self.ue.env.now < self.next_slot:
+            request.served = True
+            self.process.interrupt("outage")
+
+    def log(self, k, trigger, out, decision, plan) -> None:
+        self.slot_log.append(dict(tti=int(k), trigger=trigger, out=out, decision=decision, plan=plan,
+                                  los=bool(self.ue.los), applied=int(self.ue.env.now)))
+
+
+class BaseStation:
+    """The BS of a cell: the front end and one tracker process per UE (module docstring)."""
+
+    def __init__(self, env: simpy.Environment, *, scheduler: str = "fifo") -> None:
+        self.env = env
+        self.front_end = FrontEnd(env, scheduler)
+        self.trackers: list[Tracker] = []
+
+    def add(self, ue, policy, estimator, config) -> Tracker:
+        """Serve ``ue`` with ``policy``; starts its tracker process (and, if it estimates, the UE's watcher)."""
+        tracker = Tracker(ue, policy, estimator, config)
+        self.trackers.append(tracker)
+        tracker.process = self.env.process(self.track(tracker))
+        return tracker
+
+    def track(self, t: Tracker):
+        """Process: the BS's tracking of one UE (module docstring)."""
+        env, ue, policy, cfg = self.env, t.ue, t.policy, t.config
+        if not policy.estimates:  # the genie: one decision, a beam that follows the UE
+            ue.serve(0, policy.start(None, None).beam)
+            t.next_slot = ue.n_tti
+            yield env.timeout(0)
+            return
+        k0, k1 = 0, cfg.initial_gap_ttis
+        ue.serve(k0, FixedFocus(float(ue.r[k0]), float(ue.phi[k0])))
+        t.log(k0, "initial", None, None, None)
+        t.next_slot = k1
+        yield env.timeout(k1)
+        ue.serve(k1, FixedFocus(float(ue.r[k1]), float(ue.phi[k1])))
+        decision = policy.start(Fix(float(ue.r[k0]), float(ue.phi[k0]), k0), Fix(float(ue.r[k1]), float(ue.phi[k1]), k1))
+        t.log(k1, "initial", None, decision, None)
+        state, busy, last = decision.state, 1, k1
+        interval = decision.interval_ttis
+        while True:
+            t.next_slot = last + max(interval, busy)
+            t.waiting = True
+            try:
+                yield env.timeout(t.next_slot - env.now)
+                trigger = "scheduled"
+            except simpy.Interrupt:
+                trigger = "outage"
+            t.waiting = False
+            t.next_slot = int(env.now)
+            grant = self.front_end.request(t, int(env.now))
+            if grant is not None:  # another UE's burst holds the front end: wait for it
+                yield grant
+            k = int(env.now)
+            t.next_slot = k
+            plan = policy.plan(state, k, trigger)
+            out = t.estimator(plan, k, ue.los)
+            busy = cfg.burst_ttis(out.n_levels, out.pilots_used)
+            yield from self.front_end.hold(t, k, busy, out.air_time)
+            decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, out.grid), int(env.now))
+            state, interval, last = decision.state, decision.interval_ttis, k
+            t.next_slot = k + max(interval, busy)
+            self.front_end.release(t, k + busy)
+            ue.serve(int(env.now), decision.beam)
+            t.log(k, trigger, out, decision, plan)

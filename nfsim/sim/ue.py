@@ -1,0 +1,228 @@
+"""The user equipment (UE): its track, its LoS and blockages, the DL beam that serves it, its outage requests.
+
+A :class:`UE` is one user's state and its two SimPy processes:
+
+- :meth:`UE.blockages` blocks and restores the LoS at the given TTIs;
+- :meth:`UE.watch` watches the DL gain and the LoS and sends an estimation request to the BS
+  when the UE is in outage (:class:`Request`).
+
+The clock is the TTI index (an integer). Processes wake only at events, never once per TTI: the
+per-TTI quantities of the stretch between two events (the exact relative gain of the current
+beam at the true positions) are computed in one vectorised call per stretch, and the watcher
+finds the outage instant from those arrays.
+
+The BS serves the UE with beam *segments*: from the TTI a decision is applied on until the next
+one, one :class:`nfsim.algorithms.tracking.BeamSchedule` (a fixed focus, a focus moving along a
+predicted track, or the true position for the genie). The UE talks to the BS's tracker that
+serves it only through ``tracker.next_slot`` (the TTI the BS will estimate next, which bounds
+the watcher's look-ahead) and ``tracker.receive(request)`` (the request reaching the BS).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import simpy
+
+from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth
+from ..physics import BeamGain, MovingBeamGain, relative_gain
+
+__all__ = ["UE", "Request"]
+
+# TTIs whose gains the watcher evaluates per vectorised call while it looks for an outage.
+_WATCH_CHUNK = 2048
+
+
+@dataclass
+class Request:
+    """An estimation request from the UE: noticed at ``detect_tti``, reaches the BS at ``arrive_tti``."""
+
+    detect_tti: int
+    arrive_tti: int
+    reason: str  # "gain" (below the outage threshold) or "blockage" (LoS blocked)
+    served: bool = False
+
+
+class UE:
+    """One user: true positions per TTI, LoS state, beam segments, gain cache and requests (module docstring).
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    index : int
+        The UE's number in its cell (0 for a one-UE run).
+    dma : DMA
+    r, phi : ndarray
+        The true polar position at every TTI of the run (float64, one per TTI).
+    outage_gain : float
+        The UE requests an estimation when its relative gain falls below this (0 disables).
+    request_delay_ttis : int
+        TTIs between noticing an outage and the request reaching the BS (>= 1).
+    """
+
+    def __init__(self, env: simpy.Environment, index: int, dma, r: np.ndarray, phi: np.ndarray, *,
+                 outage_gain: float, request_delay_ttis: int) -> None:
+        self.env, self.index, self.dma = env, index, dma
+        self.r, self.phi = r, phi
+        self.n_tti = r.size
+        self.outage_gain = outage_gain
+        self.request_delay_ttis = request_delay_ttis
+        self.seg_start: list[int] = []
+        self.seg_beam: list[BeamSchedule] = []
+        self.version = -1
+        self.los = True
+        self.blocked: list[list[int]] = []  # [start, end) TTIs of each blockage
+        self.blockage_requested = -1  # index of the last blockage the UE already reported
+        self.changed = env.event()
+        self._gain = np.full(self.n_tti, np.nan)
+        self._gain_seg = np.full(self.n_tti, -1, dtype=np.int64)
+        self.requests: list[Request] = []
+        self.tracker = None  # the BS's tracker serving this UE (set by the BaseStation)
+        self._plan = None
+        self._moving = None
+
+    # -- notifications ---------------------------------------------------------------------
+    def _notify(self) -> None:
+        event, self.changed = self.changed, self.env.event()
+        event.succeed()
+
+    def serve(self, tti: int, beam: BeamSchedule) -> None:
+        """The BS serves the UE with ``beam`` from TTI ``tti`` on (a new segment)."""
+        if self.seg_start and tti <= self.seg_start[-1]:
+            raise RuntimeError(f"beam segments must start in increasing TTIs ({tti} after {self.seg_start[-1]})")
+        self.seg_start.append(int(tti))
+        self.seg_beam.append(beam)
+        self.version += 1
+        self._notify()
+
+    def set_los(self, los: bool) -> None:
+        """LoS blocked (False) or restored (True) from now on."""
+        self.los = bool(los)
+        now = int(self.env.now)
+        if not los:
+            self.blocked.append([now, self.n_tti])
+        else:
+            self.blocked[-1][1] = now
+        self._notify()
+
+    # -- per-TTI gains of a segment ---------------------------------------------------------------
+    def _evaluate(self, v: int, idx) -> np.ndarray:
+        """Exact relative gains of segment v's beam at the true positions of TTIs ``idx`` (a slice or an array)."""
+        beam = self.seg_beam[v]
+        r, phi = self.r[idx], self.phi[idx]
+        if isinstance(beam, FixedFocus):
+            if self._plan is None or self._plan[0] != v:  # one plan per segment
+                self._plan = (v, BeamGain(self.dma, beam.r, beam.phi))
+            return self._plan[1].gains(r, phi)
+        if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
+            return relative_gain(self.dma, r, phi, r, phi)
+        if self._moving is None:
+            self._moving = MovingBeamGain(self.dma)
+        ttis = np.arange(self.n_tti)[idx]
+        r_hat, phi_hat = beam.focus_at(ttis, r, phi)
+        return self._moving.gains(r, phi, np.ascontiguousarray(r_hat, dtype=float),
+                                  np.ascontiguousarray(phi_hat, dtype=float))
+
+    def gains(self, a: int, b: int) -> np.ndarray:
+        """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b), cached."""
+        v = self.version
+        sl = slice(a, b)
+        seen = self._gain_seg[sl] == v
+        if not seen.any():  # the usual case, a stretch not evaluated with this beam yet: slices only
+            self._gain[sl] = self._evaluate(v, sl)
+            self._gain_seg[sl] = v
+        elif not seen.all():
+            idx = np.arange(a, b)[~seen]
+            self._gain[idx] = self._evaluate(v, idx)
+            self._gain_seg[idx] = v
+        return self._gain[sl]
+
+    def first_outage(self, now: int) -> tuple[int | None, str]:
+        """The first TTI >= now, before the BS's next scheduled slot, at which the UE is in outage.
+
+        An outage is a LoS blockage not yet reported (reported once per blockage, at its start) or,
+        while the LoS is clear, a relative gain below ``outage_gain``.
+        """
+        if not self.los:
+            if self.blockage_requested != len(self.blocked) - 1:
+                return now, "blockage"
+            return None, ""
+        if self.outage_gain <= 0 or isinstance(self.seg_beam[self.version], FollowTruth):
+            return None, ""
+        horizon = min(self.tracker.next_slot, self.n_tti)
+        a = now
+        while a < horizon:
+            b = min(horizon, a + _WATCH_CHUNK)
+            below = np.flatnonzero(self.gains(a, b) < self.outage_gain)
+            if below.size:
+                return a + int(below[0]), "gain"
+            a = b
+        return None, ""
+
+    def finalise(self) -> dict[str, np.ndarray]:
+        """Per-TTI arrays of the whole run: beam focus, gain, LoS, segment (fills what no watcher evaluated)."""
+        n = self.n_tti
+        k = np.arange(n)
+        seg = np.searchsorted(np.asarray(self.seg_start), k, side="right") - 1
+        fixed = [isinstance(b, FixedFocus) for b in self.seg_beam]
+        focus_r = np.asarray([b.r if f else np.nan for b, f in zip(self.seg_beam, fixed)])[seg]
+        focus_phi = np.asarray([b.phi if f else np.nan for b, f in zip(self.seg_beam, fixed)])[seg]
+        bounds = list(self.seg_start) + [n]
+        for v, is_fixed in enumerate(fixed):
+            if not is_fixed and bounds[v] < bounds[v + 1]:
+                sl = slice(bounds[v], bounds[v + 1])
+                focus_r[sl], focus_phi[sl] = self.seg_beam[v].focus_at(k[sl], self.r[sl], self.phi[sl])
+        stale = self._gain_seg != seg
+        if stale.any():
+            # every TTI no watcher saw, one kernel call per beam segment
+            idx = np.flatnonzero(stale)
+            cuts = np.flatnonzero(np.diff(seg[idx])) + 1
+            for part in np.split(idx, cuts):
+                self._gain[part] = self._evaluate(int(seg[part[0]]), part)
+        los = np.ones(n, dtype=bool)
+        for start, end in self.blocked:
+            los[start:end] = False
+        return {"focus_r": focus_r, "focus_phi": focus_phi, "gain": self._gain.copy(), "los": los, "segment": seg}
+
+    # -- processes ----------------------------------------------------------------------------------
+    def blockages(self, intervals: list[tuple[int, int]]):
+        """Process: blocks and restores the LoS at the given [start, end) TTIs (non-overlapping, sorted)."""
+        env = self.env
+        for start, end in intervals:
+            yield env.timeout(start - env.now)
+            self.set_los(False)
+            yield env.timeout(end - env.now)
+            self.set_los(True)
+
+    def watch(self):
+        """Process: the UE watches its DL gain and LoS and requests an estimation when it is in outage.
+
+        Each time the beam or the LoS changes it looks ahead over the current segment (one vectorised
+        gain evaluation) for the first outage TTI, sleeps until then, sends the request, and after
+        ``request_delay_ttis`` the request reaches the BS, unless a new beam arrived meanwhile (then
+        the request is moot and dropped). The BS decides whether it cuts its wait short.
+        """
+        env = self.env
+        while True:
+            changed = self.changed
+            k_o, reason = self.first_outage(int(env.now))
+            if k_o is None:
+                yield changed
+                continue
+            if k_o > env.now:
+                yield env.timeout(k_o - env.now) | changed
+                if changed.triggered:
+                    continue  # the beam or the LoS changed first: look again
+            version = self.version
+            if reason == "blockage":
+                self.blockage_requested = len(self.blocked) - 1
+            request = Request(int(env.now), int(env.now) + self.request_delay_ttis, reason)
+            self.requests.append(request)
+            while env.now < request.arrive_tti and self.version == version:
+                yield env.timeout(request.arrive_tti - env.now) | self.changed
+            if self.version != version:
+                continue
+            self.tracker.receive(request)
+            while self.version == version:
+                yield self.changed
