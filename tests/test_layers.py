@@ -1,51 +1,64 @@
-"""The layers import one way only: cli -> study -> sim -> algorithms -> physics (STYLE.md)."""
+"""The import contracts (STYLE.md "Layers, imported one way only") hold, and the check can fail.
 
-import ast
+tools/layers.py checks the source: layers import only the layers below them, heavy packages
+stay in their layers, no import cycles, no private name crosses a module. Each contract is
+planted broken in a temporary copy of the package and must be refused.
+"""
+
+import importlib.util
+import shutil
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1] / "nfsim"
-RANK = {"physics": 0, "algorithms": 1, "sim": 2, "recording": 2, "study": 3, "report": 3, "cli": 4}
-# third-party packages each belong to one layer and above
-HEAVY = {"simpy": 2, "rerun": 2, "dask": 3, "distributed": 3, "matplotlib": 3}
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("nfsim_layers", ROOT / "tools" / "layers.py")
+layers = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(layers)
 
 
-def _layer(path: Path) -> str | None:
-    rel = path.relative_to(ROOT).parts
-    name = rel[0].removesuffix(".py")
-    return name if name in RANK else None
+def test_the_package_keeps_every_contract():
+    assert layers.check(ROOT / "nfsim") == []
 
 
-def _imports(path: Path):
-    tree = ast.parse(path.read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                yield alias.name, 0
-        elif isinstance(node, ast.ImportFrom):
-            yield node.module or "", node.level
+@pytest.fixture
+def copy(tmp_path):
+    target = tmp_path / "nfsim"
+    shutil.copytree(ROOT / "nfsim", target, ignore=shutil.ignore_patterns("__pycache__"))
+    return target
 
 
-def _target_layer(path: Path, module: str, level: int) -> str | None:
-    if level == 0:
-        parts = module.split(".")
-        return parts[1] if parts[0] == "nfsim" and len(parts) > 1 else None
-    base = path.relative_to(ROOT).parts[:-1]
-    up = base[: len(base) - (level - 1)] if level > 1 else base
-    parts = list(up) + (module.split(".") if module else [])
-    return parts[0].removesuffix(".py") if parts else None
+def _plant(root: Path, module: str, line: str) -> None:
+    path = root / module
+    path.write_text(path.read_text() + "\n" + line + "\n")
 
 
-@pytest.mark.parametrize("path", sorted(ROOT.rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
-def test_imports_point_down(path):
-    own = _layer(path)
-    if own is None:
-        return
-    for module, level in _imports(path):
-        target = _target_layer(path, module, level)
-        if target in RANK:
-            assert RANK[target] <= RANK[own], f"{path.name} ({own}) imports {module} ({target})"
-        top = module.split(".")[0]
-        if level == 0 and top in HEAVY:
-            assert RANK[own] >= HEAVY[top], f"{path.name} ({own}) imports {top}"
+PLANTED = {
+    "physics imports study": ("physics/dma.py", "from ..study import scenario", "the physics layer imports"),
+    "module-less relative import upwards": ("physics/link.py", "from .. import study", "the physics layer imports nfsim.study"),
+    "physics imports sim lazily": ("physics/depth.py", "def _f():\n    from ..sim import simulate", "the physics layer imports"),
+    "algorithms imports sim": ("algorithms/sweep.py", "from ..sim.config import LinkConfig", "the algorithms layer imports"),
+    "recording imports sim": ("recording.py", "from .sim import results", "the recording layer imports"),
+    "sim imports study": ("sim/engine.py", "from ..study import run_study", "the sim layer imports"),
+    "physics imports pandas": ("physics/link.py", "import pandas as pd", "the physics layer imports pandas"),
+    "algorithms imports simpy": ("algorithms/codebook.py", "import simpy", "the algorithms layer imports simpy"),
+    "sim imports rerun": ("sim/results.py", "import rerun", "the sim layer imports rerun"),
+    "a cycle": ("physics/closed_forms.py", "from .depth import a_kappa", "import cycle"),
+    "a private name": ("algorithms/codebook.py", "from .grid.levels import _dynamic_ranges", "private name _dynamic_ranges"),
+    "a private attribute": ("sim/ue.py", "from ..physics import beam_gain\nbeam_gain._constants", "private name _constants"),
+    "a private class method": ("sim/ue.py", "BeamGain._numpy", "private name _numpy"),
+    "an absolute import upwards": ("algorithms/grid/levels.py", "import nfsim.study.scenario", "the algorithms layer imports"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PLANTED))
+def test_a_planted_violation_is_refused(copy, case):
+    module, line, message = PLANTED[case]
+    _plant(copy, module, line)
+    problems = layers.check(copy)
+    assert any(message in p for p in problems), problems
+
+
+def test_a_module_outside_every_layer_is_refused(copy):
+    (copy / "extras.py").write_text("import numpy\n")
+    assert any("in no layer" in p for p in layers.check(copy))

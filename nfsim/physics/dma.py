@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .._validate import NfsimTypeError, check_int, check_real
+from .._validate import NfsimTypeError, check_int, check_keys, check_real, check_scalar
 
 __all__ = ["DMA", "check_dma"]
 
@@ -58,14 +58,14 @@ class DMA:
         set_ = object.__setattr__
         set_(self, "n_microstrips", int(self.n_microstrips))
         set_(self, "n_elements", int(self.n_elements))
-        lam = _scalar("wavelength", self.wavelength, gt=0.0)
+        lam = check_scalar("wavelength", self.wavelength, gt=0.0)
         set_(self, "wavelength", lam)
         for name in ("element_spacing", "microstrip_spacing"):
             value = getattr(self, name)
-            set_(self, name, lam / 2 if value is None else _scalar(name, value, gt=0.0))
-        set_(self, "height", _scalar("height", self.height))
-        set_(self, "attenuation", _scalar("attenuation", self.attenuation, ge=0.0))
-        set_(self, "relative_permittivity", _scalar("relative_permittivity", self.relative_permittivity, ge=1.0))
+            set_(self, name, lam / 2 if value is None else check_scalar(name, value, gt=0.0))
+        set_(self, "height", check_scalar("height", self.height))
+        set_(self, "attenuation", check_scalar("attenuation", self.attenuation, ge=0.0))
+        set_(self, "relative_permittivity", check_scalar("relative_permittivity", self.relative_permittivity, ge=1.0))
 
     # -- identity: the per-array caches of the fast paths look a DMA up once or more per slot ---
     def __eq__(self, other) -> bool:
@@ -86,10 +86,9 @@ class DMA:
     @classmethod
     def from_dict(cls, values: dict) -> "DMA":
         """Build from a mapping, refusing unknown keys by name (no silently ignored typos)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise NfsimTypeError(f"unknown DMA field '{unknown[0]}' (known: {', '.join(sorted(known))})")
+        if not isinstance(values, dict):
+            raise NfsimTypeError(f"'dma' must be a mapping of DMA fields (got {type(values).__name__})")
+        check_keys("DMA", values, {f.name for f in fields(cls)})
         return cls(**values)
 
     def replace(self, **changes) -> "DMA":
@@ -201,13 +200,6 @@ class DMA:
     def amplitude_taper(self) -> np.ndarray:
         """exp(-alpha rho_{i,n}): the microstrip loss on each element's amplitude, shape (N,)."""
         return np.exp(-self.attenuation * self.feed_distance)
-
-
-def _scalar(name, value, **bounds) -> float:
-    arr = check_real(name, value, **bounds)
-    if arr.ndim != 0:
-        raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
-    return float(arr)
 
 
 def check_dma(dma, name: str = "dma") -> "DMA":

@@ -17,13 +17,13 @@ from ..algorithms.codebook import COMBINERS
 from ..algorithms.grid import ANGULAR, RULES
 from ..algorithms.tracking import FixedParams, get_scheme
 from ..physics import DMA
+from ..physics.dma import check_dma
 
 __all__ = ["LinkConfig", "TRAJECTORIES"]
 
 TRAJECTORIES = ("bezier", "straight", "circle")
 # the chapter's schemes read their parameters from these top-level fields (kept there for compatibility)
 _CHAPTER_PARAMS = tuple(f.name for f in fields(FixedParams))
-_scalar = check_scalar
 
 
 @dataclass(frozen=True)
@@ -179,8 +179,7 @@ class LinkConfig:
         check_choice("angular", self.angular, ANGULAR)
         if isinstance(self.dma, dict):
             set_(self, "dma", DMA.from_dict(self.dma))
-        if not isinstance(self.dma, DMA):
-            raise NfsimTypeError(f"'dma' must be a DMA (got {type(self.dma).__name__})")
+        check_dma(self.dma)
         check_choice("combiner", self.combiner, COMBINERS, none=True)
         check_choice("grid_rule", self.grid_rule, tuple(RULES))
         checks = {
@@ -207,9 +206,9 @@ class LinkConfig:
             "blockage_loss_db": dict(ge=0.0),
         }
         for name, bounds in checks.items():
-            set_(self, name, _scalar(name, getattr(self, name), **bounds))
+            set_(self, name, check_scalar(name, getattr(self, name), **bounds))
         for name in ("kappa", "delta"):
-            set_(self, name, _scalar(name, getattr(self, name), gt=0.0, lt=1.0))  # a fraction, one number
+            set_(self, name, check_scalar(name, getattr(self, name), gt=0.0, lt=1.0))  # a fraction, one number
         if self.r0 > 1e9:
             raise NfsimValueError(f"'r0' must be <= 1e+09 m (got {self.r0!r})")
         set_(self, "pilots", check_int("pilots", self.pilots, ge=1))
@@ -221,7 +220,7 @@ class LinkConfig:
         if self.direction == 0:
             raise NfsimValueError("'direction' must be +1 or -1 (got 0.0)")
         if self.duration is not None:
-            set_(self, "duration", _scalar("duration", self.duration, gt=0.0))
+            set_(self, "duration", check_scalar("duration", self.duration, gt=0.0))
         # the chapter's scheme parameters, whatever the scheme: validated by their own class
         chapter = FixedParams(**{name: getattr(self, name) for name in _CHAPTER_PARAMS})
         for name in _CHAPTER_PARAMS:
@@ -251,9 +250,7 @@ class LinkConfig:
     def replace(self, **changes) -> "LinkConfig":
         """A copy with some fields changed (validated again; unknown names refused)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
-        unknown = sorted(set(changes) - set(values))
-        if unknown:
-            raise NfsimTypeError(f"unknown LinkConfig field '{unknown[0]}'")
+        check_keys("LinkConfig", changes, values)
         values.update(changes)
         return LinkConfig(**values)
 
@@ -323,7 +320,7 @@ def _blockages(value) -> tuple:
     for item in items:
         if len(item) != 2:
             raise NfsimValueError(f"'blockages' must hold (start_s, duration_s) pairs (got {item!r})")
-        start = _scalar("blockages start", item[0], ge=0.0)
-        length = _scalar("blockages duration", item[1], gt=0.0)
+        start = check_scalar("blockages start", item[0], ge=0.0)
+        length = check_scalar("blockages duration", item[1], gt=0.0)
         out.append((start, length))
     return tuple(out)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .._validate import NfsimValueError, short_repr
+from .._validate import NfsimValueError, check_choice
 
 __all__ = ["register_scheduler", "get_scheduler", "scheduler_names"]
 
@@ -27,10 +27,7 @@ def register_scheduler(name: str, pick: Callable, *, replace: bool = False) -> N
 
 def get_scheduler(name) -> Callable:
     """The registered scheduler ``name``; an unknown name is refused naming the registered ones."""
-    pick = _SCHEDULERS.get(name) if isinstance(name, str) else None
-    if pick is None:
-        raise NfsimValueError(f"'scheduler' must be one of {', '.join(_SCHEDULERS)} (got {short_repr(name)})")
-    return pick
+    return _SCHEDULERS[check_choice("scheduler", name, tuple(_SCHEDULERS))]
 
 
 def scheduler_names() -> tuple[str, ...]:

@@ -10,6 +10,11 @@ s = zeta_delta lambda / (pi N_m d_m) is the change of cos(phi) at which the gain
 (:func:`nfsim.physics.angular.cos_step`). The stepping of steps 2-8 is one compiled loop
 (:func:`azimuth_samples`), IEEE float64 and libm sin/cos/acos as Python's ``math`` module calls
 them, without fastmath; ``tests/oracles.py`` holds the Python loop it is tested against, bit for bit.
+The closed-form width is eq. (Dphi)'s one kernel (:func:`nfsim.physics.closed_forms.width_closed`).
+The exact kind steps with libm's ``acos`` inside the compiled loop while its decision regions use
+:func:`nfsim.physics.closed_forms.exact_limits` (numpy's ``arccos``, as :func:`nfsim.angular_limits`):
+the two can differ in the last ulp, so consecutive exact regions meet to within ~1e-15 rad rather
+than exactly (tests/test_grid.py checks them edge to edge within 1e-12).
 
 Where the covering rule deviates from the published text (module docstring of
 :mod:`nfsim.algorithms.grid.builders`): step 1's extent (``"circle"``: the tangent points) and
@@ -36,8 +41,8 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def _lower_edge(p, s):  # pragma: no cover - compiled
-    """The closed-form lower edge phi - s / sin(phi)."""
-    return p - s / math.sin(p)
+    """The closed-form lower edge phi - Delta(phi) of eq. (Dphi), for phi in (0, pi)."""
+    return p - width_closed(p, s)
 
 
 @_jit
@@ -80,11 +85,7 @@ def _upper(kind, s, phi):  # pragma: no cover - compiled
     if kind == 1:
         c = math.cos(phi) - s
         return _PI if c <= -1.0 + COS_TOL else math.acos(c)
-    if kind == 2:
-        half = s
-    else:
-        sn = math.sin(phi)
-        half = s / (sn if sn >= 1e-300 else 1e-300)
+    half = s if kind == 2 else width_closed(phi, s)  # inf at the sides: the edge is pi
     up = phi + half
     return up if up <= _PI else _PI
 
@@ -97,10 +98,10 @@ def _next(kind, s, lo_valid, hi_valid, last, up, published):  # pragma: no cover
             return _clip(_upper(kind, s, up), lo_valid, hi_valid) if up < _PI else hi_valid
         if kind == 2:
             return _clip(last + 2 * s, lo_valid, hi_valid)
-        temp = last + s / math.sin(last)
+        temp = last + width_closed(last, s)
         if temp >= _PI:
             return hi_valid
-        return _clip(temp + s / math.sin(temp), lo_valid, hi_valid)
+        return _clip(temp + width_closed(temp, s), lo_valid, hi_valid)
     # contiguous: the sample whose region's lower edge meets ``up``
     if kind == 1:
         c = math.cos(up) - s

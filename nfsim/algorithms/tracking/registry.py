@@ -28,7 +28,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable
 
-from ..._validate import NfsimTypeError, NfsimValueError, check_keys, short_repr
+from ..._validate import NfsimTypeError, NfsimValueError, check_choice, check_keys, short_repr
 
 __all__ = ["SchemeSpec", "Derivation", "NoParams", "register_scheme", "unregister_scheme", "get_scheme",
            "scheme_names", "schemes"]
@@ -124,7 +124,7 @@ def get_scheme(name) -> SchemeSpec:
         _load_plugins()
         spec = _REGISTRY.get(name) if isinstance(name, str) else None
     if spec is None:
-        raise NfsimValueError(f"'scheme' must be one of {', '.join(scheme_names())} (got {short_repr(name)})")
+        check_choice("scheme", name, scheme_names())  # refuses, naming the registered schemes
     return spec
 
 
