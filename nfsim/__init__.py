@@ -10,6 +10,7 @@ from .algorithms import *  # noqa: F401,F403  (Alg. 1 grid, Alg. 2 hybrid sweep)
 from .algorithms import __all__ as _algorithms_all
 from .physics import *  # noqa: F401,F403  (geometry, channel, closed-form beam analysis)
 from .physics import __all__ as _physics_all
+from .algorithms.tracking import get_scheme, register_scheme, scheme_names, unregister_scheme  # noqa: F401
 from .sim import (  # the event-driven TDD link simulator and its trajectories
     LinkConfig,
     RunResult,

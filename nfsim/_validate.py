@@ -185,8 +185,8 @@ def check_choice(name: str, value, choices, *, none: bool = False):
 
 
 def check_keys(what: str, given, known) -> None:
-    """Refuse unknown keys of a mapping by name: ``unknown <what> field 'x' (known: a, b)``."""
+    """Refuse unknown keys of a mapping by name: ``unknown <what> 'x' (known: a, b)``, e.g. what = "DMA field"."""
     unknown = sorted(set(given) - set(known), key=str)
     if unknown:
         listed = ", ".join(sorted(known)) or "none"
-        raise NfsimTypeError(f"unknown {what} field {short_repr(unknown[0])} (known: {listed})")
+        raise NfsimTypeError(f"unknown {what} {short_repr(unknown[0])} (known: {listed})")

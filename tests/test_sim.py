@@ -172,6 +172,21 @@ def test_fixed_without_parameters_takes_them_from_an_adaptive_run():
     fixed = simulate(cfg.replace(scheme="fixed"), seed=6)
     assert math.isclose(fixed.config.t_fix, derived["t_fix"]) and math.isclose(fixed.config.dr_fix, derived["dr_fix"])
     pd.testing.assert_frame_equal(fixed.tti[["x_m", "y_m"]], adaptive.tti[["x_m", "y_m"]])
+    # the result says what was derived, from what
+    rec = fixed.derived
+    assert rec["source"] == "adaptive" and rec["seed"] == 6 and rec["n_slots"] == len(est)
+    assert (rec["t_fix"], rec["dr_fix"], rec["dphi_fix"]) == (derived["t_fix"], derived["dr_fix"], derived["dphi_fix"])
+    assert adaptive.derived is None
+    given = simulate(cfg.replace(scheme="fixed", t_fix=0.01, dr_fix=0.05, dphi_fix=0.01), seed=6)
+    assert given.derived is None
+
+
+def test_cli_simulate_says_what_the_fixed_benchmark_was_derived_from(capsys):
+    from nfsim.cli import main
+
+    assert main(["simulate", "--scheme", "fixed", "--duration", "0.2", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "derived from the adaptive run on the same track and seed 3" in out
 
 
 # -- outages --------------------------------------------------------------------------------------------

@@ -88,7 +88,7 @@ class DMA:
         """Build from a mapping, refusing unknown keys by name (no silently ignored typos)."""
         if not isinstance(values, dict):
             raise NfsimTypeError(f"'dma' must be a mapping of DMA fields (got {type(values).__name__})")
-        check_keys("DMA", values, {f.name for f in fields(cls)})
+        check_keys("DMA field", values, {f.name for f in fields(cls)})
         return cls(**values)
 
     def replace(self, **changes) -> "DMA":

@@ -49,7 +49,6 @@ class SlotOutcome:
     radius: float
     grid_points: np.ndarray
     scatterer: tuple[float, float]
-    grid: object = None
 
 
 @dataclass(frozen=True)
@@ -102,7 +101,8 @@ class Estimator:
             if y > 0:
                 return math.hypot(x, y), math.atan2(y, x)
 
-    def __call__(self, plan, k: int, los: bool) -> SlotOutcome:
+    def __call__(self, plan, k: int, los: bool) -> tuple[SlotOutcome, object]:
+        """The slot's outcome and the grid it swept."""
         cfg = self.config
         radius = plan.radius
         grid = self._grid(plan, radius)
@@ -120,7 +120,7 @@ class Estimator:
             r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
         self.grids.append(grid.points)
         air = grid.S_r * cfg.reconfiguration_time + pilots_used * cfg.pilot_symbol_time
-        return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat, grid)
+        return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat), grid
 
 
 class FrontEnd:
@@ -204,8 +204,14 @@ class Tracker:
             self.process.interrupt("outage")
 
     def log(self, k, trigger, out, decision, plan) -> None:
-        self.slot_log.append(dict(tti=int(k), trigger=trigger, out=out, decision=decision, plan=plan,
-                                  los=bool(self.ue.los), applied=int(self.ue.env.now)))
+        """One slot-table row's inputs: the outcome, the plan, and the decision's report and interval.
+
+        Not the decision's state: a tracker's state may grow with its history (Algorithm 2 keeps
+        every measured speed), and the log would keep one copy per slot.
+        """
+        report, interval = (None, 0) if decision is None else (decision.report, decision.interval_ttis)
+        self.slot_log.append(dict(tti=int(k), trigger=trigger, out=out, report=report, interval=interval,
+                                  plan=plan, los=bool(self.ue.los), applied=int(self.ue.env.now)))
 
 
 class BaseStation:
@@ -257,10 +263,10 @@ class BaseStation:
             k = int(env.now)
             t.next_slot = k
             plan = policy.plan(state, k, trigger)
-            out = t.estimator(plan, k, ue.los)
+            out, grid = t.estimator(plan, k, ue.los)
             busy = cfg.burst_ttis(out.n_levels, out.pilots_used)
             yield from self.front_end.hold(t, k, busy, out.air_time)
-            decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, out.grid), int(env.now))
+            decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, grid), int(env.now))
             state, interval, last = decision.state, decision.interval_ttis, k
             t.next_slot = k + max(interval, busy)
             self.front_end.release(t, k + busy)

@@ -75,8 +75,8 @@ def _simulate(args) -> int:
         d = run.derived
         values = ", ".join(f"{k} = {v:.6g}" for k, v in d.items() if k not in ("source", "seed", "n_slots",
                                                                            "source_wall_time_s"))
-        print(f"({values}: derived from {d['n_slots']} estimation slots of a {d['source']} run on the same track, "
-              f"seed {d['seed']}, {d['source_wall_time_s']:.2f} s, included in wall_time_s)")
+        print(f"({values}: derived from the {d['source']} run on the same track and seed {d['seed']}, "
+              f"{d['n_slots']} estimation slots; its {d['source_wall_time_s']:.2f} s are included in wall_time_s)")
     if args.record:
         print(f"recording written to {args.record}")
     return 0

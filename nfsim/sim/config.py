@@ -236,7 +236,7 @@ class LinkConfig:
         """Build from a mapping (e.g. a TOML table), refusing unknown keys by name; ``dma`` may be a mapping."""
         if not isinstance(values, dict):
             raise NfsimTypeError(f"'values' must be a dict (got {type(values).__name__})")
-        check_keys("LinkConfig", values, {f.name for f in fields(cls)})
+        check_keys("LinkConfig field", values, {f.name for f in fields(cls)})
         return cls(**values)
 
     def to_dict(self) -> dict:
@@ -250,7 +250,7 @@ class LinkConfig:
     def replace(self, **changes) -> "LinkConfig":
         """A copy with some fields changed (validated again; unknown names refused)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
-        check_keys("LinkConfig", changes, values)
+        check_keys("LinkConfig field", changes, values)
         values.update(changes)
         return LinkConfig(**values)
 

@@ -142,7 +142,7 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
     extra: dict[str, list] = {}
     for i, entry in enumerate(slot_log):
         k = entry["tti"]
-        out, dec, plan = entry["out"], entry["decision"], entry["plan"]
+        out, plan = entry["out"], entry["plan"]
         cols["slot"].append(i)
         cols["tti"].append(k)
         cols["trigger"].append(entry["trigger"])
@@ -155,7 +155,7 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
                       out.air_time, out.scatterer[0], out.scatterer[1])
         for name, v in zip(_OUTCOME_COLUMNS, values):
             cols[name].append(v)
-        report = {} if dec is None else dec.report
+        report = entry["report"] or {}
         for name in _REPORT_COLUMNS:
             cols[name].append(report.get(name, nan))
         for name, v in report.items():
@@ -164,7 +164,7 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
         for name in extra:
             if len(extra[name]) < i + 1:
                 extra[name].append(nan)
-        cols["interval_ttis"].append(0 if dec is None else dec.interval_ttis)
+        cols["interval_ttis"].append(entry["interval"])
         if plan is None:
             values = (nan, nan, "")
         else:

@@ -11,10 +11,13 @@ estimate, a run beyond these documented limits or beyond the machine's free memo
 - an estimated peak memory of at most :data:`MEMORY_FRACTION` of the memory available now.
 
 The memory estimate is an upper bound: every TTI's table rows and gain cache
-(:data:`BYTES_PER_TTI`) plus, for a scheme that estimates, one estimation slot per TTI (its row
-and its grid, :data:`BYTES_PER_SLOT` + 16 bytes per grid point of the first slot's grid), as
-``every_tti`` does (measured in tests/test_size.py). Studies check every point of their sweep
-with the same function before any work (:mod:`nfsim.study.scenario`).
+(:data:`BYTES_PER_TTI`) plus, for a scheme that estimates, one estimation slot per TTI (its log
+entry and row, :data:`BYTES_PER_SLOT`, and its grid, 16 bytes per point of the first slot's
+grid), as ``every_tti`` does, plus :data:`WORKING_BYTES` of working memory (the exact
+reference's blocks of the genie's gains). Measured with tracemalloc (tests/test_size.py):
+~200 B per TTI and ~2.9 kB per slot with a 74-point grid; 125 MB peak for a genie run. Studies
+check every point of their sweep with the same function before any work
+(:mod:`nfsim.study.scenario`), and ``nfsim run`` checks the local workers together.
 """
 
 from __future__ import annotations
@@ -27,13 +30,14 @@ import psutil
 from .._validate import NfsimValueError
 
 __all__ = ["RunSize", "run_size", "check_run_size", "track_duration_bound", "MAX_RUN_TTIS", "MAX_ELEMENTS",
-           "MAX_USERS", "BYTES_PER_TTI", "BYTES_PER_SLOT", "MEMORY_FRACTION"]
+           "MAX_USERS", "BYTES_PER_TTI", "BYTES_PER_SLOT", "WORKING_BYTES", "MEMORY_FRACTION"]
 
 MAX_RUN_TTIS = 10**7
 MAX_ELEMENTS = 10**6
 MAX_USERS = 1024
-BYTES_PER_TTI = 400  # per-TTI columns, gain cache, segment index (measured ~300)
-BYTES_PER_SLOT = 1500  # slot row, log entry, decision and state (measured ~1.1 kB), grid points extra
+BYTES_PER_TTI = 300  # per-TTI columns, gain cache, segment index (measured ~200)
+BYTES_PER_SLOT = 3000  # slot log entry, outcome, plan, report, row (measured ~1.7 kB), grid points extra
+WORKING_BYTES = 160e6  # relative_gain's blocks (~125 MB peak for the genie), whatever the run's length
 MEMORY_FRACTION = 0.8
 
 
@@ -87,7 +91,7 @@ def run_size(config, *, n_tti: float | None = None, n_users: int = 1, estimates:
     slots = n_tti if estimates else 0.0
     points = _first_grid_points(config) if estimates else 0
     per_user = n_tti * BYTES_PER_TTI + slots * (BYTES_PER_SLOT + 16 * points)
-    return RunSize(n_tti, config.dma.n_total, int(n_users), slots, points, n_users * per_user)
+    return RunSize(n_tti, config.dma.n_total, int(n_users), slots, points, n_users * per_user + WORKING_BYTES)
 
 
 def _gb(b: float) -> str:

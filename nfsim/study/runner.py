@@ -124,12 +124,29 @@ class _Dask:
                 self.cluster.close()
 
 
+def _check_memory(scenario: Scenario, parallel: int) -> None:
+    """The local workers' runs together must fit in the free memory (each point was checked alone on loading)."""
+    import psutil
+
+    from ..sim.size import MEMORY_FRACTION
+
+    available = psutil.virtual_memory().available * MEMORY_FRACTION
+    if scenario.max_run_bytes * parallel > available:
+        raise StudyError(
+            f"{scenario.source}: {parallel} workers running one run each need up to "
+            f"{scenario.max_run_bytes * parallel / 1e9:.3g} GB, more than the {available / 1e9:.3g} GB of memory free "
+            "now: use fewer --workers, or shorten 'duration'"
+        )
+
+
 def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: str | None = None,
               record_first: int = 0, progress: bool = True, order: str = "forward") -> dict:
     """Run (or resume) a study into ``out``; returns counts. ``workers=0`` runs serially in-process.
 
     ``order="reverse"`` submits tasks in reverse (to show results do not depend on order).
     """
+    if not scheduler:  # before anything is written
+        _check_memory(scenario, max(1, workers or 1))
     study = StudyDir(out)
     tasks = plan_tasks(scenario)
     if order == "reverse":

@@ -14,6 +14,7 @@ Layout (every table but [study] optional)::
     trajectories = 1000          # per parameter point (override: --trajectories)
     batch = 20                   # trajectories per task (>= ~1 s of work each)
     schemes = ["adaptive", "fixed"]  # registered scheme names (nfsim.scheme_names())
+    plugins = ["mypackage.schemes"]  # modules that register schemes, imported here and by every worker
     figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "none"
 
     [dma]                        # nfsim.DMA fields
@@ -34,6 +35,7 @@ any work.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -48,7 +50,7 @@ __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
 FIGURES = ("kappa", "r0", "overhead", "none")
 DERIVE = ("per_point", "pooled", "given")
-_STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure"}
+_STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
 _TABLES = {"study", "dma", "link", "sweep", "schemes"}
 
 
@@ -80,6 +82,8 @@ class Scenario:
     derive: str
     source: str = "<dict>"
     scheme_options: dict = None
+    plugins: tuple[str, ...] = ()
+    max_run_bytes: float = 0.0  # the largest memory estimate of one run over the sweep (nfsim.sim.size)
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -130,6 +134,8 @@ class Scenario:
         }
         if self.scheme_options:  # absent from the files of earlier versions: their hashes stay
             body["scheme_options"] = self.scheme_options
+        if self.plugins:
+            body["plugins"] = list(self.plugins)
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -151,6 +157,7 @@ class Scenario:
                 "batch": self.batch,
                 "schemes": list(self.schemes),
                 "figure": self.figure,
+                **({"plugins": list(self.plugins)} if self.plugins else {}),
             },
             "dma": dict(self.dma),
             "link": dict(self.link),
@@ -209,6 +216,17 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
 
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: the scenario must be a TOML table (got {type(raw).__name__})")
+    # the study's own schemes first: they may add scheme names and tables
+    plugins = raw.get("study", {}).get("plugins", []) if isinstance(raw.get("study"), dict) else []
+    if not isinstance(plugins, list) or not all(isinstance(p, str) and p for p in plugins):
+        raise _err(source, "study.plugins", "a list of module names", plugins)
+    for module in plugins:
+        try:
+            import_plugin(module)
+        except Exception as exc:  # any failure of the user's module: one line
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            raise ScenarioError(f"{source}: 'study.plugins' names a module that cannot be imported ({module!r}: "
+                                f"{type(exc).__name__}: {text})") from None
     tables = _TABLES | _derived_tables()
     for table in raw:
         if table not in tables:
@@ -294,7 +312,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
-                        derive=derive, source=source, scheme_options=scheme_options)
+                        derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins))
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
@@ -307,6 +325,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     n_points = math.prod(len(v) for _, v in sweep)
     if n_points > 100_000:
         raise _err(source, "sweep", "at most 100000 points", n_points)
+    largest = 0.0
     for point in scenario.points():
         for scheme in scenario.schemes:
             where = ", ".join(f"{k}={short_repr(v)}" for k, v in point.items())
@@ -318,7 +337,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             estimates = get_scheme(scheme).policy(config, config.params).estimates if not _needs_derivation(
                 config) else True
             try:  # the size of one run, before any work (its memory checked against one run at a time)
-                check_run_size(config, estimates=estimates)
+                largest = max(largest, check_run_size(config, estimates=estimates).bytes)
             except NfsimValueError as exc:
                 raise ScenarioError(f"{source}: {at}: {exc}") from None
     for name in schemes:
@@ -326,7 +345,14 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         if derivation is not None and derive != "given" and derivation.source not in schemes:
             raise ScenarioError(f"{source}: '{name}.derive' = {derive!r} needs '{derivation.source}' in study.schemes "
                                 "(or derive = 'given')")
-    return scenario
+    return dataclasses.replace(scenario, max_run_bytes=largest)
+
+
+def import_plugin(module: str) -> None:
+    """Import a module that registers schemes (a scenario's ``study.plugins``); a worker does it before its tasks."""
+    import importlib
+
+    importlib.import_module(module)
 
 
 def _needs_derivation(config) -> bool:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .scenario import Scenario
+from .scenario import Scenario, import_plugin
 
 __all__ = ["Task", "plan_tasks", "run_task", "point_key", "GAIN_BINS"]
 
@@ -82,6 +82,8 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
     fault = os.environ.get("NFSIM_FAULT_TASKS", "")  # fault injection for the resume tests
     if task.task_id in fault.split(","):
         raise RuntimeError(f"injected fault in task {task.task_id}")
+    for module in scenario.plugins:  # a worker process registers the study's own schemes first
+        import_plugin(module)
     config = scenario.link_config(task.point, task.scheme, derived=fixed)
     rows = []
     for j in task.trajectories:

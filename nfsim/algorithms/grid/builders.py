@@ -76,7 +76,7 @@ class GridPlan:
     >>> plan = nfsim.GridPlan.dynamic(nfsim.DMA(), 0.99)
     >>> g = plan(20.0, 1.2, 0.5)
     >>> g.S_r, g.n_points == nfsim.polar_grid(nfsim.DMA(), 20.0, 1.2, 0.5, 0.99).n_points
-    (2, True)
+    (4, True)
     """
 
     def __init__(self, *, mode: str, axis: AzimuthAxis, opts: dict, delta, min_range: float | None,
