@@ -68,7 +68,7 @@ def as_float_array(name: str, value) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-def _check_scalar(name, v: float, gt, ge, lt, le, finite) -> np.ndarray:
+def _check_value(name, v: float, gt, ge, lt, le, finite) -> float:
     """check_real for one Python/numpy scalar, without array machinery (validation sits on hot paths)."""
     if v != v:
         _fail(name, "a number, not NaN", v)
@@ -82,7 +82,7 @@ def _check_scalar(name, v: float, gt, ge, lt, le, finite) -> np.ndarray:
         if lt is not None and gt is not None:
             rule = f"in the open interval ({gt:g}, {lt:g})"
         _fail(name, rule, v)
-    return np.array(v)
+    return v
 
 
 def check_real(
@@ -104,7 +104,7 @@ def check_real(
             v = float(value)
         except OverflowError:  # a Python int beyond float64 (e.g. 10**400 in a TOML file)
             _fail(name, "finite", value)
-        return _check_scalar(name, v, gt, ge, lt, le, finite)
+        return np.array(_check_value(name, v, gt, ge, lt, le, finite))
     arr = as_float_array(name, value)
     bad = np.isnan(arr)
     if bad.any():
@@ -135,9 +135,16 @@ def check_real(
     return arr
 
 
-def check_scalar(name: str, value, **bounds) -> float:
+def check_scalar(name: str, value, *, gt: float | None = None, ge: float | None = None, lt: float | None = None,
+                 le: float | None = None, finite: bool = True) -> float:
     """check_real for a parameter that must be one number (an array, even an empty one, is refused by name)."""
-    arr = check_real(name, value, **bounds)
+    if type(value) in _SCALARS:  # the hot path: no array is built
+        try:
+            v = float(value)
+        except OverflowError:
+            _fail(name, "finite", value)
+        return _check_value(name, v, gt, ge, lt, le, finite)
+    arr = check_real(name, value, gt=gt, ge=ge, lt=lt, le=le, finite=finite)
     if arr.ndim != 0:
         raise NfsimTypeError(f"'{name}' must be a scalar (got array with shape {arr.shape})")
     return float(arr)

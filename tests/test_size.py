@@ -25,10 +25,7 @@ def test_simulate_refuses_too_many_ttis_and_elements():
 
 
 def test_a_run_beyond_the_free_memory_is_refused(monkeypatch):
-    class Tiny:
-        available = 50e6
-
-    monkeypatch.setattr(size.psutil, "virtual_memory", lambda: Tiny())
+    monkeypatch.setattr(size, "available_memory", lambda: 50e6)
     with pytest.raises(ValueError, match="needs up to .* GB, more than the 0.04 GB of memory free now"):
         nfsim.simulate(nfsim.LinkConfig(duration=0.01))
     with pytest.raises(ValueError, match="x 4 runs at once"):
@@ -63,8 +60,6 @@ def test_a_scenario_point_beyond_the_limits_is_refused_before_any_work(tmp_path,
 
 
 def test_a_study_whose_workers_do_not_fit_together_is_refused_before_any_work(tmp_path, monkeypatch, capsys):
-    import psutil
-
     from nfsim.study import load_scenario, run_study
     from nfsim.study.storage import StudyError
 
@@ -73,10 +68,8 @@ def test_a_study_whose_workers_do_not_fit_together_is_refused_before_any_work(tm
     scenario = load_scenario(path)
     assert scenario.max_run_bytes > size.WORKING_BYTES
 
-    class Some:
-        available = scenario.max_run_bytes * 3 / size.MEMORY_FRACTION  # room for three runs at once
-
-    monkeypatch.setattr(psutil, "virtual_memory", lambda: Some())
+    room = scenario.max_run_bytes * 3 / size.MEMORY_FRACTION  # room for three runs at once
+    monkeypatch.setattr(size, "available_memory", lambda: room)
     with pytest.raises(StudyError, match="4 workers running one run each need up to"):
         run_study(scenario, tmp_path / "o", workers=4, progress=False)
     assert not (tmp_path / "o").exists()

@@ -201,8 +201,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     streams = run_streams(seed)
     seed_value = _seed_value(seed)
     if trajectory is None:
-        check_run_size(config)  # before drawing the track: its duration is bounded by the config
-        trajectory = make_trajectory(config, streams["trajectory"])
+        trajectory = make_trajectory(config, streams["trajectory"])  # cheap whatever its length
     elif not isinstance(trajectory, Trajectory):
         raise NfsimTypeError(f"'trajectory' must be an nfsim Trajectory (got {type(trajectory).__name__})")
 

@@ -23,7 +23,9 @@ check every point of their sweep with the same function before any work
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import psutil
 
@@ -63,18 +65,33 @@ def track_duration_bound(config) -> float:
 
 def _first_grid_points(config) -> int:
     """Points of Algorithm 1's grid on the first slot's circle c_kappa (1 + e_c) at the scenario point (typical)."""
+    return _grid_points(config.dma, config.r0, config.phi0, config.kappa, config.delta, config.angular,
+                        config.grid_rule, config.radius_margin, config.max_radius_fraction)
+
+
+@lru_cache(maxsize=1024)
+def _grid_points(dma, r0, phi0, kappa, delta, angular, rule, radius_margin, max_radius_fraction) -> int:
     from ..algorithms import GridPlan
     from ..physics import coherence_distance
 
-    dma = config.dma
-    r = float(dma.r_from_r0(config.r0))
-    c = float(coherence_distance(dma, r, config.phi0, config.kappa, angular=config.angular))
-    radius = min(c * (1.0 + config.radius_margin), config.max_radius_fraction * r)
+    r = float(dma.r_from_r0(r0))
+    c = float(coherence_distance(dma, r, phi0, kappa, angular=angular))
+    radius = min(c * (1.0 + radius_margin), max_radius_fraction * r)
     try:
-        return GridPlan.dynamic(dma, config.delta, angular=config.angular, rule=config.grid_rule)(
-            r, config.phi0, radius).n_points
+        return GridPlan.dynamic(dma, delta, angular=angular, rule=rule)(r, phi0, radius).n_points
     except NfsimValueError:  # more than max_points: the run would refuse its first slot anyway
         return 10**6
+
+
+_FREE: list = [0.0, -1.0]  # (bytes available, when read): /proc/meminfo once a second at most
+
+
+def available_memory() -> float:
+    """Bytes of memory available now (psutil), read at most once a second."""
+    now = time.monotonic()
+    if now - _FREE[1] > 1.0:
+        _FREE[:] = [float(psutil.virtual_memory().available), now]
+    return _FREE[0]
 
 
 def _n_tti(config, n_tti) -> float:
@@ -120,7 +137,7 @@ def check_run_size(config, *, n_tti: float | None = None, n_users: int = 1, esti
         raise NfsimValueError(f"a cell must have at most {MAX_USERS} users (got {n_users})")
     size = run_size(config, n_tti=n, n_users=n_users, estimates=estimates)
     if memory:
-        available = psutil.virtual_memory().available * MEMORY_FRACTION
+        available = available_memory() * MEMORY_FRACTION
         if size.bytes * parallel > available:
             many = f" x {parallel} runs at once" if parallel > 1 else ""
             raise NfsimValueError(

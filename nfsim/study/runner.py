@@ -126,11 +126,9 @@ class _Dask:
 
 def _check_memory(scenario: Scenario, parallel: int) -> None:
     """The local workers' runs together must fit in the free memory (each point was checked alone on loading)."""
-    import psutil
+    from ..sim import size
 
-    from ..sim.size import MEMORY_FRACTION
-
-    available = psutil.virtual_memory().available * MEMORY_FRACTION
+    available = size.available_memory() * size.MEMORY_FRACTION
     if scenario.max_run_bytes * parallel > available:
         raise StudyError(
             f"{scenario.source}: {parallel} workers running one run each need up to "
