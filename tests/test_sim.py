@@ -365,3 +365,76 @@ def test_cli_bad_value_is_one_line_and_exit_2():
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "'kappa' must be in the open interval (0, 1) (got 1.5)" in lines[0]
+
+
+# -- the policy protocol's seams: plans in the slot table, beam schedules that move --------------------------
+def test_the_slot_table_stores_each_plan():
+    run = simulate(LinkConfig(scheme="adaptive", r0=15.0, duration=0.5, blockage_rate=10.0), seed=12)
+    s = run.slots
+    est = s[s.trigger != "initial"]
+    prev = s.shift(1)[s.trigger != "initial"]
+    # Algorithm 2 searches around its previous estimate, c_kappa (1 + e_c) wide, grown on outages
+    np.testing.assert_array_equal(est.centre_r_m, prev.r_hat_m)
+    np.testing.assert_array_equal(est.centre_phi_rad, prev.phi_hat_rad)
+    sched = est.trigger == "scheduled"
+    np.testing.assert_allclose(est.plan_radius_m[sched], np.minimum(2.5 * prev.c_kappa_m[sched],
+                                                                    0.5 * prev.r_hat_m[sched]), rtol=1e-12)
+    assert (est.radius_m <= est.plan_radius_m).all() and set(est.grid_kind) == {"nonuniform"}
+    assert (s.ue == 0).all() and (run.tti.ue == 0).all()
+    assert np.isnan(s.centre_r_m[s.trigger == "initial"]).all()
+
+
+def test_a_beam_schedule_that_moves_between_estimations():
+    from nfsim.algorithms.tracking import Decision, LinearFocus, SearchPlan
+
+    class Steer:
+        """Every 40 TTIs an estimate; between them the beam moves on along the last two estimates' line."""
+
+        estimates = True
+
+        def __init__(self, link, params):
+            self.tti, self.delta = link.tti, link.delta
+
+        def _decision(self, prev, new, now):
+            (x0, y0, k0), (x1, y1, k1) = prev, new
+            vx, vy = (x1 - x0) / ((k1 - k0) * self.tti), (y1 - y0) / ((k1 - k0) * self.tti)
+            # the beam is applied at ``now``: the focus at now is the estimate moved on by (now - k1) TTIs
+            t = (now - k1) * self.tti
+            beam = LinearFocus(now, x1 + vx * t, y1 + vy * t, vx, vy, self.tti, every=3)
+            return Decision(new, 40, beam)
+
+        def start(self, first, second):
+            xy = lambda f: (f.r * np.cos(f.phi), f.r * np.sin(f.phi), f.tti)  # noqa: E731
+            self.prev = xy(first)
+            return self._decision(self.prev, xy(second), second.tti)
+
+        def plan(self, state, now, trigger):
+            return SearchPlan(float(np.hypot(state[0], state[1])), float(np.arctan2(state[1], state[0])), 0.3,
+                              "nonuniform", self.delta)
+
+        def update(self, state, estimate, now):
+            new = (estimate.r * np.cos(estimate.phi), estimate.r * np.sin(estimate.phi), estimate.tti)
+            return self._decision(state, new, now)
+
+    nfsim.register_scheme("steer_test", Steer)
+    try:
+        cfg = LinkConfig(scheme="steer_test", r0=20.0, trajectory="straight", speed=10.0, track_duration=0.3)
+        run = simulate(cfg, seed=2)
+    finally:
+        nfsim.unregister_scheme("steer_test")
+    tti = run.tti
+    # the focus moves inside a segment, held for 3 TTIs at a time
+    seg = tti.segment.to_numpy()
+    fr = tti.focus_r_m.to_numpy()
+    inside = (seg[1:] == seg[:-1])
+    changes = inside & (fr[1:] != fr[:-1])
+    assert changes.sum() > 50
+    k = tti.tti.to_numpy()
+    starts = np.asarray(run.slots.applied_tti)
+    since = k - starts[seg]
+    assert not (changes & (since[1:] % 3 != 0)).any()
+    # and every TTI's gain is the exact relative gain of its own focus
+    exact = nfsim.relative_gain(cfg.dma, tti.r_m, tti.phi_rad, tti.focus_r_m, tti.focus_phi_rad)
+    np.testing.assert_allclose(tti.gain, exact, rtol=0, atol=1e-9)
+    # on a straight track at constant speed the steered beam stays on the UE (noise-limited estimates aside)
+    assert run.summary["mean_gain"] > 0.8

@@ -10,10 +10,10 @@ Per-slot table (``RunResult.slots``), one row per estimation slot
     ue; slot, tti (the burst's first TTI), time_s, trigger ("initial": one of the two exactly known
     positions, "scheduled": T_c elapsed, "outage": an UE request cut the wait short), applied_tti
     (first TTI served by the new beam), r_m/phi_rad (true position), r_hat_m/phi_hat_rad (the
-    estimate), position_error_m (distance in the UE plane), centre_r_m / centre_phi_rad and grid_kind
-    (the plan: the search circle's centre and "nonuniform" / "uniform"; empty for the initial
-    positions), radius_m (the search circle's radius c_hat as swept, after any shrinking to fit
-    the pilots),
+    estimate), position_error_m (distance in the UE plane), centre_r_m / centre_phi_rad,
+    plan_radius_m and grid_kind (the policy's plan: the search circle's centre and radius, and
+    "nonuniform" / "uniform"; NaN / empty for the initial positions), radius_m (the radius as
+    swept: the plan's, shrunk by 0.8 until the grid's S_r fits the pilots),
     S_r (radial levels = analog reconfigurations), points (grid points searched), pilots_used
     (M S_r), air_time_s (S_r reconfigurations + pilots), t_c_s (T_c(t) of Alg. 2 from this slot's
     estimate; ``fixed`` computes it too but schedules T_fix, see interval_ttis), u_measured_mps (u_t of Alg. 2 step 12), u_hat_mps (the prediction
@@ -76,7 +76,7 @@ SLOT_COLUMNS = (
     "slot", "tti", "time_s", "trigger", "applied_tti", "r_m", "phi_rad", "r_hat_m", "phi_hat_rad",
     "position_error_m", "radius_m", "S_r", "points", "pilots_used", "air_time_s", "t_c_s", "u_measured_mps",
     "u_hat_mps", "c_kappa_m", "interval_ttis", "depth_minus_m", "depth_plus_m", "width_rad", "los",
-    "scatterer_r_m", "scatterer_phi_rad", "ue", "centre_r_m", "centre_phi_rad", "grid_kind",
+    "scatterer_r_m", "scatterer_phi_rad", "ue", "centre_r_m", "centre_phi_rad", "plan_radius_m", "grid_kind",
 )
 TTI_COLUMNS = ("time_s", "tti", "r_m", "phi_rad", "x_m", "y_m", "focus_r_m", "focus_phi_rad", "gain", "snr_db",
                "pilot", "los", "segment", "ue")
@@ -86,7 +86,7 @@ _DERIVED_SLOT_COLUMNS = ("time_s", "r_m", "phi_rad", "position_error_m", "depth_
 _OUTCOME_COLUMNS = ("r_hat_m", "phi_hat_rad", "radius_m", "S_r", "points", "pilots_used", "air_time_s",
                     "scatterer_r_m", "scatterer_phi_rad")
 _REPORT_COLUMNS = ("t_c_s", "u_measured_mps", "u_hat_mps", "c_kappa_m")
-_PLAN_COLUMNS = ("centre_r_m", "centre_phi_rad", "grid_kind")
+_PLAN_COLUMNS = ("centre_r_m", "centre_phi_rad", "plan_radius_m", "grid_kind")
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,9 +166,9 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
                 extra[name].append(nan)
         cols["interval_ttis"].append(entry["interval"])
         if plan is None:
-            values = (nan, nan, "")
+            values = (nan, nan, nan, "")
         else:
-            values = (plan.r_hat, plan.phi_hat, plan.grid)
+            values = (plan.r_hat, plan.phi_hat, plan.radius, plan.grid)
         for name, v in zip(_PLAN_COLUMNS, values):
             cols[name].append(v)
     ints = ("slot", "tti", "applied_tti", "S_r", "points", "pilots_used", "interval_ttis")
