@@ -48,6 +48,14 @@ PLANTED = {
     "a private attribute": ("sim/ue.py", "from ..physics import beam_gain\nbeam_gain._constants", "private name _constants"),
     "a private class method": ("sim/ue.py", "BeamGain._numpy", "private name _numpy"),
     "an absolute import upwards": ("algorithms/grid/levels.py", "import nfsim.study.scenario", "the algorithms layer imports"),
+    "a private attribute of a chain": ("sim/ue.py", "import nfsim\nnfsim.physics.beam_gain._constants", "private name _constants"),
+    "a private attribute of a new object": ("sim/ue.py", "BeamGain(None, 1.0, 1.0)._beam_cycles", "private name _beam_cycles"),
+    "a private attribute of an object in a name": ("sim/ue.py", "def _f():\n    b = BeamGain(None, 1.0, 1.0)\n    return b._w64",
+                                                   "private name _w64"),
+    "a private attribute by getattr": ("sim/ue.py", "getattr(BeamGain, '_numpy')", "private name _numpy"),
+    "importlib upwards": ("physics/link.py", "import importlib\nimportlib.import_module('nfsim.study')",
+                          "the physics layer imports nfsim.study"),
+    "__import__ of pandas": ("physics/link.py", "__import__('pandas')", "the physics layer imports pandas"),
 }
 
 

@@ -25,7 +25,7 @@ TOY_MODULE = textwrap.dedent('''
     from dataclasses import dataclass
 
     from nfsim import register_scheme
-    from nfsim._validate import check_int, check_scalar
+    from nfsim.validation import check_int, check_scalar
     from nfsim.algorithms.tracking import Decision, FixedFocus, SearchPlan
 
 

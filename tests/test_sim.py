@@ -433,6 +433,13 @@ def test_a_beam_schedule_that_moves_between_estimations():
     starts = np.asarray(run.slots.applied_tti)
     since = k - starts[seg]
     assert not (changes & (since[1:] % 3 != 0)).any()
+    # each refocus is marked and costs one analog reconfiguration of air time
+    refocus = tti.refocus.to_numpy()
+    np.testing.assert_array_equal(refocus, (since > 0) & (since % 3 == 0))  # every 3 TTIs after the decision
+    assert not (changes & ~refocus[1:]).any()  # the focus changes only when it is refocused
+    est = run.slots[run.slots.trigger != "initial"]
+    air = est.air_time_s.sum() + refocus.sum() * cfg.reconfiguration_time
+    assert np.isclose(run.summary["pilot_overhead"], air / (len(tti) * cfg.tti), rtol=1e-12)
     # and every TTI's gain is the exact relative gain of its own focus
     exact = nfsim.relative_gain(cfg.dma, tti.r_m, tti.phi_rad, tti.focus_r_m, tti.focus_phi_rad)
     np.testing.assert_allclose(tti.gain, exact, rtol=0, atol=1e-9)

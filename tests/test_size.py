@@ -26,7 +26,7 @@ def test_simulate_refuses_too_many_ttis_and_elements():
 
 def test_a_run_beyond_the_free_memory_is_refused(monkeypatch):
     monkeypatch.setattr(size, "available_memory", lambda: 50e6)
-    with pytest.raises(ValueError, match="needs up to .* GB, more than the 0.04 GB of memory free now"):
+    with pytest.raises(ValueError, match="needs up to .* GB .*, more than the 0.04 GB of memory free now"):
         nfsim.simulate(nfsim.LinkConfig(duration=0.01))
     with pytest.raises(ValueError, match="x 4 runs at once"):
         size.check_run_size(nfsim.LinkConfig(duration=0.01), parallel=4)
@@ -48,6 +48,16 @@ def test_the_memory_estimate_bounds_the_measured_peak(scheme, r0, duration):
     # and not absurdly above it where the slots dominate (every TTI estimates)
     if scheme == "every_tti":
         assert estimate.bytes - size.WORKING_BYTES < 3 * peak
+    # without the grids, an estimating run stays within its bound too
+    if scheme != "genie":
+        tracemalloc.start()
+        try:
+            run = nfsim.simulate(cfg, seed=1, keep_grids=False)
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        assert run.grids == ()
+        assert peak <= size.run_size(cfg, n_tti=run.summary["n_tti"], keep_grids=False).bytes
 
 
 def test_a_scenario_point_beyond_the_limits_is_refused_before_any_work(tmp_path, capsys):

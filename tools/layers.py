@@ -12,11 +12,15 @@ Rules, each a contract a test plants a violation of (tests/test_layers.py):
    layers of :data:`HEAVY`.
 3. **No cycles** between nfsim modules (a package's ``__init__`` counts as a module).
 4. **No private names across modules**: no ``from x import _name`` of another module, no
-   ``mod._name`` on a module or object imported from another nfsim module. (The package's shared
-   ``_validate`` and ``_simd`` modules are imported by name; their names are public.)
+   ``_name`` attribute (anywhere in an attribute chain, or by ``getattr(x, "_name")``) of a module,
+   class or function imported from another nfsim module, of a call to one (``Plan(...)._x``), or
+   of a name assigned from such a call (``plan = Plan(...); plan._x``). (The package's shared
+   ``_validate`` and ``_simd`` modules are imported by name; their names are public.) An object
+   reached otherwise (a function's argument) has no type here: that case stays with review.
 
 Relative imports are resolved against the importing file's package, including module-less ones
-(``from . import x``, ``from .. import study``).
+(``from . import x``, ``from .. import study``); ``importlib.import_module("nfsim.x")`` and
+``__import__`` with a constant name count as imports.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ ALLOWED = {
     "study": {"physics", "algorithms", "sim", "recording"},
     "cli": {"physics", "algorithms", "sim", "recording", "report", "study"},
 }
-SHARED = {"_validate", "_simd"}  # package-private shared modules, open to every layer
+SHARED = {"_validate", "_simd", "validation"}  # shared modules, open to every layer
 # third-party package -> the layers that may import it
 HEAVY = {
     "simpy": {"sim", "study", "cli"},
@@ -59,13 +63,11 @@ def _module_name(root: Path, path: Path) -> str:
 
 
 def _layer(module: str) -> str | None:
+    """The layer of an nfsim module (its first component under nfsim), None for the root and the shared modules."""
     parts = module.split(".")
-    if len(parts) < 2:
-        return None  # the package root
-    name = parts[1]
-    if name in SHARED:
+    if len(parts) < 2 or parts[1] in SHARED:
         return None
-    return name if name in ALLOWED else name
+    return parts[1]
 
 
 class _Imports(ast.NodeVisitor):
@@ -109,10 +111,43 @@ class _Imports(ast.NodeVisitor):
                     self.bound[alias.asname or alias.name] = f"{target}.{alias.name}"
         self.generic_visit(node)
 
+    def _origin(self, node) -> str | None:
+        """The imported nfsim name an expression is rooted in (through attributes and calls), or None."""
+        while isinstance(node, (ast.Attribute, ast.Call, ast.Subscript)):
+            node = node.func if isinstance(node, ast.Call) else node.value
+        if isinstance(node, ast.Name):
+            return self.bound.get(node.id)
+        return None
+
+    def visit_Assign(self, node: ast.Assign) -> None:
+        # plan = Plan(...): the name now holds an object of an imported class
+        if isinstance(node.value, ast.Call):
+            origin = self._origin(node.value.func)
+            if origin is not None:
+                for target in node.targets:
+                    if isinstance(target, ast.Name):
+                        self.bound[target.id] = f"{origin}(...)"
+        self.generic_visit(node)
+
     def visit_Attribute(self, node: ast.Attribute) -> None:
-        if (isinstance(node.value, ast.Name) and node.value.id in self.bound and node.attr.startswith("_")
-                and not node.attr.startswith("__")):
-            self.private_attrs.append((self.bound[node.value.id], node.attr, node.lineno))
+        if node.attr.startswith("_") and not node.attr.startswith("__"):
+            origin = self._origin(node.value)
+            if origin is not None:
+                self.private_attrs.append((origin, node.attr, node.lineno))
+        self.generic_visit(node)
+
+    def visit_Call(self, node: ast.Call) -> None:
+        func = node.func
+        name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else ""
+        first = node.args[0] if node.args else None
+        constant = first.value if isinstance(first, ast.Constant) and isinstance(first.value, str) else None
+        if name == "getattr" and len(node.args) >= 2 and isinstance(node.args[1], ast.Constant):
+            attr = node.args[1].value
+            origin = self._origin(first) if first is not None else None
+            if isinstance(attr, str) and attr.startswith("_") and not attr.startswith("__") and origin is not None:
+                self.private_attrs.append((origin, attr, node.lineno))
+        if name in ("import_module", "__import__") and constant is not None:
+            self.found.append((constant, [], node.lineno))
         self.generic_visit(node)
 
 

@@ -522,17 +522,25 @@ class SweepPlan:
     def __init__(self, dma: DMA, *, pilots: int = 200, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0):
         self.dma = check_dma(dma)
         self.pilots = check_int("pilots", pilots, ge=1)
-        self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm)))))
-        self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm)))
+        # within LinkConfig's bounds: 10^(dBm/10) stays finite
+        self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm, ge=-500.0, le=500.0)))))
+        self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm, ge=-500.0, le=500.0)))
 
     def __call__(self, grid: PolarGrid, channel: np.ndarray, *, rng: np.random.Generator) -> tuple[float, float, int]:
         """(r_hat, phi_hat, M S_r) of the sweep of ``grid`` with the complex128 channel (N,); draws from ``rng``."""
         dma = self.dma
+        if not isinstance(grid, PolarGrid):
+            raise NfsimTypeError(f"'grid' must be an nfsim.PolarGrid (got {type(grid).__name__})")
+        if grid.n_points == 0:
+            raise NfsimValueError("'grid' must keep at least one point (got an empty grid)")
         if grid.S_r > self.pilots:
             raise NfsimValueError(f"'pilots' must be >= the number of radial levels S_r = {grid.S_r} (got {self.pilots})")
-        if channel.dtype != np.complex128 or channel.shape != (dma.n_total,):
-            raise NfsimValueError(f"'channel' must be a complex128 array of N = {dma.n_total} elements "
-                                  f"(got {channel.dtype} with shape {channel.shape})")
+        if not (isinstance(channel, np.ndarray) and channel.dtype == np.complex128 and channel.shape == (dma.n_total,)):
+            raise NfsimValueError(f"'channel' must be a complex128 array of N = {dma.n_total} elements (got "
+                                  f"{getattr(channel, 'dtype', type(channel).__name__)} with shape {np.shape(channel)})")
+        if not np.isfinite(channel.view(np.float64)).all():
+            raise NfsimValueError("'channel' must be finite (got NaN or inf entries)")
+        check_rng("rng", rng)
         m = self.pilots // grid.S_r
         proj, power = _fused_levels(dma, grid, channel)
         # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals

@@ -243,11 +243,19 @@ class MovingBeamGain:
         _, _, _, self._basis, _, self._norm, self._w64 = _constants(dma)
 
     def gains(self, r: np.ndarray, phi: np.ndarray, r_hat: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
-        """The fast path: trusted 1-D float64 arrays of one length (r, r_hat > 0)."""
+        """The fast path: 1-D float64 arrays of one length, trusted positions (r > 0); the foci are checked.
+
+        The foci come from a policy's beam schedule: a NaN or a focus at r_hat <= 0 is refused here
+        (the kernel's clip to 1 would otherwise hide it as a perfect gain).
+        """
         r, phi = _positions(r, phi)
         r_hat, phi_hat = _positions(r_hat, phi_hat)
         if r_hat.shape != r.shape:
             raise NfsimValueError(f"'r_hat' must have one focus per position (got {r_hat.size} for {r.size})")
+        if not (np.all(r_hat > 0.0) and np.isfinite(r_hat).all() and np.isfinite(phi_hat).all()):
+            bad = np.flatnonzero(~((r_hat > 0.0) & np.isfinite(r_hat) & np.isfinite(phi_hat)))[0]
+            raise NfsimValueError(f"'r_hat' and 'phi_hat' must be finite with r_hat > 0 (got ({r_hat[bad]!r}, "
+                                  f"{phi_hat[bad]!r}) at position {bad})")
         out = np.empty(r.size)
         _moving_gains(r, phi, r_hat, phi_hat, self._basis[0, 0], self._basis[1], self._basis[2], self._w64,
                       self._norm, out)
@@ -255,9 +263,13 @@ class MovingBeamGain:
 
     def __call__(self, r, phi, r_hat, phi_hat) -> np.ndarray:
         """Relative gains of each position against its own focus (validated, broadcast together), in [0, 1]."""
-        r, phi, r_hat, phi_hat = np.broadcast_arrays(
-            check_real("r", r, gt=0.0), check_real("phi", phi), check_real("r_hat", r_hat, gt=0.0),
-            check_real("phi_hat", phi_hat))
+        arrays = (check_real("r", r, gt=0.0), check_real("phi", phi), check_real("r_hat", r_hat, gt=0.0),
+                  check_real("phi_hat", phi_hat))
+        try:
+            r, phi, r_hat, phi_hat = np.broadcast_arrays(*arrays)
+        except ValueError:
+            raise NfsimValueError("'r', 'phi', 'r_hat' and 'phi_hat' must broadcast together (got shapes "
+                                  f"{', '.join(str(np.shape(a)) for a in arrays)})") from None
         shape = r.shape
         flat = [np.ascontiguousarray(a.ravel()) for a in (r, phi, r_hat, phi_hat)]
         return self.gains(*flat).reshape(shape)

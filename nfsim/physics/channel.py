@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .._validate import (NfsimTypeError, NfsimValueError, as_float_array, check_choice, check_int, check_real, check_rng,
-                         check_scalar)
+                         check_scalar, short_repr)
 from .dma import DMA, check_dma
 from .phasor import cis2pi, phasors
 
@@ -344,15 +344,22 @@ class BurstChannel:
 
         ``los_amplitude`` scales the LoS term (e.g. a blockage loss); None leaves it whole.
         """
-        r, phi, sr, sphi = float(r), float(phi), float(scatterer[0]), float(scatterer[1])
-        if not (r > 0.0 and sr > 0.0 and math.isfinite(r + phi + sr + sphi)):
-            raise NfsimValueError(f"'r' and 'scatterer' must be finite with ranges > 0 (got r = {r!r}, "
-                                  f"scatterer = ({sr!r}, {sphi!r}))")
+        try:
+            r, phi, sr, sphi = float(r), float(phi), float(scatterer[0]), float(scatterer[1])
+            amp = 1.0 if los_amplitude is None else float(los_amplitude)
+        except (TypeError, ValueError, IndexError):
+            raise NfsimTypeError(f"'r', 'phi', 'scatterer' and 'los_amplitude' must be real numbers and a (r, phi) pair "
+                                 f"(got {short_repr(r)}, {short_repr(phi)}, {short_repr(scatterer)}, "
+                                 f"{short_repr(los_amplitude)})") from None
+        # ranges up to 1e9 m (LinkConfig's bound): beyond, float64 squared distances lose the phase
+        if not (0.0 < r <= 1e9 and 0.0 < sr <= 1e9 and math.isfinite(phi + sphi) and 0.0 <= amp < math.inf):
+            raise NfsimValueError(f"'r' and 'scatterer' must be finite with ranges in (0, 1e9] m and 'los_amplitude' "
+                                  f">= 0 (got r = {r!r}, phi = {phi!r}, scatterer = ({sr!r}, {sphi!r}), amplitude {amp!r})")
+        check_rng("rng", rng)
         d = math.hypot(r * math.cos(phi) - sr * math.cos(sphi), r * math.sin(phi) - sr * math.sin(sphi))
         if not d > 0:
             raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
         w = rng.uniform(-np.pi, np.pi)  # the draw of scatterer_channel
         out = np.empty(self.dma.n_total, dtype=np.complex128)
-        _burst_into(r, phi, sr, sphi, d, w, 1.0 if los_amplitude is None else float(los_amplitude), self._x,
-                    self._h2, self.dma.wavelength, out)
+        _burst_into(r, phi, sr, sphi, d, w, amp, self._x, self._h2, self.dma.wavelength, out)
         return out

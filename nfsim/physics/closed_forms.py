@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["depth_pair", "width_closed", "depth_closed_form", "range_regions", "width_closed_form",
+__all__ = ["depth_pair", "width_closed", "coherence_from", "depth_closed_form", "range_regions", "width_closed_form",
            "exact_limits", "coherence_closed", "coherence_closed_form"]
 
 _inline = numba.njit(inline="always", cache=True, error_model="numpy")
@@ -66,12 +66,29 @@ def _width_kernel(phi, step, out):  # pragma: no cover - compiled
         out[j] = width_closed(phi[j], step[j])
 
 
+@_inline
+def coherence_from(r, minus, width):  # pragma: no cover - compiled
+    """c_kappa = min{Delta^-, |2 r sin(min(Delta_phi, pi) / 2)|}: the depth limit or the chord of the beam width."""
+    chord = 2.0 * r * math.sin(0.5 * min(width, math.pi))
+    return min(minus, abs(chord))
+
+
 @_kernel
 def coherence_closed(r, phi, r_lim, step):  # pragma: no cover - compiled
-    """c_kappa = min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|} with eq. (Dphi), for floats (Alg. 2 step 14)."""
-    minus = depth_pair(r, r_lim)[0]
-    chord = 2.0 * r * math.sin(0.5 * min(width_closed(phi, step), math.pi))
-    return min(minus, abs(chord))
+    """c_kappa with eq. (Dr) and eq. (Dphi), for floats (Alg. 2 step 14)."""
+    return coherence_from(r, depth_pair(r, r_lim)[0], width_closed(phi, step))
+
+
+@_kernel
+def _coherence_kernel(r, phi, r_lim, step, out):  # pragma: no cover - compiled
+    for j in range(r.shape[0]):
+        out[j] = coherence_from(r[j], depth_pair(r[j], r_lim[j])[0], width_closed(phi[j], step[j]))
+
+
+@_kernel
+def _coherence_width_kernel(r, r_lim, width, out):  # pragma: no cover - compiled
+    for j in range(r.shape[0]):
+        out[j] = coherence_from(r[j], depth_pair(r[j], r_lim[j])[0], width[j])
 
 
 def _flat(x) -> tuple[np.ndarray, tuple]:
@@ -85,12 +102,17 @@ def _pairs(a, b) -> tuple[np.ndarray, np.ndarray, tuple]:
     return np.ascontiguousarray(a).reshape(-1), np.ascontiguousarray(b).reshape(-1), a.shape
 
 
+def _shaped(a: np.ndarray, shape: tuple):
+    """The result in the inputs' shape: a numpy scalar for scalar inputs (as numpy's own ufuncs give)."""
+    return a.reshape(shape)[()] if shape == () else a.reshape(shape)
+
+
 def depth_closed_form(r, r_lim) -> tuple[np.ndarray, np.ndarray]:
     """(Delta^-, Delta^+) of eq. (Dr) for float64 r > 0 and r_lim, broadcast (Delta^+ = inf for r >= r_lim)."""
     r, r_lim, shape = _pairs(r, r_lim)
     minus, plus = np.empty(r.size), np.empty(r.size)
     _depth_kernel(r, r_lim, minus, plus)
-    return minus.reshape(shape), plus.reshape(shape)
+    return _shaped(minus, shape), _shaped(plus, shape)
 
 
 def range_regions(ranges: np.ndarray, r_lim: float) -> np.ndarray:
@@ -106,7 +128,7 @@ def width_closed_form(phi, step) -> np.ndarray:
     phi, step, shape = _pairs(phi, step)
     out = np.empty(phi.size)
     _width_kernel(phi, step, out)
-    return out.reshape(shape)
+    return _shaped(out, shape)
 
 
 def exact_limits(phi, step) -> tuple[np.ndarray, np.ndarray]:
@@ -125,13 +147,16 @@ def exact_limits(phi, step) -> tuple[np.ndarray, np.ndarray]:
 def coherence_closed_form(r, phi, r_lim, step, angular: str = "closed") -> np.ndarray:
     """c_kappa ~ min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|}, broadcast (Sec. 3.3.1).
 
-    ``angular="closed"``: eq. (Dphi); ``"exact"``: the smaller exact limit (:func:`exact_limits`).
+    ``angular="closed"``: eq. (Dphi); ``"exact"``: the smaller exact limit (:func:`exact_limits`,
+    numpy), then the same compiled formula (:func:`coherence_from`).
     """
-    r, phi = np.broadcast_arrays(np.asarray(r, dtype=np.float64), np.asarray(phi, dtype=np.float64))
-    minus, _ = depth_closed_form(r, r_lim)
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (r, phi, r_lim, step)))
+    shape = arrays[0].shape
+    r, phi, r_lim, step = (np.ascontiguousarray(a).reshape(-1) for a in arrays)
+    out = np.empty(r.size)
     if angular == "closed":
-        width = width_closed_form(phi, step)
+        _coherence_kernel(r, phi, r_lim, step, out)
     else:
-        width = np.minimum(*exact_limits(phi, step))
-    chord = 2 * r * np.sin(0.5 * np.minimum(width, np.pi))
-    return np.minimum(minus, np.abs(chord))
+        width = np.ascontiguousarray(np.minimum(*exact_limits(phi, step)), dtype=np.float64)
+        _coherence_width_kernel(r, r_lim, width, out)
+    return _shaped(out, shape)

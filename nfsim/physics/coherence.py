@@ -8,6 +8,8 @@ effective beam coherence time T_c = c_min / u. Statement 4 bounds the radial sam
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import optimize
 
@@ -227,7 +229,10 @@ class CoherencePlan:
         self.step = float(cos_step(dma, kappa))
 
     def distance(self, r: float, phi: float) -> float:
-        """c_kappa = min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|} [m]."""
+        """c_kappa = min{Delta^-_kappa(r), |2 r sin(Delta_kappa(phi) / 2)|} [m] at a float r > 0, phi in [0, pi]."""
+        if not (type(r) is float and type(phi) is float and 0.0 < r < math.inf and 0.0 <= phi <= math.pi):
+            r = check_scalar("r", r, gt=0.0)  # a bad value is refused by name here
+            phi = check_scalar("phi", phi, ge=0.0, le=np.pi)
         if self.angular == "closed":
             return coherence_closed(r, phi, self.r_lim, self.step)
         return float(coherence_closed_form(r, phi, self.r_lim, self.step, "exact"))

@@ -28,6 +28,7 @@ from ..algorithms import GridPlan, SweepPlan, sweep
 from ..algorithms.tracking import Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, dbm_to_watt
 from .schedulers import get_scheduler
+from .slot_log import SlotLog
 
 __all__ = ["BaseStation", "FrontEnd", "Tracker", "Estimator", "SlotOutcome", "Burst"]
 
@@ -118,7 +119,8 @@ class Estimator:
         else:
             est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
             r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
-        self.grids.append(grid.points)
+        if self.grids is not None:
+            self.grids.append(grid.points)
         air = grid.S_r * cfg.reconfiguration_time + pilots_used * cfg.pilot_symbol_time
         return SlotOutcome(r_hat, phi_hat, grid.S_r, grid.n_points, pilots_used, air, radius, grid.points, scat), grid
 
@@ -129,7 +131,9 @@ class FrontEnd:
     ``request(tracker, now)`` returns None when the front end is free now (taken at once) or an
     event that succeeds when it is granted; ``hold(tracker, start, ttis, air_time)`` is the burst
     (a process fragment: ``yield from``); ``release(tracker, free_from)`` frees it from a TTI on.
-    ``bursts`` logs every burst; ``busy_ttis`` the TTIs in which the front end sweeps.
+    A waiting request is granted at the first TTI the front end is free (``free_from``), to the
+    request the scheduler picks. ``bursts`` logs every burst; ``busy_ttis`` the TTIs in which
+    the front end sweeps.
     """
 
     def __init__(self, env: simpy.Environment, scheduler: str = "fifo") -> None:
@@ -139,6 +143,7 @@ class FrontEnd:
         self.free_from = 0
         self.queue: list[tuple[object, int, int, simpy.Event]] = []  # (tracker, since, order, event)
         self._order = 0
+        self._armed = False  # a grant is scheduled
         self.bursts: list[Burst] = []
 
     def request(self, tracker, now: int):
@@ -148,6 +153,7 @@ class FrontEnd:
         event = self.env.event()
         self.queue.append((tracker, now, self._order, event))
         self._order += 1
+        self._arm()
         return event
 
     def hold(self, tracker, start: int, ttis: int, air_time: float):
@@ -164,13 +170,21 @@ class FrontEnd:
 
     def release(self, tracker, free_from: int) -> None:
         """The holder's burst is over; the front end takes the next burst from TTI ``free_from`` on."""
+        if self.holder is not tracker:
+            raise RuntimeError("the front end is released by a tracker that does not hold it")
         self.holder = None
         self.free_from = int(free_from)
-        if self.queue:
+        self._arm()
+
+    def _arm(self) -> None:
+        """Schedule a grant at the first free TTI, if someone waits and none is scheduled."""
+        if self.queue and self.holder is None and not self._armed:
+            self._armed = True
             wait = max(0, self.free_from - int(self.env.now))
             self.env.timeout(wait).callbacks.append(self._grant)
 
     def _grant(self, _event) -> None:
+        self._armed = False
         if self.holder is not None or not self.queue:
             return
         j = self.scheduler(self.queue, int(self.env.now))
@@ -194,7 +208,7 @@ class Tracker:
         self.next_slot = 0
         self.waiting = False
         self.process: simpy.Process | None = None
-        self.slot_log: list[dict] = []
+        self.slot_log = SlotLog()
         ue.tracker = self
 
     def receive(self, request) -> None:
@@ -203,15 +217,22 @@ class Tracker:
             request.served = True
             self.process.interrupt("outage")
 
-    def log(self, k, trigger, out, decision, plan) -> None:
-        """One slot-table row's inputs: the outcome, the plan, and the decision's report and interval.
+    def log(self, k, trigger, out, decision, plan, due=None) -> None:
+        """One slot-table row: the outcome, the plan, and the decision's report and interval.
 
         Not the decision's state: a tracker's state may grow with its history (Algorithm 2 keeps
         every measured speed), and the log would keep one copy per slot.
         """
+        ue = self.ue
+        if out is None:  # an exactly known initial position
+            estimate = (float(ue.r[k]), float(ue.phi[k]), 0.0, 0.0, np.nan, np.nan)
+            grid = (0, 0, 0)
+        else:
+            estimate = (out.r_hat, out.phi_hat, out.radius, out.air_time, out.scatterer[0], out.scatterer[1])
+            grid = (out.n_levels, out.n_points, out.pilots_used)
         report, interval = (None, 0) if decision is None else (decision.report, decision.interval_ttis)
-        self.slot_log.append(dict(tti=int(k), trigger=trigger, out=out, report=report, interval=interval,
-                                  plan=plan, los=bool(self.ue.los), applied=int(self.ue.env.now)))
+        self.slot_log.append(tti=int(k), trigger=trigger, applied=int(ue.env.now), due=int(k) if due is None else int(due),
+                             los=bool(ue.los), estimate=estimate, grid=grid, report=report, interval=interval, plan=plan)
 
 
 class BaseStation:
@@ -242,8 +263,8 @@ class BaseStation:
         t.log(k0, "initial", None, None, None)
         t.next_slot = k1
         yield env.timeout(k1)
-        ue.serve(k1, FixedFocus(float(ue.r[k1]), float(ue.phi[k1])))
         decision = policy.start(Fix(float(ue.r[k0]), float(ue.phi[k0]), k0), Fix(float(ue.r[k1]), float(ue.phi[k1]), k1))
+        ue.serve(k1, decision.beam)  # Algorithm 2: the second known position
         t.log(k1, "initial", None, decision, None)
         state, busy, last = decision.state, 1, k1
         interval = decision.interval_ttis
@@ -256,8 +277,8 @@ class BaseStation:
             except simpy.Interrupt:
                 trigger = "outage"
             t.waiting = False
-            t.next_slot = int(env.now)
-            grant = self.front_end.request(t, int(env.now))
+            due = t.next_slot = int(env.now)
+            grant = self.front_end.request(t, due)
             if grant is not None:  # another UE's burst holds the front end: wait for it
                 yield grant
             k = int(env.now)
@@ -271,4 +292,4 @@ class BaseStation:
             t.next_slot = k + max(interval, busy)
             self.front_end.release(t, k + busy)
             ue.serve(int(env.now), decision.beam)
-            t.log(k, trigger, out, decision, plan)
+            t.log(k, trigger, out, decision, plan, due)

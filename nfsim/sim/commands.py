@@ -69,7 +69,7 @@ def format_summary(summary: dict) -> str:
 
 def _simulate(args) -> int:
     get_scheme(args.scheme)  # an unknown scheme: one line naming the registered ones
-    run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record)
+    run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record, keep_grids=bool(args.record))
     print(format_summary(run.summary))
     if run.derived:
         d = run.derived

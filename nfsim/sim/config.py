@@ -8,6 +8,7 @@ the engine (the SimPy clock counts TTIs; see :mod:`nfsim.sim.engine`).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -276,10 +277,12 @@ class LinkConfig:
 _LINK_FIELDS = frozenset(f.name for f in fields(LinkConfig))
 
 
-def _frozen_value(value):
-    """TOML arrays become tuples so that a config stays hashable."""
-    if isinstance(value, list):
-        return tuple(_frozen_value(v) for v in value)
+def _frozen_value(name: str, value):
+    """TOML arrays become tuples so that a config stays hashable; a table (a mapping) is refused."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen_value(name, v) for v in value)
+    if not isinstance(value, (numbers.Number, str)) or isinstance(value, complex):
+        raise NfsimTypeError(f"'{name}' must be a number, a string, a boolean or an array of them (got {short_repr(value)})")
     return value
 
 
@@ -298,16 +301,20 @@ def _scheme_options(value) -> tuple:
             if key in _LINK_FIELDS:
                 raise NfsimValueError(f"'scheme_options.{name}.{key}' is a LinkConfig field: set LinkConfig.{key} instead")
         check_keys(f"'{name}' parameter", opts, [n for n in spec.param_names if n not in _LINK_FIELDS])
-        out.append((name, tuple(sorted((k, _frozen_value(v)) for k, v in opts.items()))))
+        out.append((name, tuple(sorted((k, _frozen_value(f"scheme_options.{name}.{k}", v)) for k, v in opts.items()))))
     return tuple(sorted(out))
 
 
 def _params(config: "LinkConfig", spec, options: tuple):
-    """The scheme's parameters: its fields that are LinkConfig fields from there, the others from its options."""
+    """The scheme's parameters: the chapter's (gamma, speed_threshold, ...) from the LinkConfig fields, the others
+    from its options. Another parameter named like a LinkConfig field would be ambiguous and is refused."""
     values = dict(options)
     for name in spec.param_names:
-        if name in _LINK_FIELDS:
+        if name in _CHAPTER_PARAMS:
             values[name] = getattr(config, name)
+        elif name in _LINK_FIELDS:
+            raise NfsimValueError(f"the '{spec.name}' parameter '{name}' has the name of a LinkConfig field: "
+                                  "a scheme's own parameter needs another name")
     return spec.make_params(values)
 
 

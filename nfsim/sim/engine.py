@@ -130,7 +130,7 @@ def _derive(config: LinkConfig, spec, seed, trajectory: Trajectory, duration: fl
     return config, derived
 
 
-def _run_cell(members, n_tti: int, *, scheduler: str = "fifo"):
+def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True):
     """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
 
     Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
@@ -144,7 +144,7 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo"):
         r, phi = trajectory.polar(k * config.tti)
         ue = UE(env, index, config.dma, np.asarray(r, dtype=float), np.asarray(phi, dtype=float),
                 outage_gain=config.outage_gain, request_delay_ttis=config.request_delay_ttis)
-        grids: list[np.ndarray] = []
+        grids: list[np.ndarray] | None = [] if keep_grids else None
         blockages = _blockage_intervals(config, streams["blockage"], n_tti)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
         tracker = bs.add(ue, policy, estimator, config)
@@ -158,7 +158,7 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo"):
 
 
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
-             record=None, recorder=None) -> RunResult:
+             record=None, recorder=None, keep_grids: bool = True, check_memory: bool = True) -> RunResult:
     """Simulate one TDD link with beam tracking, TTI by TTI, event-driven (chapter Secs. 4.3-5).
 
     Parameters
@@ -174,6 +174,13 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         Write a Rerun recording of the run to this ``.rrd`` file (headless; see :mod:`nfsim.recording`).
     recorder : Recorder, optional
         Any object with ``record(run)`` (e.g. :class:`nfsim.recording.MemoryRecorder`).
+    keep_grids : bool
+        Keep every slot's grid points in ``RunResult.grids`` (the recordings draw them). A long run
+        that does not record needs ~16 B per grid point and slot less with False.
+    check_memory : bool
+        Refuse the run if its estimated memory exceeds what is free now (the TTI, element and user
+        limits are always checked). A study checks its workers together before it starts, and its
+        tasks pass False.
 
     Returns
     -------
@@ -208,8 +215,11 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     # duration caps the run: a shorter track (e.g. a fast UE on a small Bezier box) ends earlier,
     # so one study setting can apply to every track of a sweep.
     duration = trajectory.duration if config.duration is None else min(config.duration, trajectory.duration)
-    n_tti = int(math.floor(duration / config.tti + 1e-9)) + 1
-    check_run_size(config, n_tti=n_tti)
+    n_float = math.floor(duration / config.tti + 1e-9) + 1.0 if math.isfinite(duration / config.tti) else math.inf
+    keep_grids = keep_grids or record is not None or recorder is not None
+    check_run_size(config, n_tti=n_float, estimates=get_scheme(config.scheme).estimates, keep_grids=keep_grids,
+                   memory=check_memory)
+    n_tti = int(n_float)
     if n_tti < config.initial_gap_ttis + 2:
         raise NfsimValueError(
             f"'duration' must span at least {config.initial_gap_ttis + 2} TTIs of {config.tti:g} s (got {duration!r})"
@@ -218,7 +228,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     derived = None
     if spec.derivation is not None and spec.derivation.needed(config.params):
         config, derived = _derive(config, spec, seed, trajectory, duration)
-    env, bs, served = _run_cell([(config, trajectory, streams)], n_tti)
+    env, bs, served = _run_cell([(config, trajectory, streams)], n_tti, keep_grids=keep_grids)
     ue, tracker, grids = served[0]
     run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                        start_wall=start_wall, derived=derived)

@@ -4,7 +4,8 @@ Per-TTI table (``RunResult.tti``), one row per TTI k (and UE)
     ue (the UE's index in its cell, 0 for a one-UE run); time_s, tti; r_m, phi_rad, x_m, y_m (true UE position); focus_r_m, focus_phi_rad (the DL beam
     focus serving that TTI); gain (exact relative gain G/G_opt of that beam at the true position,
     ``nfsim.relative_gain``); snr_db (DL SNR, below); pilot (the TTI carries UL pilots); los
-    (LoS not blocked); segment (index of the beam serving it).
+    (LoS not blocked); segment (index of the decision whose beam serves it); refocus (a beam that
+    moves between estimations is reconfigured in this TTI).
 
 Per-slot table (``RunResult.slots``), one row per estimation slot
     ue; slot, tti (the burst's first TTI), time_s, trigger ("initial": one of the two exactly known
@@ -13,7 +14,8 @@ Per-slot table (``RunResult.slots``), one row per estimation slot
     estimate), position_error_m (distance in the UE plane), centre_r_m / centre_phi_rad,
     plan_radius_m and grid_kind (the policy's plan: the search circle's centre and radius, and
     "nonuniform" / "uniform"; NaN / empty for the initial positions), radius_m (the radius as
-    swept: the plan's, shrunk by 0.8 until the grid's S_r fits the pilots),
+    swept: the plan's, shrunk by 0.8 until the grid's S_r fits the pilots), due_tti (the TTI the
+    slot came due; later than tti only when the burst waited for the shared front end),
     S_r (radial levels = analog reconfigurations), points (grid points searched), pilots_used
     (M S_r), air_time_s (S_r reconfigurations + pilots), t_c_s (T_c(t) of Alg. 2 from this slot's
     estimate; ``fixed`` computes it too but schedules T_fix, see interval_ttis), u_measured_mps (u_t of Alg. 2 step 12), u_hat_mps (the prediction
@@ -38,7 +40,9 @@ Definitions
 pilot_overhead
     The share of the link's air time spent on UL pilot bursts: sum over slots of
     (S_r reconfiguration_time + pilots_used pilot_symbol_time) divided by the run's duration
-    n_tti * tti. The rest carries DL data (the TDD split between UL data and DL is not modelled).
+    n_tti * tti, plus one reconfiguration_time for each refocus of a beam that moves between
+    estimations (none for the chapter's schemes). The rest carries DL data (the TDD split between
+    UL data and DL is not modelled).
 DL SNR
     SNR_DL,k = P_b PL(r0_k) (G_opt / P_b) g_k / sigma^2, i.e.
     ``snr_db(dma, r0_k, tx_power_dbm=dl_power_dbm, noise_dbm) + 10 log10(G_opt(1 W)) + 10 log10(g_k)``,
@@ -77,16 +81,11 @@ SLOT_COLUMNS = (
     "position_error_m", "radius_m", "S_r", "points", "pilots_used", "air_time_s", "t_c_s", "u_measured_mps",
     "u_hat_mps", "c_kappa_m", "interval_ttis", "depth_minus_m", "depth_plus_m", "width_rad", "los",
     "scatterer_r_m", "scatterer_phi_rad", "ue", "centre_r_m", "centre_phi_rad", "plan_radius_m", "grid_kind",
+    "due_tti",
 )
 TTI_COLUMNS = ("time_s", "tti", "r_m", "phi_rad", "x_m", "y_m", "focus_r_m", "focus_phi_rad", "gain", "snr_db",
-               "pilot", "los", "segment", "ue")
-# filled from the slot's track position and estimate after the loop
-_DERIVED_SLOT_COLUMNS = ("time_s", "r_m", "phi_rad", "position_error_m", "depth_minus_m", "depth_plus_m", "width_rad",
-                         "ue")
-_OUTCOME_COLUMNS = ("r_hat_m", "phi_hat_rad", "radius_m", "S_r", "points", "pilots_used", "air_time_s",
-                    "scatterer_r_m", "scatterer_phi_rad")
-_REPORT_COLUMNS = ("t_c_s", "u_measured_mps", "u_hat_mps", "c_kappa_m")
-_PLAN_COLUMNS = ("centre_r_m", "centre_phi_rad", "plan_radius_m", "grid_kind")
+               "pilot", "los", "segment", "ue", "refocus")
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +125,7 @@ class RunResult:
     @cached_property
     def requests(self) -> pd.DataFrame:
         """The UE's estimation requests: detect_tti, arrive_tti, reason, served."""
-        return pd.DataFrame(self.request_columns, columns=["ue", "detect_tti", "arrive_tti", "reason", "served"])
+        return pd.DataFrame(self.request_columns, columns=["detect_tti", "arrive_tti", "reason", "served", "ue"])
 
     def __repr__(self) -> str:
         s = self.summary
@@ -136,55 +135,8 @@ class RunResult:
 
 def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
     """The per-slot table of one UE as numpy columns, in the order of ``SLOT_COLUMNS`` (then any extra reports)."""
+    arrays, extra = slot_log.columns()
     n = len(slot_log)
-    nan = np.nan
-    cols = {c: [] for c in SLOT_COLUMNS if c not in _DERIVED_SLOT_COLUMNS}
-    extra: dict[str, list] = {}
-    for i, entry in enumerate(slot_log):
-        k = entry["tti"]
-        out, plan = entry["out"], entry["plan"]
-        cols["slot"].append(i)
-        cols["tti"].append(k)
-        cols["trigger"].append(entry["trigger"])
-        cols["applied_tti"].append(entry["applied"])
-        cols["los"].append(entry["los"])
-        if out is None:  # an exactly known initial position
-            values = (float(ue.r[k]), float(ue.phi[k]), 0.0, 0, 0, 0, 0.0, nan, nan)
-        else:
-            values = (out.r_hat, out.phi_hat, out.radius, out.n_levels, out.n_points, out.pilots_used,
-                      out.air_time, out.scatterer[0], out.scatterer[1])
-        for name, v in zip(_OUTCOME_COLUMNS, values):
-            cols[name].append(v)
-        report = entry["report"] or {}
-        for name in _REPORT_COLUMNS:
-            cols[name].append(report.get(name, nan))
-        for name, v in report.items():
-            if name not in _REPORT_COLUMNS:
-                extra.setdefault(name, [nan] * i).append(v)
-        for name in extra:
-            if len(extra[name]) < i + 1:
-                extra[name].append(nan)
-        cols["interval_ttis"].append(entry["interval"])
-        if plan is None:
-            values = (nan, nan, nan, "")
-        else:
-            values = (plan.r_hat, plan.phi_hat, plan.radius, plan.grid)
-        for name, v in zip(_PLAN_COLUMNS, values):
-            cols[name].append(v)
-    ints = ("slot", "tti", "applied_tti", "S_r", "points", "pilots_used", "interval_ttis")
-    objects = ("trigger", "grid_kind")
-    arrays = {c: np.asarray(v, dtype=np.int64 if c in ints else (bool if c == "los" else None))
-              for c, v in cols.items()}
-    if n == 0:
-        arrays = {c: np.empty(0, dtype=np.int64 if c in ints else float) for c in cols}
-        for c in objects:
-            arrays[c] = np.empty(0, dtype=object)
-        arrays["los"] = np.empty(0, dtype=bool)
-    for c in cols:
-        if c not in ints and c not in objects and c != "los":
-            arrays[c] = arrays[c].astype(float, copy=False)
-    for c in objects:
-        arrays[c] = arrays[c].astype(object, copy=False)
     k = arrays["tti"]
     arrays["time_s"] = k * config.tti
     r_t, phi_t = ue.r[k], ue.phi[k]
@@ -205,8 +157,7 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
     arrays["depth_minus_m"], arrays["depth_plus_m"], arrays["width_rad"] = minus, plus, width
     arrays["ue"] = np.full(n, ue.index, dtype=np.int64)
     out = {c: arrays[c] for c in SLOT_COLUMNS}
-    for name, values in extra.items():
-        out[name] = np.asarray(values)
+    out.update(extra)
     return out
 
 
@@ -244,18 +195,21 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
         time_s=k * tti_s, tti=k, r_m=ue.r, phi_rad=ue.phi, x_m=ue.r * np.cos(ue.phi),
         y_m=ue.r * np.sin(ue.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
         snr_db=snr, pilot=front_end.busy_ttis(n), los=los, segment=arrays["segment"],
-        ue=np.full(n, ue.index, dtype=np.int64),
+        ue=np.full(n, ue.index, dtype=np.int64), refocus=arrays["refocus"],
     )
     slots = _slot_columns(config, ue, tracker.slot_log)
-    requests = dict(ue=np.full(len(ue.requests), ue.index, dtype=np.int64),
-                    detect_tti=[q.detect_tti for q in ue.requests], arrive_tti=[q.arrive_tti for q in ue.requests],
-                    reason=[q.reason for q in ue.requests], served=[q.served for q in ue.requests])
+    requests = dict(detect_tti=[q.detect_tti for q in ue.requests], arrive_tti=[q.arrive_tti for q in ue.requests],
+                    reason=[q.reason for q in ue.requests], served=[q.served for q in ue.requests],
+                    ue=np.full(len(ue.requests), ue.index, dtype=np.int64))
 
     trigger = slots["trigger"]
     est = trigger != "initial"
     n_est = int(est.sum())
     duration_s = n * tti_s
     overhead = float(slots["air_time_s"][est].sum()) / duration_s if n_est else 0.0
+    n_refocus = int(arrays["refocus"].sum())
+    if n_refocus:  # a beam moved between estimations: each refocus is one analog reconfiguration
+        overhead += n_refocus * config.reconfiguration_time / duration_s
     initial = np.flatnonzero(~est)
     # time between consecutive slots from the last exactly known position on
     intervals = np.diff(slots["tti"][initial[-1]:]) * tti_s if n_est and initial.size else np.array([])
@@ -278,7 +232,7 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
         mean_snr_db=float(snr.mean()), spectral_efficiency=float((1.0 - overhead) * rate.mean()),
         n_events=int(n_events), wall_time_s=time.perf_counter() - start_wall,
     )
-    return RunResult(config, seed, trajectory, tti, slots, requests, summary, tuple(grids), int(n_events),
+    return RunResult(config, seed, trajectory, tti, slots, requests, summary, tuple(grids or ()), int(n_events),
                      summary["wall_time_s"], derived)
 
 

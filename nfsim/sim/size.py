@@ -11,13 +11,16 @@ estimate, a run beyond these documented limits or beyond the machine's free memo
 - an estimated peak memory of at most :data:`MEMORY_FRACTION` of the memory available now.
 
 The memory estimate is an upper bound: every TTI's table rows and gain cache
-(:data:`BYTES_PER_TTI`) plus, for a scheme that estimates, one estimation slot per TTI (its log
-entry and row, :data:`BYTES_PER_SLOT`, and its grid, 16 bytes per point of the first slot's
-grid), as ``every_tti`` does, plus :data:`WORKING_BYTES` of working memory (the exact
-reference's blocks of the genie's gains). Measured with tracemalloc (tests/test_size.py):
-~200 B per TTI and ~2.9 kB per slot with a 74-point grid; 125 MB peak for a genie run. Studies
-check every point of their sweep with the same function before any work
-(:mod:`nfsim.study.scenario`), and ``nfsim run`` checks the local workers together.
+(:data:`BYTES_PER_TTI`) plus, for a scheme that estimates, one estimation slot per TTI, as
+``every_tti`` does (its row of the slot log, :data:`BYTES_PER_SLOT`, and, when the run keeps its
+grids, 16 bytes per point of the first slot's grid), plus :data:`WORKING_BYTES` of working memory
+(the exact reference's blocks of the genie's gains). Measured with tracemalloc
+(tests/test_size.py): ~200 B per TTI, ~200 B per slot and 16 B per kept grid point; 125 MB peak
+for a genie run. An Algorithm 2 run at 25 m estimates about every hundredth TTI, so the bound is
+then ~2x its need without grids. Studies check every point of their sweep with the same function
+before any work (:mod:`nfsim.study.scenario`; their runs keep no grids unless recorded), and
+``nfsim run`` checks the local workers together; their tasks then do not check again against
+the memory free at that moment.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ MAX_RUN_TTIS = 10**7
 MAX_ELEMENTS = 10**6
 MAX_USERS = 1024
 BYTES_PER_TTI = 300  # per-TTI columns, gain cache, segment index (measured ~200)
-BYTES_PER_SLOT = 3000  # slot log entry, outcome, plan, report, row (measured ~1.7 kB), grid points extra
+BYTES_PER_SLOT = 400  # the slot log's columns (~170 B a row) with their doubling slack
 WORKING_BYTES = 160e6  # relative_gain's blocks (~125 MB peak for the genie), whatever the run's length
 MEMORY_FRACTION = 0.8
 
@@ -102,11 +105,12 @@ def _n_tti(config, n_tti) -> float:
     return float(n_tti)
 
 
-def run_size(config, *, n_tti: float | None = None, n_users: int = 1, estimates: bool = True) -> RunSize:
+def run_size(config, *, n_tti: float | None = None, n_users: int = 1, estimates: bool = True,
+             keep_grids: bool = True) -> RunSize:
     """The size of a run of ``config`` (``n_tti`` if known, else the bound from the track and ``duration``)."""
     n_tti = _n_tti(config, n_tti)
     slots = n_tti if estimates else 0.0
-    points = _first_grid_points(config) if estimates else 0
+    points = _first_grid_points(config) if estimates and keep_grids else 0
     per_user = n_tti * BYTES_PER_TTI + slots * (BYTES_PER_SLOT + 16 * points)
     return RunSize(n_tti, config.dma.n_total, int(n_users), slots, points, n_users * per_user + WORKING_BYTES)
 
@@ -116,10 +120,12 @@ def _gb(b: float) -> str:
 
 
 def check_run_size(config, *, n_tti: float | None = None, n_users: int = 1, estimates: bool = True,
-                   parallel: int = 1, memory: bool = True) -> RunSize:
+                   keep_grids: bool = True, parallel: int = 1, memory: bool = True) -> RunSize:
     """Refuse a run beyond the limits (module docstring) in one line; returns its :class:`RunSize`.
 
-    ``parallel`` runs at once (a study's workers) share the free memory.
+    ``estimates``: the scheme sweeps (slots are counted); ``keep_grids``: the run keeps every
+    slot's grid points; ``parallel`` runs at once (a study's workers) share the free memory;
+    ``memory=False`` checks the limits only.
     """
     n = _n_tti(config, n_tti)
     if not n <= MAX_RUN_TTIS:
@@ -135,14 +141,16 @@ def check_run_size(config, *, n_tti: float | None = None, n_users: int = 1, esti
         )
     if n_users > MAX_USERS:
         raise NfsimValueError(f"a cell must have at most {MAX_USERS} users (got {n_users})")
-    size = run_size(config, n_tti=n, n_users=n_users, estimates=estimates)
+    size = run_size(config, n_tti=n, n_users=n_users, estimates=estimates, keep_grids=keep_grids)
     if memory:
         available = available_memory() * MEMORY_FRACTION
         if size.bytes * parallel > available:
             many = f" x {parallel} runs at once" if parallel > 1 else ""
+            grids = (f" ({size.grid_points} grid points kept per slot: simulate(..., keep_grids=False) keeps none)"
+                     if size.grid_points else "")
             raise NfsimValueError(
                 f"one run of {size.n_tti:.3g} TTIs ('duration' / 'tti') and {size.n_users} user(s) needs up to "
-                f"{_gb(size.bytes)}{many}, more than the {_gb(available)} of memory free now: shorten 'duration' "
-                "or raise 'tti'"
+                f"{_gb(size.bytes)}{many}{grids}, more than the {_gb(available)} of memory free now: shorten "
+                "'duration' or raise 'tti'"
             )
     return size

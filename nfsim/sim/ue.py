@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import simpy
 
+from .._validate import NfsimTypeError
 from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth
 from ..physics import BeamGain, MovingBeamGain, relative_gain
 
@@ -91,6 +92,8 @@ class UE:
         """The BS serves the UE with ``beam`` from TTI ``tti`` on (a new segment)."""
         if self.seg_start and tti <= self.seg_start[-1]:
             raise RuntimeError(f"beam segments must start in increasing TTIs ({tti} after {self.seg_start[-1]})")
+        if not isinstance(beam, BeamSchedule):
+            raise NfsimTypeError(f"'beam' must be a BeamSchedule (got {type(beam).__name__})")
         self.seg_start.append(int(tti))
         self.seg_beam.append(beam)
         self.version += 1
@@ -119,7 +122,7 @@ class UE:
             return relative_gain(self.dma, r, phi, r, phi)
         if self._moving is None:
             self._moving = MovingBeamGain(self.dma)
-        ttis = np.arange(self.n_tti)[idx]
+        ttis = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else idx
         r_hat, phi_hat = beam.focus_at(ttis, r, phi)
         return self._moving.gains(r, phi, np.ascontiguousarray(r_hat, dtype=float),
                                   np.ascontiguousarray(phi_hat, dtype=float))
@@ -183,7 +186,13 @@ class UE:
         los = np.ones(n, dtype=bool)
         for start, end in self.blocked:
             los[start:end] = False
-        return {"focus_r": focus_r, "focus_phi": focus_phi, "gain": self._gain.copy(), "los": los, "segment": seg}
+        # TTIs in which a moving beam is refocused within its segment (one analog reconfiguration each)
+        refocus = np.zeros(n, dtype=bool)
+        for v, is_fixed in enumerate(fixed):
+            if not is_fixed:
+                refocus[self.seg_beam[v].refocus_ttis(bounds[v], bounds[v + 1])] = True
+        return {"focus_r": focus_r, "focus_phi": focus_phi, "gain": self._gain.copy(), "los": los, "segment": seg,
+                "refocus": refocus}
 
     # -- processes ----------------------------------------------------------------------------------
     def blockages(self, intervals: list[tuple[int, int]]):

@@ -177,10 +177,10 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
 
         if todo:
             backend = _Serial() if (workers == 0 and not scheduler) else _Dask(workers, scheduler)
-        derived_schemes = [t.scheme for t in tasks if t.stage(scenario) == 1]
+        derived_schemes = [t.scheme for t in tasks if t.stage == 1]
         derived_schemes = list(dict.fromkeys(derived_schemes))
         for stage in (0, 1):
-            stage_tasks = [t for t in todo if t.stage(scenario) == stage]
+            stage_tasks = [t for t in todo if t.stage == stage]
             if not stage_tasks:
                 continue
             derived_by = {}

@@ -334,12 +334,17 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
             at = f"[sweep] at {where}" if where else "[link]"
-            estimates = get_scheme(scheme).policy(config, config.params).estimates if not _needs_derivation(
-                config) else True
+            spec = get_scheme(scheme)
             try:  # the size of one run, before any work (its memory checked against one run at a time)
-                largest = max(largest, check_run_size(config, estimates=estimates).bytes)
-            except NfsimValueError as exc:
+                size = check_run_size(config, estimates=spec.estimates, keep_grids=False)
+                largest = max(largest, size.bytes)
+                if spec.derivation is None or not spec.derivation.needed(config.params):
+                    spec.policy(config, config.params)  # the policy's own checks (e.g. a kappa it cannot solve)
+            except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: {at}: {exc}") from None
+            except (ValueError, TypeError) as exc:  # a user scheme's own refusal
+                text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ScenarioError(f"{source}: {at}: the {scheme} policy refuses it: {text}") from None
     for name in schemes:
         derivation = get_scheme(name).derivation
         if derivation is not None and derive != "given" and derivation.source not in schemes:
@@ -353,10 +358,3 @@ def import_plugin(module: str) -> None:
     import importlib
 
     importlib.import_module(module)
-
-
-def _needs_derivation(config) -> bool:
-    from ..algorithms.tracking import get_scheme
-
-    derivation = get_scheme(config.scheme).derivation
-    return derivation is not None and derivation.needed(config.params)

@@ -39,26 +39,25 @@ class Task:
     scheme: str
     batch: int
     trajectories: tuple[int, ...]
+    stage: int = 0  # 0: runs first; 1: a benchmark whose parameters are derived from a stage-0 scheme's results
 
     @property
     def task_id(self) -> str:
         return f"p{self.point_index:04d}-{self.scheme}-b{self.batch:05d}"
 
-    def stage(self, scenario: Scenario) -> int:
-        """0: runs first; 1: a benchmark whose parameters are derived from a stage-0 scheme's results."""
-        from ..algorithms.tracking import get_scheme
-
-        return 1 if get_scheme(self.scheme).derivation is not None and scenario.derive != "given" else 0
 
 
 def plan_tasks(scenario: Scenario) -> list[Task]:
     """All tasks of a study, points in sweep order, then schemes, then batches."""
+    from ..algorithms.tracking import get_scheme
+
     tasks = []
     n, b = scenario.trajectories, scenario.batch
     for i, point in enumerate(scenario.points()):
         for scheme in scenario.schemes:
+            stage = 1 if get_scheme(scheme).derivation is not None and scenario.derive != "given" else 0
             for k, start in enumerate(range(0, n, b)):
-                tasks.append(Task(i, point, scheme, k, tuple(range(start, min(start + b, n)))))
+                tasks.append(Task(i, point, scheme, k, tuple(range(start, min(start + b, n))), stage))
     return tasks
 
 
@@ -90,7 +89,9 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
         record = None
         if record_dir is not None and j < record_first:
             record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-t{j:06d}.rrd")
-        run = simulate(config, seed=trajectory_seed(scenario.seed, task.point, j), record=record)
+        # the study checked the memory of its workers together before it started
+        run = simulate(config, seed=trajectory_seed(scenario.seed, task.point, j), record=record,
+                       keep_grids=record is not None, check_memory=False)
         rows.append(_row(scenario, task, j, run))
     return pd.DataFrame(rows)
 

@@ -26,3 +26,10 @@ __all__ = [
     "FixedFocus", "FollowTruth", "LinearFocus", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation", "NoParams",
     "register_scheme", "unregister_scheme", "get_scheme", "scheme_names", "schemes",
 ]
+
+
+def __getattr__(name: str):
+    # ``SCHEMES`` was a tuple constant before the registry: the registered names, read now
+    if name == "SCHEMES":
+        return scheme_names()
+    raise AttributeError(f"module 'nfsim.algorithms.tracking' has no attribute {name!r}")

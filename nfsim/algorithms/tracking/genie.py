@@ -24,5 +24,5 @@ class GeniePolicy:
         raise NotImplementedError("the genie does not estimate")
 
 
-register_scheme("genie", lambda link, params: GeniePolicy(), style=("tab:gray", ":"),
+register_scheme("genie", lambda link, params: GeniePolicy(), style=("tab:gray", ":"), estimates=False,
                 description="upper bound: the beam on the true position in every TTI, no pilots")

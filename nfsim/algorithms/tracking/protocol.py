@@ -24,10 +24,13 @@ every few TTIs). ``estimates = False`` marks a policy that never sweeps (the gen
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from ..._validate import NfsimTypeError, check_int, check_scalar, short_repr
 
 __all__ = ["Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule", "FixedFocus", "FollowTruth",
            "LinearFocus", "TRIGGERS", "NEVER"]
@@ -101,6 +104,10 @@ class FixedFocus(BeamSchedule):
     r: float
     phi: float
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "r", check_scalar("r", self.r, gt=0.0))
+        object.__setattr__(self, "phi", check_scalar("phi", self.phi))
+
     def focus_at(self, ttis, r, phi):
         n = np.shape(ttis)[0]
         return np.full(n, self.r), np.full(n, self.phi)
@@ -131,6 +138,14 @@ class LinearFocus(BeamSchedule):
     tti: float
     every: int = 1
 
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "start", check_int("start", self.start, ge=0))
+        for name in ("x0", "y0", "vx", "vy"):
+            set_(self, name, check_scalar(name, getattr(self, name)))
+        set_(self, "tti", check_scalar("tti", self.tti, gt=0.0))
+        set_(self, "every", check_int("every", self.every, ge=1))
+
     def focus_at(self, ttis, r=None, phi=None):
         k = np.asarray(ttis, dtype=np.int64)
         held = self.start + ((k - self.start) // self.every) * self.every
@@ -158,6 +173,17 @@ class Decision:
     interval_ttis: int
     beam: BeamSchedule
     report: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # a policy's decision is checked once here, so a bad one fails at its source, in one line
+        object.__setattr__(self, "interval_ttis", check_int("interval_ttis", self.interval_ttis, ge=1, le=NEVER))
+        if not isinstance(self.beam, BeamSchedule):
+            raise NfsimTypeError(f"'beam' must be a BeamSchedule (got {short_repr(self.beam)})")
+        if not isinstance(self.report, dict):
+            raise NfsimTypeError(f"'report' must be a dict of slot-table values (got {short_repr(self.report)})")
+        for key, value in self.report.items():
+            if not isinstance(key, str) or not isinstance(value, numbers.Real) or isinstance(value, bool):
+                raise NfsimTypeError(f"'report' must map column names to real numbers (got {key!r}: {short_repr(value)})")
 
 
 @runtime_checkable

@@ -15,7 +15,8 @@ registry instead of a list of names. Adding a scheme is one module that calls
 - ``description``: one line (CLI help, ``nfsim compare``);
 - optional: ``derivation`` (a benchmark whose parameters are derived from another scheme's slots,
   like the chapter's fixed-interval benchmark), ``compare`` (shown by ``nfsim compare`` by
-  default), ``style`` (colour and line style in the figures).
+  default), ``style`` (colour and line style in the figures), ``estimates`` (False for a scheme
+  whose policy never sweeps, like the genie: run-size estimates count no slots for it).
 
 Schemes in other packages register themselves on import; a package may also name a module in the
 ``nfsim.schemes`` entry-point group, imported the first time the registry is read (so Dask
@@ -25,6 +26,7 @@ workers, which import nfsim afresh, find it too).
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -69,6 +71,7 @@ class SchemeSpec:
     derivation: Derivation | None = None
     compare: bool = True
     style: tuple[str, str] | None = None
+    estimates: bool = True
     param_names: tuple[str, ...] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -81,20 +84,31 @@ class SchemeSpec:
         object.__setattr__(self, "param_names", tuple(f.name for f in dataclasses.fields(self.params)))
 
     def make_params(self, values: dict):
-        """The scheme's parameters from a mapping (unknown names refused, each value validated by the class)."""
+        """The scheme's parameters from a mapping (unknown names refused, each value validated by the class).
+
+        An error of a parameter class that is not nfsim's own (a plain ``ValueError`` or
+        ``TypeError``) is re-raised as one, naming the scheme.
+        """
         check_keys(f"'{self.name}' parameter", values, self.param_names)
-        return self.params(**values)
+        try:
+            return self.params(**values)
+        except (NfsimValueError, NfsimTypeError):
+            raise
+        except (ValueError, TypeError) as exc:
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise NfsimValueError(f"'{self.name}' parameters: {text}") from None
 
 
 _REGISTRY: dict[str, SchemeSpec] = {}
 _PLUGINS_LOADED = False
+_PLUGIN_ERRORS: dict[str, str] = {}  # entry-point name -> why it could not be loaded
 
 
 def register_scheme(name: str, policy: Callable, *, params: type = NoParams, description: str = "",
-                    derivation: Derivation | None = None, compare: bool = True, style=None,
+                    derivation: Derivation | None = None, compare: bool = True, style=None, estimates: bool = True,
                     replace: bool = False) -> SchemeSpec:
     """Register a scheme under ``name`` (module docstring); refuses a name already taken unless ``replace``."""
-    spec = SchemeSpec(name, policy, params, description, derivation, compare, style)
+    spec = SchemeSpec(name, policy, params, description, derivation, compare, style, bool(estimates))
     if name in _REGISTRY and not replace:
         raise NfsimValueError(f"'name' must be a scheme name not yet registered (got {name!r})")
     _REGISTRY[name] = spec
@@ -114,7 +128,13 @@ def _load_plugins() -> None:
     from importlib.metadata import entry_points
 
     for ep in entry_points(group="nfsim.schemes"):
-        ep.load()  # the module registers its schemes on import
+        try:
+            ep.load()  # the module registers its schemes on import
+        except Exception as exc:  # a broken plugin must not break nfsim: it is named when asked for
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            _PLUGIN_ERRORS[ep.name] = f"{ep.value}: {type(exc).__name__}: {text}"
+            warnings.warn(f"nfsim: the scheme plugin {ep.name!r} ({ep.value}) could not be loaded: "
+                          f"{type(exc).__name__}: {text}", stacklevel=2)
 
 
 def get_scheme(name) -> SchemeSpec:
@@ -124,6 +144,8 @@ def get_scheme(name) -> SchemeSpec:
         _load_plugins()
         spec = _REGISTRY.get(name) if isinstance(name, str) else None
     if spec is None:
+        if name in _PLUGIN_ERRORS:
+            raise NfsimValueError(f"'scheme' {name!r} is a plugin that could not be loaded ({_PLUGIN_ERRORS[name]})")
         check_choice("scheme", name, scheme_names())  # refuses, naming the registered schemes
     return spec
 
