@@ -69,7 +69,10 @@ def fused_floor(n_elements, n_tti):
     streaming over precomputed inputs, accumulated so nothing is optimised away."""
     import numba
 
-    from nfsim.physics.phasor import cis2pi as _cis2pi
+    try:
+        from nfsim.physics.phasor import cis2pi as _cis2pi
+    except ImportError:  # the code before issue 11 (to run this bench on it, back to back)
+        from nfsim.physics.kernel import _cis2pi
 
     @numba.njit(fastmath=True)
     def floor_loop(d2, reps, out):
@@ -144,6 +147,8 @@ def bench_kernel(results, quick):
     )
     results["kernel_speedup_vs_naive"] = results["naive_ns_per_element_tti"] / results["kernel_ns_per_element_tti"]
     results["kernel_over_floor"] = results["kernel_ns_per_element_tti"] / fused
+    if not hasattr(nfsim, "MovingBeamGain"):  # the code before issue 11
+        return
     # the moving focus: every TTI its own focus, 2 cm behind the UE along the track
     moving = nfsim.MovingBeamGain(dma)
     r_hat, phi_hat = r - 0.02, phi.copy()
@@ -171,8 +176,8 @@ def bench_slot(results, quick):
             grid = polar_grid(dma, r, phi, c, 0.99)
             return sweep(dma, SweepCodebook(dma, grid), h, pilots=200, rng=rng)
 
-        n = 20 if quick else 100
-        t = best(lambda: [slot() for _ in range(n)], 3) / n
+        n = 20 if quick else 200
+        t = best(lambda: [slot() for _ in range(n)], 5) / n
         out[f"r0_{int(r0)}m"] = t * 1e6
     results["slot_us"] = out
 
@@ -194,26 +199,34 @@ def _kernel_worker(args):
     dma = nf.DMA()
     r, phi, focus = workload(dma)
     beam = nf.BeamGain(dma, *focus)
-    beam.gains(r, phi)  # compiled code loaded before the clock starts
+    beam(r, phi)  # compiled code loaded before the clock starts
     while time.time() < start:
         time.sleep(0.001)
     t0 = time.perf_counter()
     for _ in range(repeats):
-        beam.gains(r, phi)
+        beam(r, phi)
     return time.perf_counter() - t0
 
 
 def bench_machine_scaling(results, quick):
-    """The machine's own 1 -> 2 process throughput ratio of the compiled gain loop (two processes at once)."""
+    """The machine's own 1 -> 2 process throughput ratio of the compiled gain loop (two processes at once).
+
+    Five alternating rounds (one process alone, then two together) and the median of their ratios:
+    single rounds on this VM ranged 1.40-1.89.
+    """
     import multiprocessing as mp
 
-    repeats = 40 if quick else 200
+    repeats = 40 if quick else 120
     ctx = mp.get_context("spawn")
+    ones, twos = [], []
     with ctx.Pool(2) as pool:
         pool.map(_kernel_worker, [(0.0, 1), (0.0, 1)])  # both processes started and compiled
-        one = min(pool.map(_kernel_worker, [(time.time() + 0.5, repeats)])[0] for _ in range(2))
-        two = min(max(pool.map(_kernel_worker, [(time.time() + 0.5, repeats)] * 2)) for _ in range(2))
-    results["machine_scaling"] = {"one_process_s": one, "two_processes_s": two, "ratio": 2 * one / two}
+        for _ in range(2 if quick else 5):
+            ones.append(pool.map(_kernel_worker, [(time.time() + 0.3, repeats)])[0])
+            twos.append(max(pool.map(_kernel_worker, [(time.time() + 0.3, repeats)] * 2)))
+    ratios = sorted(2 * a / b for a, b in zip(ones, twos))
+    results["machine_scaling"] = {"one_process_s": float(np.median(ones)), "two_processes_s": float(np.median(twos)),
+                                  "ratio": float(np.median(ratios)), "rounds": ratios}
 
 
 def bench_study(results, quick):
@@ -264,9 +277,10 @@ def main(argv=None) -> int:
         "kernel >= 25x below naive": results["kernel_speedup_vs_naive"] >= TARGETS["kernel_vs_naive"],
         "kernel within 3x of floor": results["kernel_over_floor"] <= TARGETS["kernel_vs_floor"],
         "kernel max abs diff < 1e-6": results["kernel_max_abs_diff"] < 1e-6,
-        "moving focus within 2x of fixed": results["moving_over_fixed"] <= TARGETS["moving_vs_fixed"],
-        "moving focus max abs diff < 1e-6": results["moving_kernel_max_abs_diff"] < 1e-6,
     }
+    if "moving_over_fixed" in results:
+        checks["moving focus within 2x of fixed"] = results["moving_over_fixed"] <= TARGETS["moving_vs_fixed"]
+        checks["moving focus max abs diff < 1e-6"] = results["moving_kernel_max_abs_diff"] < 1e-6
     if "study_trajectories_per_s" in results:
         # the study's 1 -> 2 worker ratio against the machine's own for the same compiled loop (this VM's
         # two vCPUs share vector units: two AVX-512 loops scale 1.56-1.72x, not 2x)
@@ -283,9 +297,10 @@ def main(argv=None) -> int:
         ("kernel speed-up over naive", results["kernel_speedup_vs_naive"]),
         ("kernel / floor", results["kernel_over_floor"]),
         ("kernel max |diff| to reference", results["kernel_max_abs_diff"]),
-        ("moving-focus kernel [ns / element / TTI]", results["moving_kernel_ns_per_element_tti"]),
-        ("moving / fixed focus", results["moving_over_fixed"]),
-        ("moving-focus max |diff| to reference", results["moving_kernel_max_abs_diff"]),
+        *[(name, results[key]) for name, key in (
+            ("moving-focus kernel [ns / element / TTI]", "moving_kernel_ns_per_element_tti"),
+            ("moving / fixed focus", "moving_over_fixed"),
+            ("moving-focus max |diff| to reference", "moving_kernel_max_abs_diff")) if key in results],
         ("machine 2 / 1 processes (gain loop)", results["machine_scaling"]["ratio"]),
         *[(f"slot cost {k} [us]", v) for k, v in results["slot_us"].items()],
         *[(f"{k} [s wall / s simulated]", v) for k, v in results["trajectory_s_per_simulated_s"].items()],
