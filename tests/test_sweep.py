@@ -7,6 +7,8 @@ measured with the default DMA (z0 = 1 m).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -380,3 +382,39 @@ def test_bad_channel_and_rng():
         nfsim.sweep(DMA0, g, h, rng=np.random.default_rng(0))
     with pytest.raises(TypeError, match="'rng'"):
         nfsim.sweep(DMA0, g, nfsim.los_channel(DMA0, 20.0, 1.0), rng=None)
+
+
+# -- off-grid refinement (issue 12) ------------------------------------------------------------------
+@pytest.mark.parametrize("r0, shrink", [(5.0, 5.0), (25.0, 5.0), (45.0, 3.0)])
+def test_offgrid_refinement_recovers_planted_ues_between_grid_points(r0, shrink):
+    # UEs planted at random between the grid points of tracker-sized circles, high SNR: the refined
+    # estimate is several times closer than the grid point, and never worse than half a cell
+    rng = np.random.default_rng(int(r0))
+    plan = nfsim.SweepPlan(DMA0, pilots=200, tx_power_dbm=60.0)
+    grid_err, ref_err = [], []
+    for _ in range(60):
+        r = float(DMA0.r_from_r0(r0))
+        phi = float(rng.uniform(0.8, 2.3))
+        c = 2.5 * float(nfsim.coherence_distance(DMA0, r, phi, 0.5))
+        g = nfsim.polar_grid(DMA0, r, phi, c, 0.99)
+        rho, ang = 0.5 * c * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        x, y = r * math.cos(phi) + rho * math.cos(ang), r * math.sin(phi) + rho * math.sin(ang)
+        h = nfsim.channel(DMA0, math.hypot(x, y), math.atan2(y, x))
+        seed = int(rng.integers(1 << 30))
+        for refine, store in ((False, grid_err), (True, ref_err)):
+            rh, ph, _ = plan(g, h, rng=np.random.default_rng(seed), refine=refine)
+            store.append(math.hypot(rh * math.cos(ph) - x, rh * math.sin(ph) - y))
+        # the public sweep refines the same way, with the same draw
+        est = nfsim.sweep(DMA0, g, h, tx_power_dbm=60.0, rng=np.random.default_rng(seed), refine=True)
+        assert (est.r, est.phi) == plan(g, h, rng=np.random.default_rng(seed), refine=True)[:2]
+    assert np.mean(ref_err) * shrink < np.mean(grid_err), (np.mean(ref_err), np.mean(grid_err))
+
+
+def test_offgrid_refinement_keeps_the_grid_value_without_neighbours():
+    g = nfsim.polar_grid(DMA0, 20.0, 1.2, 1e-6, 0.99)  # one point
+    assert g.n_points == 1
+    from nfsim.algorithms.codebook import refine_offgrid
+
+    assert refine_offgrid(g, np.array([1.0]), 0) == (float(g.points[0, 0]), float(g.points[0, 1]))
+    with pytest.raises(ValueError, match="'refine' must be False for a batch"):
+        nfsim.sweep(DMA0, g, np.ones((2, DMA0.n_total), dtype=complex), rng=np.random.default_rng(0), refine=True)

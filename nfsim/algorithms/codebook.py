@@ -54,7 +54,7 @@ from ..physics import DMA, check_dma, dbm_to_watt, element_distances, phasors
 from ..physics.phasor import cis2pi
 from .grid import PolarGrid
 
-__all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "SweepPlan", "COMBINERS"]
+__all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "SweepPlan", "refine_offgrid", "COMBINERS"]
 
 COMBINERS = ("centred", "exact", "fresnel")
 
@@ -480,11 +480,10 @@ def _nb_best(scores, starts, sizes):
     return best_point
 
 
-def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, lam):
-    """The end of one slot's sweep in one call: noise (:func:`_nb_received`), scan, then the estimate's index."""
+def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, lam, scores):
+    """The end of one slot's sweep in one call: noise (:func:`_nb_received`), scan into ``scores``, the estimate's index."""
     ybar = np.empty_like(proj)
     _nb_received(proj, x_u, power, sigma2, m, w, ybar)
-    scores = np.empty(phis.shape[0])
     _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores)
     starts = np.empty_like(sizes)
     acc = 0
@@ -526,8 +525,12 @@ class SweepPlan:
         self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm, ge=-500.0, le=500.0)))))
         self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm, ge=-500.0, le=500.0)))
 
-    def __call__(self, grid: PolarGrid, channel: np.ndarray, *, rng: np.random.Generator) -> tuple[float, float, int]:
-        """(r_hat, phi_hat, M S_r) of the sweep of ``grid`` with the complex128 channel (N,); draws from ``rng``."""
+    def __call__(self, grid: PolarGrid, channel: np.ndarray, *, rng: np.random.Generator,
+                 refine: bool = False) -> tuple[float, float, int]:
+        """(r_hat, phi_hat, M S_r) of the sweep of ``grid`` with the complex128 channel (N,); draws from ``rng``.
+
+        ``refine=True``: the estimate off the grid (:func:`refine_offgrid`).
+        """
         dma = self.dma
         if not isinstance(grid, PolarGrid):
             raise NfsimTypeError(f"'grid' must be an nfsim.PolarGrid (got {type(grid).__name__})")
@@ -547,6 +550,73 @@ class SweepPlan:
         w = rng.standard_normal(proj.shape + (2,))
         x, _, _, _, _, _, co2 = _constants(dma)
         pts = grid.points
+        scores = np.empty(grid.n_points)
         best = _nb_locate_tail(proj, power, self.x_u, self.sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index,
-                               grid.level_sizes, grid.centre[1], x, co2, dma.wavelength)
+                               grid.level_sizes, grid.centre[1], x, co2, dma.wavelength, scores)
+        if refine:
+            r_hat, phi_hat = refine_offgrid(grid, scores, best)
+            return r_hat, phi_hat, m * grid.S_r
         return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
+
+
+def _vertex(x, y) -> float | None:
+    """The abscissa of the parabola's vertex through three points (x increasing), None unless it is a maximum."""
+    (x0, x1, x2), (y0, y1, y2) = x, y
+    d01, d12 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
+    curv = (d12 - d01) / (x2 - x0)
+    if not curv < 0.0:
+        return None
+    # y = y1 + b (x - x1) + curv (x - x1)^2 with the slope b at x1 of the interpolating parabola
+    b = d01 + curv * (x1 - x0)
+    return x1 - b / (2.0 * curv)
+
+
+def refine_offgrid(grid: PolarGrid, scores: np.ndarray, best: int) -> tuple[float, float]:
+    """The sweep's estimate between the grid points: a quadratic fit of the matched filter around the best point.
+
+    The log of the matched-filter output |v^H ybar|^2 is fitted by a parabola through the best point
+    and its two neighbours in azimuth (the same level; abscissa cos(phi), in which the beam is
+    symmetric) and, separately, through it and the points of the same azimuth on the two
+    neighbouring levels (abscissa 1/r, in which Algorithm 1's levels are uniform). The vertex, kept
+    within half a step of the best point on each side, is the refined estimate; a dimension
+    without both neighbours, or without a maximum there, keeps the grid value. Noise shifts the
+    vertex: the refinement helps when the SNR is high enough for the neighbours to be measured
+    (tests/test_sweep.py: planted UEs between grid points).
+
+    Returns (r_hat, phi_hat).
+    """
+    pts = grid.points
+    r0, phi0 = float(pts[best, 0]), float(pts[best, 1])
+    if not scores[best] > 0.0:
+        return r0, phi0
+    level = grid.level_index
+    s = int(level[best])
+    sizes = grid.level_sizes
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    first_az = grid.azimuth_index[starts.clip(max=max(len(pts) - 1, 0))]
+    j = int(grid.azimuth_index[best])
+    logy = lambda k: math.log(scores[k]) if scores[k] > 0.0 else None  # noqa: E731
+    phi = phi0
+    if best - 1 >= starts[s] and best + 1 < starts[s] + sizes[s]:
+        ys = (logy(best - 1), logy(best), logy(best + 1))
+        if None not in ys:
+            c = [math.cos(float(pts[k, 1])) for k in (best + 1, best, best - 1)]  # cos falls with phi
+            u = _vertex(c, ys[::-1])
+            if u is not None:
+                lo, hi = 0.5 * (c[0] + c[1]), 0.5 * (c[1] + c[2])
+                phi = math.acos(min(max(u, lo), hi, 1.0))
+    r = r0
+    if 0 < s < grid.S_r - 1:
+        nbr = []
+        for t in (s + 1, s - 1):  # larger level index = larger range = smaller 1/r
+            k = starts[t] + (j - first_az[t])
+            nbr.append(int(k) if sizes[t] and starts[t] <= k < starts[t] + sizes[t] else None)
+        if None not in nbr:
+            ys = (logy(nbr[0]), logy(best), logy(nbr[1]))
+            if None not in ys:
+                w = [1.0 / float(grid.ranges[t]) for t in (s + 1, s, s - 1)]
+                v = _vertex(w, ys)
+                if v is not None:
+                    lo, hi = 0.5 * (w[0] + w[1]), 0.5 * (w[1] + w[2])
+                    r = 1.0 / min(max(v, lo), hi)
+    return r, phi

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validate import check_int, check_real, check_scalar
 from ..physics import DMA, dbm_to_watt
-from .codebook import SweepCodebook
+from .codebook import SweepCodebook, refine_offgrid
 from .grid import PolarGrid, local_grid, polar_grid
 
 __all__ = ["SweepEstimate", "sweep", "refined_sweep"]
@@ -97,6 +97,7 @@ def sweep(
     rng: np.random.Generator,
     combiner: str = "centred",
     noise: str = "direct",
+    refine: bool = False,
 ) -> SweepEstimate:
     """Estimate the UE position by hybrid beam sweeping over a grid (Alg. 2, steps 4-11).
 
@@ -123,6 +124,10 @@ def sweep(
     noise : {"direct", "elements"}
         Draw the averaged combined noise directly (exact in distribution, default) or from
         explicit element noise (reference; M x N draws per level).
+    refine : bool
+        Move the estimate off the grid by a quadratic fit of the matched-filter output around the
+        best point (:func:`nfsim.algorithms.codebook.refine_offgrid`); one channel (N,) only.
+        ``r``/``phi`` are then the refined values, ``point_index`` the grid point they refine.
 
     Returns
     -------
@@ -136,7 +141,16 @@ def sweep(
     else:
         ybar = codebook.received(channel, pilots_per_level=m, tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm,
                                  rng=rng, noise=noise)
-    return _estimate(codebook, ybar, m)
+    est = _estimate(codebook, ybar, m)
+    if refine:
+        if np.ndim(est.point_index) != 0:
+            from .._validate import NfsimValueError
+
+            raise NfsimValueError("'refine' must be False for a batch of channels (got True)")
+        r, phi = refine_offgrid(est.grid, est.scores, est.point_index)
+        est = SweepEstimate(r, phi, est.level_gains, est.level_best, est.point_index, est.level, est.scores,
+                            est.pilots_per_level, est.pilots_used, est.grid, est.coarse)
+    return est
 
 
 def refined_sweep(

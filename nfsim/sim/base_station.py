@@ -114,10 +114,11 @@ class Estimator:
         scat = self._scatterer(plan, max(radius, 1e-9))
         # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
         h = self.burst(r_t, phi_t, scat, rng=self.rng_scatterer, los_amplitude=None if los else self.blocked_amplitude)
+        refine = cfg.refine if plan.refine is None else plan.refine
         if self.fast_sweep is not None:
-            r_hat, phi_hat, pilots_used = self.fast_sweep(grid, h, rng=self.rng_noise)
+            r_hat, phi_hat, pilots_used = self.fast_sweep(grid, h, rng=self.rng_noise, refine=refine)
         else:
-            est = sweep(cfg.dma, grid, h, rng=self.rng_noise, **self.sweep_kwargs)
+            est = sweep(cfg.dma, grid, h, rng=self.rng_noise, refine=refine, **self.sweep_kwargs)
             r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)
         if self.grids is not None:
             self.grids.append(grid.points)

@@ -60,6 +60,10 @@ class LinkConfig:
     grid_rule : {"covering", "published"}
         Algorithm 1 variant (:func:`nfsim.polar_grid`): "covering" (default of the grid module,
         fixes the gaps the published steps 1, 5-6, 14-15 can leave) or "published" (literal).
+    refine : bool
+        Off-grid refinement of every sweep's estimate (False: the chapter's on-grid estimate): a
+        quadratic fit of the matched filter around the best grid point
+        (:func:`nfsim.algorithms.codebook.refine_offgrid`). A scheme's plan may ask for it itself.
 
     Link budget
     -----------
@@ -142,6 +146,7 @@ class LinkConfig:
     angular: str = "closed"
     combiner: str | None = None
     grid_rule: str = "covering"
+    refine: bool = False
     tx_power_dbm: float = 5.0
     noise_dbm: float = -94.0
     dl_power_dbm: float = 5.0
@@ -183,6 +188,9 @@ class LinkConfig:
         check_dma(self.dma)
         check_choice("combiner", self.combiner, COMBINERS, none=True)
         check_choice("grid_rule", self.grid_rule, tuple(RULES))
+        if not isinstance(self.refine, (bool, np.bool_)):
+            raise NfsimTypeError(f"'refine' must be True or False (got {short_repr(self.refine)})")
+        set_(self, "refine", bool(self.refine))
         checks = {
             "r0": dict(gt=abs(self.dma.centre_offset)),
             # upper bounds (issue 7, here and below): far beyond any use, below where float64 distances

@@ -70,6 +70,8 @@ class SearchPlan:
 
     ``grid`` is ``"nonuniform"`` (Algorithm 1 at resolution ``delta``) or ``"uniform"`` (fixed steps
     2 ``dr`` in range and 2 ``dphi`` in azimuth, the benchmark). (r_hat, phi_hat) is the centre.
+    ``refine``: move the estimate off the grid (quadratic fit of the matched filter); None leaves
+    it to the link (``LinkConfig.refine``).
     """
 
     r_hat: float
@@ -79,6 +81,7 @@ class SearchPlan:
     delta: float
     dr: float | None = None
     dphi: float | None = None
+    refine: bool | None = None
 
 
 class BeamSchedule:
