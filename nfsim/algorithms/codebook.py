@@ -559,16 +559,53 @@ class SweepPlan:
         return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
 
 
-def _vertex(x, y) -> float | None:
-    """The abscissa of the parabola's vertex through three points (x increasing), None unless it is a maximum."""
-    (x0, x1, x2), (y0, y1, y2) = x, y
+@numba.njit(cache=True, nogil=True)
+def _vertex(x0, x1, x2, y0, y1, y2):  # pragma: no cover - compiled
+    """The abscissa of the parabola's vertex through three points (x increasing), NaN unless it is a maximum."""
     d01, d12 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
     curv = (d12 - d01) / (x2 - x0)
     if not curv < 0.0:
-        return None
+        return np.nan
     # y = y1 + b (x - x1) + curv (x - x1)^2 with the slope b at x1 of the interpolating parabola
     b = d01 + curv * (x1 - x0)
     return x1 - b / (2.0 * curv)
+
+
+@numba.njit(cache=True, nogil=True)
+def _refine(scores, best, level, azimuth_index, sizes, ranges, phis):  # pragma: no cover - compiled
+    """:func:`refine_offgrid`'s arithmetic: (r, phi) of the log-parabola vertices in cos(phi) and 1/r."""
+    r0, phi0 = ranges[level[best]], phis[best]
+    if not scores[best] > 0.0:
+        return r0, phi0
+    n_s = sizes.shape[0]
+    starts = np.empty(n_s, dtype=np.int64)
+    acc = 0
+    for t in range(n_s):
+        starts[t] = acc
+        acc += sizes[t]
+    s = level[best]
+    j = azimuth_index[best]
+    phi = phi0
+    if best - 1 >= starts[s] and best + 1 < starts[s] + sizes[s]:
+        if scores[best - 1] > 0.0 and scores[best + 1] > 0.0:
+            # cos falls with phi: abscissas cos(phi_{j+1}) < cos(phi_j) < cos(phi_{j-1})
+            c0, c1, c2 = math.cos(phis[best + 1]), math.cos(phis[best]), math.cos(phis[best - 1])
+            u = _vertex(c0, c1, c2, math.log(scores[best + 1]), math.log(scores[best]), math.log(scores[best - 1]))
+            if u == u:
+                lo, hi = 0.5 * (c0 + c1), 0.5 * (c1 + c2)
+                phi = math.acos(min(max(u, lo), hi, 1.0))
+    r = r0
+    if 0 < s < n_s - 1 and sizes[s + 1] > 0 and sizes[s - 1] > 0:
+        k_up = starts[s + 1] + (j - azimuth_index[starts[s + 1]])  # larger level: larger range, smaller 1/r
+        k_dn = starts[s - 1] + (j - azimuth_index[starts[s - 1]])
+        if (starts[s + 1] <= k_up < starts[s + 1] + sizes[s + 1] and starts[s - 1] <= k_dn < starts[s - 1] + sizes[s - 1]
+                and scores[k_up] > 0.0 and scores[k_dn] > 0.0):
+            w0, w1, w2 = 1.0 / ranges[s + 1], 1.0 / ranges[s], 1.0 / ranges[s - 1]
+            v = _vertex(w0, w1, w2, math.log(scores[k_up]), math.log(scores[best]), math.log(scores[k_dn]))
+            if v == v:
+                lo, hi = 0.5 * (w0 + w1), 0.5 * (w1 + w2)
+                r = 1.0 / min(max(v, lo), hi)
+    return r, phi
 
 
 def refine_offgrid(grid: PolarGrid, scores: np.ndarray, best: int) -> tuple[float, float]:
@@ -585,38 +622,6 @@ def refine_offgrid(grid: PolarGrid, scores: np.ndarray, best: int) -> tuple[floa
 
     Returns (r_hat, phi_hat).
     """
-    pts = grid.points
-    r0, phi0 = float(pts[best, 0]), float(pts[best, 1])
-    if not scores[best] > 0.0:
-        return r0, phi0
-    level = grid.level_index
-    s = int(level[best])
-    sizes = grid.level_sizes
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    first_az = grid.azimuth_index[starts.clip(max=max(len(pts) - 1, 0))]
-    j = int(grid.azimuth_index[best])
-    logy = lambda k: math.log(scores[k]) if scores[k] > 0.0 else None  # noqa: E731
-    phi = phi0
-    if best - 1 >= starts[s] and best + 1 < starts[s] + sizes[s]:
-        ys = (logy(best - 1), logy(best), logy(best + 1))
-        if None not in ys:
-            c = [math.cos(float(pts[k, 1])) for k in (best + 1, best, best - 1)]  # cos falls with phi
-            u = _vertex(c, ys[::-1])
-            if u is not None:
-                lo, hi = 0.5 * (c[0] + c[1]), 0.5 * (c[1] + c[2])
-                phi = math.acos(min(max(u, lo), hi, 1.0))
-    r = r0
-    if 0 < s < grid.S_r - 1:
-        nbr = []
-        for t in (s + 1, s - 1):  # larger level index = larger range = smaller 1/r
-            k = starts[t] + (j - first_az[t])
-            nbr.append(int(k) if sizes[t] and starts[t] <= k < starts[t] + sizes[t] else None)
-        if None not in nbr:
-            ys = (logy(nbr[0]), logy(best), logy(nbr[1]))
-            if None not in ys:
-                w = [1.0 / float(grid.ranges[t]) for t in (s + 1, s, s - 1)]
-                v = _vertex(w, ys)
-                if v is not None:
-                    lo, hi = 0.5 * (w[0] + w[1]), 0.5 * (w[1] + w[2])
-                    r = 1.0 / min(max(v, lo), hi)
-    return r, phi
+    r, phi = _refine(np.ascontiguousarray(scores, dtype=np.float64), int(best), grid.level_index, grid.azimuth_index,
+                     grid.level_sizes, grid.ranges, np.ascontiguousarray(grid.points[:, 1]))
+    return float(r), float(phi)

@@ -60,17 +60,28 @@ def _fixed_gains(r, phi, inv_lam2, bx, bc, beam, w, norm, out):  # pragma: no co
 
 @numba.njit(fastmath=True, cache=True, nogil=True)
 def _moving_gains(r, phi, r_hat, phi_hat, inv_lam2, bx, bc, w, norm, out):  # pragma: no cover - compiled
-    """:func:`_fixed_gains` with the focus (r_hat[p], phi_hat[p]) of each point: d_hat per element and point."""
+    """:func:`_fixed_gains` with the focus (r_hat[p], phi_hat[p]) of each point.
+
+    The focus distances d_hat_n / lambda are recomputed only when the focus changes from one
+    point to the next: a beam refocused every few TTIs costs about a fixed beam's loop, one
+    refocused every TTI about twice that.
+    """
     n = bx.shape[0]
+    beam = np.empty(n)
+    prev_r, prev_phi = np.nan, np.nan
     for p in range(r.shape[0]):
+        if r_hat[p] != prev_r or phi_hat[p] != prev_phi:
+            prev_r, prev_phi = r_hat[p], phi_hat[p]
+            ah = prev_r * prev_r * inv_lam2
+            bh = -2.0 * prev_r * math.cos(prev_phi)
+            for i in range(n):
+                beam[i] = np.sqrt(max(ah + bh * bx[i] + bc[i], 0.0))
         ap = r[p] * r[p] * inv_lam2
         bp = -2.0 * r[p] * math.cos(phi[p])
-        ah = r_hat[p] * r_hat[p] * inv_lam2
-        bh = -2.0 * r_hat[p] * math.cos(phi_hat[p])
         sr = 0.0
         si = 0.0
         for i in range(n):
-            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - np.sqrt(max(ah + bh * bx[i] + bc[i], 0.0))
+            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - beam[i]
             cyc -= np.floor(cyc + 0.5)
             re, im = cis2pi(cyc)
             sr += w[i] * re
@@ -225,7 +236,8 @@ class MovingBeamGain:
     For a beam steered along a predicted track (refocused every TTI or every few): the same
     quantity as ``relative_gain(dma, r, phi, r_hat, phi_hat)`` element-wise, within ~1e-10
     (tests/test_kernel.py), at about twice the cost per element and TTI of a fixed-focus
-    :class:`BeamGain` (a second square root per element; docs/performance.md).
+    :class:`BeamGain` when the focus changes every TTI (a second square root per element;
+    docs/performance.md), and close to its cost when it is held for a few TTIs at a time.
 
     Examples
     --------

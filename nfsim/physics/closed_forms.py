@@ -98,8 +98,16 @@ def _flat(x) -> tuple[np.ndarray, tuple]:
 
 def _pairs(a, b) -> tuple[np.ndarray, np.ndarray, tuple]:
     """Two float64 arrays broadcast together and flattened (contiguous), with their common shape."""
-    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
-    return np.ascontiguousarray(a).reshape(-1), np.ascontiguousarray(b).reshape(-1), a.shape
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    return _owned(a, shape), _owned(b, shape), shape
+
+
+def _owned(a: np.ndarray, shape: tuple) -> np.ndarray:
+    """``a`` broadcast to ``shape``, flat, contiguous and writeable (numba warns on read-only views)."""
+    if a.shape == shape:
+        return np.ascontiguousarray(a).reshape(-1)
+    return np.broadcast_to(a, shape).reshape(-1).copy()
 
 
 def _shaped(a: np.ndarray, shape: tuple):

@@ -129,8 +129,9 @@ class LinearFocus(BeamSchedule):
     """A beam steered along a straight track in the UE plane, refocused every ``every`` TTIs.
 
     From TTI ``start`` the focus is the point (x0 + vx t, y0 + vy t) at t = (k - start) tti seconds,
-    held for ``every`` TTIs at a time (k = start, start + every, ...), e.g. a predicted constant-
-    velocity track. Each refocus after the first is one analog reconfiguration.
+    held for ``every`` TTIs at a time (refocused at k = start, start + every, ...) at the track's
+    point in the middle of the hold (so a hold errs by at most half of it either way), e.g. a
+    predicted constant-velocity track. Each refocus after the first is one analog reconfiguration.
     """
 
     start: int
@@ -152,7 +153,7 @@ class LinearFocus(BeamSchedule):
     def focus_at(self, ttis, r=None, phi=None):
         k = np.asarray(ttis, dtype=np.int64)
         held = self.start + ((k - self.start) // self.every) * self.every
-        t = (held - self.start) * self.tti
+        t = (held - self.start + 0.5 * (self.every - 1)) * self.tti
         x = self.x0 + self.vx * t
         y = np.maximum(self.y0 + self.vy * t, 1e-9)  # the focus stays in front of the array
         return np.hypot(x, y), np.arctan2(y, x)
