@@ -14,6 +14,7 @@ from .alg2 import (Alg2Params, Alg2Policy, TrackerState, coherence_time, interva
 from .fixed import FixedParams, FixedPolicy, benchmark_parameters
 from .every_tti import EveryTTIPolicy
 from .genie import GeniePolicy
+from .predictive import PredictiveParams, PredictivePolicy
 from .protocol import (NEVER, TRIGGERS, BeamSchedule, Decision, Estimate, Fix, FixedFocus, FollowTruth, LinearFocus,
                        Policy, SearchPlan)
 from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_scheme, scheme_names, schemes,
@@ -22,7 +23,8 @@ from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_sc
 __all__ = [
     "velocity_weights", "predict_velocity", "measured_speed", "search_radius", "coherence_time", "interval_ttis",
     "Alg2Params", "Alg2Policy", "TrackerState", "AdaptivePolicy", "EveryTTIPolicy", "FixedParams", "FixedPolicy",
-    "benchmark_parameters", "GeniePolicy", "Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule",
+    "benchmark_parameters", "GeniePolicy", "PredictiveParams", "PredictivePolicy", "Fix", "Estimate", "SearchPlan",
+    "Decision", "Policy", "BeamSchedule",
     "FixedFocus", "FollowTruth", "LinearFocus", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation", "NoParams",
     "register_scheme", "unregister_scheme", "get_scheme", "scheme_names", "schemes",
 ]

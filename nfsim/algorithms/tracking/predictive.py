@@ -1,0 +1,426 @@
+"""The scheme ``predictive``: trajectory-aware tracking with a motion model (issue 12; the chapter's Sec. 6 direction).
+
+It keeps the chapter's machinery (Algorithm 1's grid, the hybrid sweep, the coherence analysis)
+and changes what happens between and around the sweeps:
+
+1. **A motion model and a filter** (:mod:`.motion`): an IMM of constant-velocity models at four
+   levels of white-acceleration power spectral density, 1.3 to 4000 m^2/s^3, switching between
+   neighbouring levels (default; ``motion_model="cv"`` one CV model, ``"singer"`` a Singer model
+   on [x, y, vx, vy, ax, ay]) on [x, y, vx, vy]. The levels come from a documented calibration on
+   tracks disjoint from every evaluation seed (:mod:`.calibration`). The
+   measurement is the sweep's estimate, refined off the grid; its covariance comes from the
+   sweep itself: the decision region of the estimated grid point, its range and azimuth
+   half-widths taken as uniform errors (variance h^2 / 3), rotated into x, y, scaled by the
+   calibrated ``measurement_scale``.
+2. **A beam that follows the prediction**: between sweeps the DL beam is steered along the
+   filter's predicted track, refocused every ``refocus_every`` TTIs
+   (:class:`~.protocol.LinearFocus`; each refocus is one analog reconfiguration, counted in the
+   overhead).
+3. **Sweeps scheduled by predicted uncertainty**: the next sweep is due at the first TTI where the
+   predicted position covariance, whitened by the kappa-coherence region at the predicted
+   position (radial semi-axis Delta^-_kappa(r), tangential 2 r sin(Delta_kappa(phi) / 2)), has a
+   largest standard deviation of 1 / ``k_sigma``: its k-sigma ellipse reaches the region's edge.
+   The search circle is centred on the predicted position, ``search_sigma`` times the predicted
+   position's largest standard deviation wide plus one and a half decision regions. An estimate whose
+   decision region reaches the circle's edge is a **miss**: the filter is not updated, the circle
+   grows by ``outage_growth`` and the sweep is repeated at once (counted in the slot table's
+   ``misses`` column).
+4. **Off-grid refinement** of every estimate (``refine``; :func:`~nfsim.algorithms.codebook.refine_offgrid`).
+
+Outage requests (a gain below ``outage_gain``, a blocked LoS) search the predicted position too,
+grown like a miss. The parameters are one configuration for every range and speed: the IMM's
+mode probabilities follow how hard the UE manoeuvres. docs/trajectory_aware.md has the design,
+the calibration and tuning, the measured study and what limits it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
+from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
+from ...physics.closed_forms import depth_closed_form, depth_pair, width_closed, width_closed_form
+from . import calibration
+from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_probabilities, make_imm
+from .protocol import NEVER, Decision, LinearFocus, SearchPlan
+from .registry import register_scheme
+
+__all__ = ["PredictiveParams", "PredictivePolicy", "PredictiveState", "measurement_covariance", "whitened_sigma"]
+
+
+@dataclass(frozen=True)
+class PredictiveParams:
+    """The trajectory-aware tracker's parameters (module docstring); defaults: one configuration for every study.
+
+    motion_model : {"imm", "cv", "singer"}
+    q_levels : tuple of float
+        White-acceleration PSDs [m^2/s^3] of the IMM's constant-velocity models (the first one for
+        "cv"; for "singer" the first is its RMS acceleration [m/s^2]). Default: the calibration's.
+    switch_rate : float
+        Rate [1/s] at which the IMM leaves its current mode.
+    mode_chain : {"adjacent", "uniform"}
+        Which modes a switch reaches: the neighbouring levels (default) or any other
+        (:func:`~.motion.mode_generator`).
+    singer_tau : float
+        The Singer model's manoeuvre time constant [s].
+    measurement_scale : float
+        The factor on the decision region's standard deviations (calibrated: the refined estimate
+        errs much less than a uniform error over its grid cell).
+    k_sigma : float
+        > 0: a sweep is due when the k-sigma ellipse of the predicted position reaches the
+        kappa-coherence region.
+    search_sigma : float
+        > 0: the search circle's radius in predicted standard deviations.
+    refocus_every : int
+        TTIs between two refocuses of the DL beam along the predicted track; 0 (default): as many as
+        it takes the predicted track to move ``refocus_fraction`` of the kappa-coherence distance
+        (at least 1): every TTI or two at 5 m, every few dozen at 45 m.
+    refocus_fraction : float
+        > 0: the drift between two refocuses, as a fraction of c_kappa (``refocus_every = 0``); a
+        hold is centred on its middle TTI, so the beam errs by at most half of it.
+    outage_growth, max_radius_fraction : float
+        The search circle grows by ``outage_growth`` (>= 1) per consecutive miss or outage request,
+        capped at ``max_radius_fraction`` (in (0, 1)) of its range; the link's values (LinkConfig).
+    initial_velocity_std : float
+        >= 0: the standard deviation [m/s] of the velocity from the two exactly known positions.
+    max_interval : float
+        > 0: the longest interval between sweeps [s] (a sweep is due at the latest then).
+    refine_estimates : bool
+        Refine every estimate off the grid (this scheme's plans ask for it whatever ``LinkConfig.refine``).
+    """
+
+    motion_model: str = "imm"
+    q_levels: tuple = calibration.Q_LEVELS
+    switch_rate: float = calibration.SWITCH_RATE
+    mode_chain: str = "adjacent"
+    initial_mode: str = "uniform"
+    singer_tau: float = 1.0
+    measurement_scale: float = calibration.MEASUREMENT_SCALE
+    k_sigma: float = 3.0
+    search_sigma: float = 3.0
+    refocus_every: int = 0
+    refocus_fraction: float = 0.1
+    outage_growth: float = 2.0
+    max_radius_fraction: float = 0.5
+    initial_velocity_std: float = 2.0
+    max_interval: float = 2.0
+    refine_estimates: bool = True
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        check_choice("motion_model", self.motion_model, MOTION_MODELS)
+        check_choice("mode_chain", self.mode_chain, MODE_CHAINS)
+        check_choice("initial_mode", self.initial_mode, ("top", "uniform"))
+        levels = self.q_levels if isinstance(self.q_levels, (tuple, list)) else (self.q_levels,)
+        if not levels:
+            raise NfsimValueError("'q_levels' must hold at least one level (got an empty list)")
+        set_(self, "q_levels", tuple(check_scalar("q_levels", v, gt=0.0) for v in levels))
+        for name, bounds in (("switch_rate", dict(ge=0.0)), ("singer_tau", dict(gt=0.0)),
+                             ("measurement_scale", dict(gt=0.0)), ("k_sigma", dict(gt=0.0)),
+                             ("search_sigma", dict(gt=0.0)), ("outage_growth", dict(ge=1.0)),
+                             ("refocus_fraction", dict(gt=0.0)),
+                             ("max_radius_fraction", dict(gt=0.0, lt=1.0)), ("initial_velocity_std", dict(ge=0.0)),
+                             ("max_interval", dict(gt=0.0))):
+            set_(self, name, check_scalar(name, getattr(self, name), **bounds))
+        set_(self, "refocus_every", check_int("refocus_every", self.refocus_every, ge=0))
+        if not isinstance(self.refine_estimates, (bool, np.bool_)):
+            raise NfsimValueError(f"'refine_estimates' must be True or False (got {self.refine_estimates!r})")
+
+
+@dataclass(frozen=True, eq=False)
+class PredictiveState:
+    """The tracker's state: the filter, the TTI of its last measurement, consecutive misses/outages, counts."""
+
+    filter: FilterState
+    streak: int = 0
+    misses: int = 0
+    sweeps: int = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_index(range_regions, azimuth_regions, r, phi):  # pragma: no cover - compiled
+    """(level, azimuth) of the decision region that holds (r, phi): the first whose upper edge reaches it."""
+    s = np.searchsorted(range_regions[:, 1], r)
+    j = np.searchsorted(azimuth_regions[:, 1], phi)
+    return min(s, range_regions.shape[0] - 1), min(j, azimuth_regions.shape[0] - 1)
+
+
+def _cell(grid, r: float, phi: float) -> tuple[float, float, float, float, int, int]:
+    """The decision region [r_lo, r_hi] x [phi_lo, phi_hi] of the grid point whose region holds (r, phi), and its indices."""
+    rr, ar = grid.range_regions, grid.azimuth_regions
+    s, j = _cell_index(rr, ar, r, phi)
+    return float(rr[s, 0]), float(rr[s, 1]), float(ar[j, 0]), float(ar[j, 1]), int(s), int(j)
+
+
+def measurement_covariance(grid, r: float, phi: float, scale: float) -> np.ndarray:
+    """The estimate's covariance in x, y from its decision region: uniform range and azimuth errors, rotated.
+
+    Half-widths h_r, h_phi of the region (a region open towards infinity uses its lower half-width)
+    give variances h_r^2 / 3 radially and (r h_phi)^2 / 3 tangentially, times ``scale``^2.
+    """
+    r_lo, r_hi, p_lo, p_hi, _, _ = _cell(grid, r, phi)
+    h_r = 0.5 * (r_hi - r_lo) if math.isfinite(r_hi) else r - r_lo
+    h_t = 0.5 * r * (p_hi - p_lo)
+    var_r, var_t = scale * scale * h_r * h_r / 3.0, scale * scale * h_t * h_t / 3.0
+    c, s = math.cos(phi), math.sin(phi)  # radial (c, s) and tangential (-s, c) unit vectors
+    xy = (var_r - var_t) * c * s
+    return np.array([[var_r * c * c + var_t * s * s, xy], [xy, var_r * s * s + var_t * c * c]])
+
+
+def whitened_sigma(x, y, covs, r_lim: float, step: float) -> np.ndarray:
+    """The largest standard deviation of the position covariances (n, 2, 2) at (x, y), whitened by the
+    kappa-coherence region there: radial semi-axis Delta^-_kappa(r), tangential 2 r sin(Delta_kappa(phi) / 2)."""
+    r = np.hypot(x, y)
+    phi = np.arctan2(y, x)
+    a_r, _ = depth_closed_form(r, r_lim)
+    a_t = 2.0 * r * np.sin(0.5 * np.minimum(width_closed_form(np.clip(phi, 0.0, np.pi), step), np.pi))
+    c, s = np.cos(phi), np.sin(phi)
+    # components in the radial / tangential frame: P' = R^T P R
+    pxx, pxy, pyy = covs[:, 0, 0], covs[:, 0, 1], covs[:, 1, 1]
+    prr = c * c * pxx + 2 * c * s * pxy + s * s * pyy
+    ptt = s * s * pxx - 2 * c * s * pxy + c * c * pyy
+    prt = -c * s * pxx + (c * c - s * s) * pxy + c * s * pyy
+    wrr, wtt, wrt = prr / (a_r * a_r), ptt / (a_t * a_t), prt / (a_r * a_t)
+    half = 0.5 * (wrr + wtt)
+    lam = half + np.sqrt(np.maximum(half * half - (wrr * wtt - wrt * wrt), 0.0))
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, out):  # pragma: no cover - compiled
+    """:func:`whitened_sigma` of an IMM of constant-velocity modes predicted t seconds ahead (IMM.positions), fused."""
+    k = means.shape[0]
+    pos = np.empty((k, 2))
+    for n in range(t.shape[0]):
+        tn = t[n]
+        mu = carried_probabilities(evals, evecs, probs, tn)
+        mx = my = 0.0
+        for j in range(k):
+            pos[j, 0] = means[j, 0] + tn * means[j, 2]
+            pos[j, 1] = means[j, 1] + tn * means[j, 3]
+            mx += mu[j] * pos[j, 0]
+            my += mu[j] * pos[j, 1]
+        pxx = pxy = pyy = 0.0
+        t2, t3 = tn * tn, tn * tn * tn / 3.0
+        for j in range(k):
+            c = covs[j]
+            cxx = c[0, 0] + tn * (c[0, 2] + c[2, 0]) + t2 * c[2, 2] + q[j] * t3
+            cyy = c[1, 1] + tn * (c[1, 3] + c[3, 1]) + t2 * c[3, 3] + q[j] * t3
+            cxy = c[0, 1] + tn * (c[0, 3] + c[2, 1]) + t2 * c[2, 3]
+            dx, dy = pos[j, 0] - mx, pos[j, 1] - my
+            pxx += mu[j] * (cxx + dx * dx)
+            pyy += mu[j] * (cyy + dy * dy)
+            pxy += mu[j] * (cxy + dx * dy)
+        r = math.hypot(mx, my)
+        phi = math.atan2(my, mx)
+        phi = min(max(phi, 0.0), math.pi)
+        a_r = depth_pair(r, r_lim)[0]
+        a_t = 2.0 * r * math.sin(0.5 * min(width_closed(phi, step), math.pi))
+        cs, sn = math.cos(phi), math.sin(phi)
+        prr = cs * cs * pxx + 2 * cs * sn * pxy + sn * sn * pyy
+        ptt = sn * sn * pxx - 2 * cs * sn * pxy + cs * cs * pyy
+        prt = -cs * sn * pxx + (cs * cs - sn * sn) * pxy + cs * sn * pyy
+        wrr, wtt, wrt = prr / (a_r * a_r), ptt / (a_t * a_t), prt / (a_r * a_t)
+        half = 0.5 * (wrr + wtt)
+        lam = half + math.sqrt(max(half * half - (wrr * wtt - wrt * wrt), 0.0))
+        out[n] = math.sqrt(max(lam, 0.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_due_cv(means, covs, probs, q, tti, evals, evecs, r_lim, step, k_sigma, ladder):  # pragma: no cover
+    """The first n (TTIs) at which k_sigma times the whitened sigma reaches 1: on the ladder, then TTI by TTI
+    between the two rungs that bracket it; the ladder's last rung if none. Returns n - 1 (the last TTI below)."""
+    one = np.empty(1)
+    t = np.empty(1)
+    prev = 0
+    for i in range(ladder.shape[0]):
+        t[0] = ladder[i] * tti
+        _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, one)
+        if k_sigma * one[0] >= 1.0:
+            for n in range(prev + 1, ladder[i] + 1):
+                t[0] = n * tti
+                _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, one)
+                if k_sigma * one[0] >= 1.0:
+                    return max(1, n - 1)
+            return max(1, ladder[i] - 1)
+        prev = ladder[i]
+    return ladder[ladder.shape[0] - 1]
+
+
+class PredictivePolicy:
+    """``predictive``: the trajectory-aware tracker (module docstring)."""
+
+    estimates = True
+    name = "predictive"
+
+    def __init__(self, dma, *, kappa: float = 0.5, delta: float = 0.99, angular: str = "closed",
+                 tti: float = 0.5e-3, params: PredictiveParams | None = None) -> None:
+        self.dma = check_dma(dma)
+        self.kappa = check_scalar("kappa", kappa, gt=0.0, lt=1.0)
+        self.delta = check_scalar("delta", delta, gt=0.0, lt=1.0)
+        self.angular = angular
+        self.tti = check_scalar("tti", tti, gt=0.0)
+        self.params = PredictiveParams() if params is None else params
+        p = self.params
+        self.filter = make_imm(p.motion_model, p.q_levels, tti=self.tti, switch_rate=p.switch_rate, tau=p.singer_tau,
+                               chain=p.mode_chain)
+        self.r_lim = float(focus_limit_range(dma, self.kappa))
+        self.step = float(cos_step(dma, self.kappa))
+        self._delta_coherence = CoherencePlan(dma, self.delta)  # a decision region's scale, for the smallest circle
+        self._kappa_coherence = CoherencePlan(dma, self.kappa)  # the refocus cadence
+        self._max_n = max(1, int(p.max_interval / self.tti))
+        # candidate intervals: every TTI up to 64, then geometric; the due TTI is refined by bisection
+        ladder = np.unique(np.concatenate([np.arange(1, 65), np.geomspace(64, self._max_n, 48).astype(np.int64)]))
+        self._ladder = ladder[ladder <= self._max_n]
+
+    def __repr__(self) -> str:
+        return f"PredictivePolicy(kappa={self.kappa:g}, delta={self.delta:g}, {self.params})"
+
+    # -- the filter's view ----------------------------------------------------------------------
+    def _position(self, fs: FilterState) -> tuple[float, float, np.ndarray]:
+        m, c = fs.mean, fs.cov
+        return float(m[0]), float(m[1]), c[:2, :2]
+
+    @staticmethod
+    def _sigma_max(cov) -> float:
+        """The largest standard deviation of a 2x2 covariance (closed-form eigenvalue)."""
+        a, b, d = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
+        half = 0.5 * (a + d)
+        return math.sqrt(max(half + math.sqrt(max(half * half - (a * d - b * b), 0.0)), 0.0))
+
+    def _beam(self, fs: FilterState, now: int) -> LinearFocus:
+        p = self.params
+        m = self.filter.predict(fs, now).mean
+        x, y, vx, vy = float(m[0]), float(max(m[1], 1e-6)), float(m[2]), float(m[3])
+        every = p.refocus_every
+        if every == 0:
+            drift = math.hypot(vx, vy) * self.tti  # metres per TTI
+            c = self._kappa_coherence.distance(math.hypot(x, y), math.atan2(y, x))
+            every = max(1, min(int(p.refocus_fraction * c / drift) if drift > 0 else 10**6, 10**6))
+        return LinearFocus(int(now), x, y, vx, vy, self.tti, every)
+
+    def _due(self, fs: FilterState) -> int:
+        """TTIs from the filter's TTI to the first at which k sigma of the predicted position reaches the region."""
+        k = self.params.k_sigma
+        ladder = self._ladder
+        filt = self.filter
+        if filt._cv:
+            return int(_first_due_cv(fs.means, fs.covs, fs.probs, filt._q, self.tti, filt._evals, filt._evecs,
+                                     self.r_lim, self.step, k, ladder))
+
+        def sigma(ns):
+            xs, ys, covs = filt.positions(fs, fs.tti + ns)
+            return whitened_sigma(xs, ys, covs, self.r_lim, self.step)
+
+        over = np.flatnonzero(k * sigma(ladder) >= 1.0)
+        if over.size == 0:
+            return self._max_n
+        j = int(over[0])
+        if j == 0:
+            return 1
+        # every TTI between the two rungs (the whitened sigma grows with time): the first that reaches 1 / k
+        between = np.arange(int(ladder[j - 1]) + 1, int(ladder[j]) + 1)
+        first = np.flatnonzero(k * sigma(between) >= 1.0)
+        return max(1, int(between[first[0]]) - 1 if first.size else int(ladder[j]) - 1)
+
+    def _decision(self, state: PredictiveState, now: int, report: dict, interval: int | None = None) -> Decision:
+        fs = state.filter
+        n = self._due(fs) if interval is None else interval
+        _, _, pos_cov = self._position(fs)
+        m = fs.mean
+        # the filter's estimate at its TTI (the recording draws the predicted track and the covariance ellipse)
+        report = {"t_c_s": n * self.tti, "sigma_m": self._sigma_max(pos_cov), "misses": float(state.misses),
+                  "filter_tti": float(fs.tti), "filter_x_m": float(m[0]), "filter_y_m": float(m[1]),
+                  "filter_vx_mps": float(m[2]), "filter_vy_mps": float(m[3]), "cov_xx_m2": float(pos_cov[0, 0]),
+                  "cov_xy_m2": float(pos_cov[0, 1]), "cov_yy_m2": float(pos_cov[1, 1]), **report}
+        if len(fs.probs) > 1:
+            report["mode"] = float(np.dot(fs.probs, np.arange(len(fs.probs))))
+        speed = float(math.hypot(fs.mean[2], fs.mean[3]))
+        report["u_hat_mps"] = speed
+        return Decision(state, min(int(n), NEVER), self._beam(fs, now), report)
+
+    # -- the protocol ---------------------------------------------------------------------------
+    def start(self, first, second) -> Decision:
+        dt = (second.tti - first.tti) * self.tti
+        p0 = np.array([first.r * math.cos(first.phi), first.r * math.sin(first.phi)])
+        p1 = np.array([second.r * math.cos(second.phi), second.r * math.sin(second.phi)])
+        k = len(self.filter.models)
+        probs = None
+        if self.params.initial_mode == "top":
+            probs = np.zeros(k)
+            probs[-1] = 1.0
+        fs = self.filter.start(second.tti, p1, (p1 - p0) / dt, position_var=1e-8,
+                               velocity_var=self.params.initial_velocity_std**2, probs=probs)
+        state = PredictiveState(fs)
+        return self._decision(state, second.tti, {"u_measured_mps": float(np.linalg.norm(p1 - p0) / dt)})
+
+    def plan(self, state: PredictiveState, now: int, trigger: str) -> SearchPlan:
+        p = self.params
+        fs = self.filter.predict(state.filter, now)
+        x, y, cov = self._position(fs)
+        y = max(y, 1e-6)
+        r, phi = math.hypot(x, y), math.atan2(y, x)
+        sigma = self._sigma_max(cov)
+        # plus a decision region and a half (the delta-coherence distance is about a region's half-width): the
+        # cell of an estimate near the predicted position then stays inside the circle (no spurious miss)
+        cell = self._delta_coherence.distance(r, phi)
+        streak = state.streak + 1 if trigger == "outage" else state.streak
+        radius = (p.search_sigma * sigma + 1.5 * cell) * p.outage_growth**streak
+        radius = min(radius, p.max_radius_fraction * r)
+        return SearchPlan(r, phi, radius, "nonuniform", self.delta, refine=p.refine_estimates)
+
+    def update(self, state: PredictiveState, estimate, now: int) -> Decision:
+        p = self.params
+        grid = estimate.grid
+        r, phi = float(estimate.r), float(estimate.phi)
+        outage = estimate.trigger == "outage"
+        if grid is not None and self._touches_edge(grid, r, phi):
+            # a miss: the UE may be outside the circle; keep the prediction and search wider at once
+            state = PredictiveState(state.filter, state.streak + 1, state.misses + 1, state.sweeps + 1)
+            return self._decision(state, now, {"miss": 1.0}, interval=1)
+        fs = self.filter.predict(state.filter, estimate.tti)
+        z = np.array([r * math.cos(phi), r * math.sin(phi)])
+        r_cov = measurement_covariance(grid, r, phi, p.measurement_scale) if grid is not None else np.eye(2) * 1e-4
+        fs, nis = self.filter.update(fs, z, r_cov)
+        state = PredictiveState(fs, state.streak + 1 if outage else 0, state.misses, state.sweeps + 1)
+        return self._decision(state, now, {"nis": nis, "miss": 0.0})
+
+    @staticmethod
+    def _touches_edge(grid, r: float, phi: float) -> bool:
+        """The estimate's decision region reaches beyond the searched circle (the UE may lie outside it)."""
+        r_lo, r_hi, p_lo, p_hi, level, az = _cell(grid, r, phi)
+        rc, pc = grid.centre
+        xc, yc = rc * math.cos(pc), rc * math.sin(pc)
+        r_hi = r_hi if math.isfinite(r_hi) else 2 * r - r_lo
+        far = 0.0
+        for rr in (r_lo, r_hi):
+            for pp in (p_lo, p_hi, phi):
+                far = max(far, math.hypot(rr * math.cos(pp) - xc, rr * math.sin(pp) - yc))
+        return far > grid.radius and grid.n_points > 1 and _on_boundary(grid, level, az)
+
+
+def _on_boundary(grid, s: int, j: int) -> bool:
+    """True if grid point (level s, azimuth j) is on the grid's edge: its level's first or last kept azimuth, or
+    the first or last level (the circle's interior points have neighbours on every side)."""
+    if s in (0, grid.S_r - 1):
+        return True
+    sizes = grid.level_sizes
+    if sizes[s] == 0:
+        return True
+    start = int(sizes[:s].sum())
+    first = int(grid.azimuth_index[start])
+    return j <= first or j >= first + int(sizes[s]) - 1
+
+
+def _predictive(link, params: PredictiveParams) -> PredictivePolicy:
+    return PredictivePolicy(link.dma, kappa=link.kappa, delta=link.delta, angular=link.angular, tti=link.tti,
+                            params=params)
+
+
+register_scheme("predictive", _predictive, params=PredictiveParams, style=("tab:red", "-"),
+                description="trajectory-aware: IMM motion model, beam steered along the prediction, "
+                            "sweeps when the predicted uncertainty reaches the coherence region")
