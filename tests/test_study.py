@@ -146,6 +146,9 @@ BAD = {
     "missing_study": ("[link]\nkappa = 0.5\n", "[study]"),
     "bad_dma": ("[study]\nname='x'\n[dma]\nn_elements = 1\n", "n_elements"),
     "fixed_without_adaptive": ("[study]\nname='x'\nschemes = ['fixed']\n", "fixed.derive"),
+    "also_not_tables": ("[study]\nname='x'\n[sweep]\nalso = [1.0]\n", "sweep.also"),
+    "also_unknown_key": ("[study]\nname='x'\n[[sweep.also]]\nspeeed = [1.0]\n", "sweep.also[0].speeed"),
+    "also_bad_value": ("[study]\nname='x'\n[sweep]\nr0 = [5.0]\n[[sweep.also]]\nspeed = [-1.0]\n", "speed"),
 }
 
 
@@ -188,6 +191,55 @@ def test_chapter_scenarios_load():
         s = load_scenario(root / f"{name}.toml")
         assert s.points()
         assert s.trajectories == 1000 if name.startswith("paper") else s.trajectories >= 30  # the chapter's scale
+    ta = load_scenario(root / "trajectory_aware.toml")  # issue 12's study: 200 tracks, r0 and speed points
+    assert ta.trajectories >= 200 and {"adaptive", "predictive", "genie", "every_tti"} <= set(ta.schemes)
+    points = {(p["r0"], p["speed"]) for p in ta.points()}
+    assert {(r, 10.0) for r in (5.0, 10.0, 15.0, 25.0, 35.0, 45.0)} <= points
+    assert {(r, v) for r in (5.0, 25.0) for v in (5.0, 10.0, 20.0)} <= points and len(points) == 10
+
+
+ALSO = """
+[study]
+name = "also"
+seed = 3
+trajectories = 2
+batch = 1
+schemes = ["adaptive", "predictive"]
+figure = "tracking"
+
+[link]
+duration = 0.04
+speed = 12.0
+
+[sweep]
+r0 = [10.0, 30.0]
+
+[[sweep.also]]
+r0 = [10.0]
+speed = [6.0, 12.0]
+"""
+
+
+def test_also_grids_add_points_at_the_base_values(tmp_path):
+    path = tmp_path / "also.toml"
+    path.write_text(ALSO)
+    s = load_scenario(path)
+    assert s.swept == ("r0", "speed")
+    # the main grid at the base speed (12, from [link]); the also grid's (10, 12) is the main grid's: once
+    assert s.points() == [{"r0": 10.0, "speed": 12.0}, {"r0": 30.0, "speed": 12.0}, {"r0": 10.0, "speed": 6.0}]
+    assert s.with_overrides(trajectories=3).points() == s.points()
+    plain = load_scenario(_scenario(tmp_path))
+    assert plain.points() == [{"r0": 15.0}, {"r0": 35.0}]  # a file without also grids: as before
+    assert "also" not in plain._raw()["sweep"] and s.fingerprint() != load_scenario(path).with_overrides(seed=4).fingerprint()
+    out = tmp_path / "out"
+    run_study(s, out, workers=0, progress=False)
+    agg = pd.read_csv(out / "aggregate.csv")
+    assert len(agg) == 3 * 2 and set(zip(agg.r0, agg.speed)) == {(10.0, 12.0), (30.0, 12.0), (10.0, 6.0)}
+    assert agg.share_tracks_below_kappa_5pct.between(0, 1).all()
+    proc = _nfsim("figures", str(out))
+    assert proc.returncode == 0, proc.stderr
+    png = Path(proc.stdout.strip().splitlines()[0])
+    assert png.name == "tracking_vs_r0.png" and png.stat().st_size > 20_000
 
 
 def test_record_first_writes_rerun_files_and_leaves_results_unchanged(tmp_path, serial):

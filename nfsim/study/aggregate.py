@@ -64,6 +64,8 @@ def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         for col in ("pilot_overhead", "spectral_efficiency", "mean_radial_levels", "mean_points",
                     "mean_position_error_m", "n_outage_requests"):
             row[f"mean_{col}" if not col.startswith("mean_") else col] = float(grp[col].mean())
+        # the share of tracks that spend more than 5 % of their TTIs below kappa (issue 12's robustness target)
+        row["share_tracks_below_kappa_5pct"] = float(np.mean(grp.frac_below_kappa > 0.05))
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -131,6 +131,71 @@ def _overhead(agg, manifest, plt):
     return {"overhead_tradeoff.png": fig}
 
 
+def _on_base(agg, manifest, keep: str):
+    """Rows at the base value of every swept key but ``keep`` (a study's main grid; all rows if unknown)."""
+    base = manifest.get("base", {})
+    mask = pd.Series(True, index=agg.index)
+    for key in manifest["swept"]:
+        if key != keep and key in agg.columns and key in base:
+            mask &= agg[key] == base[key]
+    return agg[mask]
+
+
+_MARKERS = ("o", "s", "^", "D", "v", "P")
+
+
+def _tracking(agg, manifest, plt):
+    """Trajectory-aware tracking (issue 12): per scheme versus r0, the 5th and 50th percentiles of the per-TTI
+    gain, estimations per second and the share of tracks more than 5 % of the time below kappa; and, if another
+    key (e.g. the speed) is swept at some r0, the same versus that key."""
+    swept = [k for k in manifest["swept"] if k in agg.columns]
+    schemes = [s for s in manifest["schemes"] if s in set(agg.scheme)]
+    others = [k for k in swept if k != "r0" and agg[k].nunique() > 1]
+    rows = 2 if others else 1
+    fig, axes = plt.subplots(rows, 3, figsize=(15, 4.2 * rows), squeeze=False)
+    base = manifest.get("base", {})
+
+    def panel(row, data, x, group=None):
+        ax_g, ax_e, ax_b = axes[row]
+        groups = [((), data)] if group is None else list(data.groupby(group))
+        for gi, (gkey, grp) in enumerate(groups):
+            marker = _MARKERS[gi % len(_MARKERS)]
+            tag = "" if group is None else f" ({group} = {gkey[0] if isinstance(gkey, tuple) else gkey:g})"
+            for scheme in schemes:
+                sub = grp[grp.scheme == scheme].sort_values(x)
+                if sub.empty:
+                    continue
+                color, ls = _style(scheme)
+                ax_g.plot(sub[x], sub.gain_p05, color=color, ls=ls, marker=marker, ms=4, label=f"{scheme}{tag}")
+                ax_g.plot(sub[x], sub.gain_p50, color=color, ls=":", marker=marker, ms=3, alpha=0.6)
+                ax_e.plot(sub[x], sub.estimations_per_s, color=color, ls=ls, marker=marker, ms=4)
+                if "share_tracks_below_kappa_5pct" in sub:
+                    ax_b.plot(sub[x], 100 * sub.share_tracks_below_kappa_5pct, color=color, ls=ls, marker=marker, ms=4)
+        ax_g.axhline(0.9, color="0.4", lw=0.8, ls="--")
+        ax_g.set_ylabel("per-TTI gain: 5th (solid) and 50th (dotted) pct")
+        ax_g.set_ylim(0, 1.02)
+        ax_e.set_ylabel("estimations per simulated second")
+        ax_e.set_yscale("log")
+        ax_b.axhline(1.0, color="0.4", lw=0.8, ls="--")
+        ax_b.set_ylabel("tracks > 5 % of TTIs below kappa [%]")
+        ax_b.set_yscale("symlog", linthresh=1.0)
+        for ax in axes[row]:
+            ax.set_xlabel(x if x != "r0" else "r0, distance from the array centre [m]")
+            ax.grid(alpha=0.3)
+        ax_g.legend(fontsize=7, loc="lower left")
+
+    panel(0, _on_base(agg, manifest, "r0"), "r0")
+    if others:
+        key = others[0]
+        at = agg[agg["r0"].isin(agg[agg[key] != base.get(key, agg[key].iloc[0])]["r0"].unique())] if "r0" in agg else agg
+        panel(1, at, key, group="r0" if "r0" in agg else None)
+    at_base = ", ".join(f"{k} = {base[k]:g}" for k in others if isinstance(base.get(k), (int, float)))
+    fig.suptitle(f"{manifest['name']}: gain percentiles, estimations per second and robustness per scheme"
+                 + (f"  (top: {at_base})" if at_base else ""))
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    return {"tracking_vs_r0.png": fig}
+
+
 def _legend(ax, ax2):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -144,10 +209,10 @@ def draw_figures(folder) -> list[Path]:
     manifest, agg = _load(folder)
     kind = manifest.get("figure", "none")
     plt = _plt()
-    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead}
+    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking}
     if kind not in makers:
         raise StudyError(f"the study in {folder} names no figure (study.figure = {kind!r})")
-    need = {"kappa": "kappa", "r0": "r0"}.get(kind)
+    need = {"kappa": "kappa", "r0": "r0", "tracking": "r0"}.get(kind)
     if need and need not in agg.columns:
         raise StudyError(f"figure {kind!r} needs '{need}' in the study's sweep (swept: {manifest['swept']})")
     paths = []

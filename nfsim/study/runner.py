@@ -152,6 +152,7 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
     manifest = dict(name=scenario.name, source=scenario.source, fingerprint=scenario.fingerprint(),
                     seed=scenario.seed, trajectories=scenario.trajectories, batch=scenario.batch,
                     schemes=list(scenario.schemes), swept=list(scenario.swept), figure=scenario.figure,
+                    base={k: scenario.base_value(k) for k in scenario.swept},
                     description=scenario.description, n_tasks=len(tasks))
     study.open(manifest)
     backend = None

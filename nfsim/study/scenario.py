@@ -15,13 +15,16 @@ Layout (every table but [study] optional)::
     batch = 20                   # trajectories per task (>= ~1 s of work each)
     schemes = ["adaptive", "fixed"]  # registered scheme names (nfsim.scheme_names())
     plugins = ["mypackage.schemes"]  # modules that register schemes, imported here and by every worker
-    figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "none"
+    figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "tracking", "none"
 
     [dma]                        # nfsim.DMA fields
     [link]                       # nfsim.LinkConfig fields (the base point)
     [schemes.<name>]             # a scheme's own parameters (beyond the [link] fields), by scheme
     [sweep]                      # LinkConfig (or "dma.<field>", or "<scheme>.<parameter>") -> list of
     r0 = [5.0, 15.0, 25.0]       # values; cartesian product
+    [[sweep.also]]               # more grids (optional, repeatable): the study is the union of the
+    r0 = [5.0, 25.0]             # grids; a key a grid leaves out takes the base point's value, and a
+    speed = [5.0, 20.0]          # point that two grids share runs once
 
     [fixed]                      # how a derived benchmark (the fixed one) gets T_fix, Dr_fix, Dphi_fix
     derive = "per_point"         # "per_point" | "pooled" | "given" (use link.t_fix etc.)
@@ -48,7 +51,7 @@ from .._validate import NfsimTypeError, NfsimValueError, short_repr
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
-FIGURES = ("kappa", "r0", "overhead", "none")
+FIGURES = ("kappa", "r0", "overhead", "tracking", "none")
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
 _TABLES = {"study", "dma", "link", "sweep", "schemes"}
@@ -84,16 +87,43 @@ class Scenario:
     scheme_options: dict = None
     plugins: tuple[str, ...] = ()
     max_run_bytes: float = 0.0  # the largest memory estimate of one run over the sweep (nfsim.sim.size)
+    also: tuple = ()  # more grids ([[sweep.also]]), each like ``sweep``
 
     @property
     def swept(self) -> tuple[str, ...]:
-        """The swept keys, in file order (``dma.<field>`` for array fields)."""
-        return tuple(k for k, _ in self.sweep)
+        """The swept keys, in file order (``dma.<field>`` for array fields), over every grid."""
+        keys: list[str] = []
+        for grid in (self.sweep, *self.also):
+            keys += [k for k, _ in grid if k not in keys]
+        return tuple(keys)
 
     def points(self) -> list[dict]:
-        """Every parameter point of the sweep (cartesian product, last key fastest)."""
+        """Every parameter point of the sweep: each grid's cartesian product (last key fastest), the grids in file
+        order, a key a grid leaves out at the base point's value, a point two grids share once."""
         keys = self.swept
-        return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in self.sweep))]
+        if not self.also:
+            return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in self.sweep))]
+        base = {k: self.base_value(k) for k in keys}
+        out, seen = [], set()
+        for grid in ((self.sweep,) if self.sweep else ()) + tuple(self.also):  # an empty [sweep]: the also grids only
+            names = [k for k, _ in grid]
+            for combo in itertools.product(*(v for _, v in grid)):
+                point = {**base, **dict(zip(names, combo))}
+                point = {k: point[k] for k in keys}
+                ident = tuple(_same(point.values()))
+                if ident not in seen:
+                    seen.add(ident)
+                    out.append(point)
+        return out
+
+    def base_value(self, key: str):
+        """The value of a swept key at the base point ([link], [dma], [schemes.<name>] or their defaults)."""
+        if key.startswith("dma."):
+            return getattr(self.link_config({}, self.schemes[0]).dma, key[4:])
+        if "." in key:
+            name, _, param = key.partition(".")
+            return getattr(self.link_config({}, name).params, param)
+        return getattr(self.link_config({}, self.schemes[0]), key)
 
     def link_config(self, point: dict, scheme: str, *, derived: dict | None = None):
         """The LinkConfig of one point and scheme (validated); ``derived``: a benchmark's derived parameters."""
@@ -136,6 +166,8 @@ class Scenario:
             body["scheme_options"] = self.scheme_options
         if self.plugins:
             body["plugins"] = list(self.plugins)
+        if self.also:
+            body["also"] = [[[k, list(v)] for k, v in grid] for grid in self.also]
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -161,7 +193,8 @@ class Scenario:
             },
             "dma": dict(self.dma),
             "link": dict(self.link),
-            "sweep": {k: list(v) for k, v in self.sweep},
+            "sweep": {**{k: list(v) for k, v in self.sweep},
+                      **({"also": [{k: list(v) for k, v in grid} for grid in self.also]} if self.also else {})},
             **{name: {"derive": self.derive} for name in self.schemes if name in _derived_tables()},
             **({"schemes": {k: dict(v) for k, v in self.scheme_options.items()}} if self.scheme_options else {}),
         }
@@ -206,6 +239,38 @@ def _int(source, key, value, lo, hi=None) -> int:
         rule = f">= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
         raise _err(source, key, rule, value)
     return value
+
+
+def _grid(source: str, where: str, table: dict, schemes) -> tuple:
+    """One grid of swept keys -> values, validated: ((key, values), ...)."""
+    from ..algorithms.tracking import get_scheme
+    from ..physics import DMA
+    from ..sim import LinkConfig
+
+    grid = []
+    link_fields = set(LinkConfig.__dataclass_fields__) - {"scheme", "dma"}
+    dma_fields = set(DMA.__dataclass_fields__)
+    for key, values in table.items():
+        if key.startswith("dma."):
+            if key[4:] not in dma_fields:
+                raise ScenarioError(f"{source}: unknown key '{where}.{key}' (DMA fields: {', '.join(sorted(dma_fields))})")
+        elif "." in key:
+            name, _, param = key.partition(".")
+            if name not in schemes:
+                raise ScenarioError(f"{source}: unknown key '{where}.{key}' ('{name}' is not in study.schemes)")
+            own = [p for p in get_scheme(name).param_names if p not in link_fields]
+            if param not in own:
+                raise ScenarioError(f"{source}: unknown key '{where}.{key}' (parameters of {name}: {', '.join(own) or 'none'})")
+        elif key not in link_fields:
+            raise ScenarioError(f"{source}: unknown key '{where}.{key}' (not a LinkConfig field; DMA fields take 'dma.')")
+        if not isinstance(values, list):
+            raise _err(source, f"{where}.{key}", "a list of values", values)
+        if not values:
+            raise _err(source, f"{where}.{key}", "a non-empty list", values)
+        if len(set(_same(values))) != len(values):
+            raise _err(source, f"{where}.{key}", "a list without repeats", values)
+        grid.append((key, tuple(values)))
+    return tuple(grid)
 
 
 def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
@@ -285,34 +350,16 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             raise _err(source, f"schemes.{name}", "a table of the scheme's parameters", opts)
         scheme_options[name] = dict(opts)
 
-    sweep_raw = raw.get("sweep", {})
-    sweep = []
-    link_fields = set(LinkConfig.__dataclass_fields__) - {"scheme", "dma"}
-    dma_fields = set(DMA.__dataclass_fields__)
-    for key, values in sweep_raw.items():
-        if key.startswith("dma."):
-            if key[4:] not in dma_fields:
-                raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (DMA fields: {', '.join(sorted(dma_fields))})")
-        elif "." in key:
-            name, _, param = key.partition(".")
-            if name not in schemes:
-                raise ScenarioError(f"{source}: unknown key 'sweep.{key}' ('{name}' is not in study.schemes)")
-            own = [p for p in get_scheme(name).param_names if p not in link_fields]
-            if param not in own:
-                raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (parameters of {name}: {', '.join(own) or 'none'})")
-        elif key not in link_fields:
-            raise ScenarioError(f"{source}: unknown key 'sweep.{key}' (not a LinkConfig field; DMA fields take 'dma.')")
-        if not isinstance(values, list):
-            raise _err(source, f"sweep.{key}", "a list of values", values)
-        if not values:
-            raise _err(source, f"sweep.{key}", "a non-empty list", values)
-        if len(set(_same(values))) != len(values):
-            raise _err(source, f"sweep.{key}", "a list without repeats", values)
-        sweep.append((key, tuple(values)))
+    sweep_raw = dict(raw.get("sweep", {}))
+    also_raw = sweep_raw.pop("also", [])
+    if not isinstance(also_raw, list) or not all(isinstance(g, dict) and g for g in also_raw):
+        raise _err(source, "sweep.also", "a list of non-empty tables ([[sweep.also]]) of swept keys", also_raw)
+    sweep = _grid(source, "sweep", sweep_raw, schemes)
+    also = tuple(_grid(source, f"sweep.also[{i}]", g, schemes) for i, g in enumerate(also_raw))
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
-                        derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins))
+                        derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins), also=also)
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
@@ -322,7 +369,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         LinkConfig.from_dict({**link, "dma": dict(dma), **({"scheme_options": scheme_options} if scheme_options else {})})
     except (NfsimValueError, NfsimTypeError) as exc:
         raise ScenarioError(f"{source}: [link] {exc}") from None
-    n_points = math.prod(len(v) for _, v in sweep)
+    n_points = sum(math.prod(len(v) for _, v in grid) for grid in (sweep, *also))
     if n_points > 100_000:
         raise _err(source, "sweep", "at most 100000 points", n_points)
     largest = 0.0
