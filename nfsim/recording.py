@@ -11,6 +11,9 @@ What a recording holds (timelines ``tti``, a sequence, and ``time``, a duration 
     world/beam            the DL beam focus, one per beam change (Points3D; per TTI for a moving focus)
     world/grid            the search grid of each estimation slot (Points3D, one batch per slot)
     world/search_circle   the search circle C(p_hat, c_hat) each slot's plan searched (LineStrips3D)
+    world/predicted_track the track a motion-model scheme predicts after each slot, up to its next sweep,
+                          and world/covariance the 3-sigma ellipse of its position estimate there
+                          (LineStrips3D; only for a scheme that reports filter_* and cov_* values)
     metrics/gain          relative gain G/G_opt, one per TTI (Scalars)
     metrics/kappa         the QoS threshold kappa (Scalars, first and last TTI)
     metrics/snr_db        DL SNR [dB], one per TTI (Scalars)
@@ -31,12 +34,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES"]
+__all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES", "FILTER_ENTITIES"]
 
 ENTITIES = (
     "world/array", "world/track", "world/ue", "world/beam", "world/grid", "world/search_circle",
+    "world/predicted_track", "world/covariance",
     "metrics/gain", "metrics/kappa", "metrics/snr_db", "metrics/t_c_ms", "events",
 )
+FILTER_ENTITIES = ("world/predicted_track", "world/covariance")  # only a scheme with a motion model has them
 
 
 @runtime_checkable
@@ -95,6 +100,12 @@ def _log_run(run, sink) -> None:
         circles = [_circle(r, p, c) for r, p, c in zip(est.centre_r_m, est.centre_phi_rad, est.radius_m)]
         sink.strips("world/search_circle", est.tti.to_numpy(), tti_s, circles, color=(250, 200, 40))
 
+    if len(slots) and {"filter_x_m", "cov_xx_m2"} <= set(slots.columns):
+        tracks, ellipses, at = _predictions(slots, tti_s)
+        if at.size:
+            sink.strips("world/predicted_track", at, tti_s, tracks, color=(230, 60, 200))
+            sink.strips("world/covariance", at, tti_s, ellipses, color=(230, 60, 200))
+
     sink.scalars("metrics/gain", k, tti_s, tti.gain.to_numpy())
     sink.scalars("metrics/kappa", np.array([k[0], k[-1]]), tti_s, np.array([cfg.kappa, cfg.kappa]))
     sink.scalars("metrics/snr_db", k, tti_s, tti.snr_db.to_numpy())
@@ -119,6 +130,31 @@ def _log_run(run, sink) -> None:
     if events:
         sink.texts("events", np.array([e[0] for e in events]), tti_s, [e[1] for e in events],
                    [e[2] for e in events])
+
+
+def _ellipse(x, y, cxx, cxy, cyy, scale=3.0, n=48) -> np.ndarray:
+    """The ``scale``-sigma ellipse of a 2-D covariance around (x, y), as a closed strip at z = 0."""
+    vals, vecs = np.linalg.eigh(np.array([[cxx, cxy], [cxy, cyy]]))
+    a = np.linspace(0.0, 2 * np.pi, n)
+    unit = np.stack([np.cos(a), np.sin(a)])
+    pts = (vecs * (scale * np.sqrt(np.maximum(vals, 0.0)))) @ unit
+    return np.stack([x + pts[0], y + pts[1], np.zeros(n)], axis=1)
+
+
+def _predictions(slots, tti_s):
+    """Per slot with a filter estimate: the predicted straight track up to the next sweep and the 3-sigma ellipse."""
+    cols = {c: slots[c].to_numpy(dtype=float) for c in ("filter_tti", "filter_x_m", "filter_y_m", "filter_vx_mps",
+                                                         "filter_vy_mps", "cov_xx_m2", "cov_xy_m2", "cov_yy_m2",
+                                                         "interval_ttis")}
+    keep = np.flatnonzero(np.isfinite(cols["filter_x_m"]) & np.isfinite(cols["cov_xx_m2"]))
+    tracks, ellipses = [], []
+    at = slots.tti.to_numpy()[keep]
+    for j in keep:
+        x, y, vx, vy = (cols[c][j] for c in ("filter_x_m", "filter_y_m", "filter_vx_mps", "filter_vy_mps"))
+        ahead = np.linspace(0.0, max(cols["interval_ttis"][j], 1.0) * tti_s, 16)
+        tracks.append(np.stack([x + vx * ahead, y + vy * ahead, np.zeros_like(ahead)], axis=1))
+        ellipses.append(_ellipse(x, y, cols["cov_xx_m2"][j], cols["cov_xy_m2"][j], cols["cov_yy_m2"][j]))
+    return tracks, ellipses, at
 
 
 class MemoryRecorder:

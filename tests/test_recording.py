@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from nfsim.recording import ENTITIES, MemoryRecorder, NullRecorder, Recorder, RerunRecorder
+from nfsim.recording import ENTITIES, FILTER_ENTITIES, MemoryRecorder, NullRecorder, Recorder, RerunRecorder
 from nfsim.sim import LinkConfig, simulate
 
 
@@ -50,7 +50,7 @@ def _column(chunks, name):
 def test_rrd_holds_the_entities_and_a_blueprint(recorded):
     run, path, _ = recorded
     reader, chunks = _read(path)
-    assert set(ENTITIES) <= set(chunks)
+    assert set(ENTITIES) - set(FILTER_ENTITIES) <= set(chunks) and not set(FILTER_ENTITIES) & set(chunks)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
     assert all(c.is_static for c in chunks["world/array"]) and all(c.is_static for c in chunks["world/track"])
     positions, _ = _column(chunks["world/array"], "Points3D:positions")
@@ -95,7 +95,7 @@ def test_events_are_logged_as_text(recorded):
 def test_memory_recorder_holds_the_same_content(recorded):
     run, _, memory = recorded
     assert memory.runs == [run]
-    assert set(memory.entities) == set(ENTITIES)
+    assert set(memory.entities) == set(ENTITIES) - set(FILTER_ENTITIES)
     np.testing.assert_array_equal(memory.entities["metrics/gain"]["values"], run.tti.gain.to_numpy())
     est = run.slots[run.slots.trigger != "initial"]
     np.testing.assert_array_equal(memory.entities["world/grid"]["lengths"], est.points.to_numpy())
@@ -114,3 +114,34 @@ def test_recorders_follow_the_protocol(tmp_path):
     assert len(values) == 101 and "world/grid" not in chunks
     beam, _ = _column(chunks["world/beam"], "Points3D:positions")
     assert len(beam) == 101  # the genie's beam follows the UE in every TTI
+
+
+def test_a_predictive_run_records_its_predicted_track_ellipses_and_search_regions(tmp_path, monkeypatch_module):
+    path = tmp_path / "predictive.rrd"
+    memory = MemoryRecorder()
+    run = simulate(LinkConfig(scheme="predictive", r0=10.0, duration=0.3), seed=2, record=path, recorder=memory)
+    _, chunks = _read(path)
+    assert set(ENTITIES) <= set(chunks)
+    slots = run.slots[run.slots.filter_x_m.notna()]
+    tracks, ttis = _column(chunks["world/predicted_track"], "LineStrips3D:strips")
+    assert ttis == slots.tti.tolist()
+    for strip, row in zip(tracks, slots.itertuples()):
+        strip = np.asarray(strip[0])
+        # it starts at the filter's estimate and runs along its velocity for the interval to the next sweep
+        np.testing.assert_allclose(strip[0, :2], [row.filter_x_m, row.filter_y_m], atol=1e-5)
+        end = np.array([row.filter_x_m, row.filter_y_m]) + row.interval_ttis * run.config.tti * np.array(
+            [row.filter_vx_mps, row.filter_vy_mps])
+        np.testing.assert_allclose(strip[-1, :2], end, atol=1e-4)
+    ellipses, _ = _column(chunks["world/covariance"], "LineStrips3D:strips")
+    for ring, row in zip(ellipses, slots.itertuples()):
+        d = np.asarray(ring[0])[:, :2] - [row.filter_x_m, row.filter_y_m]
+        cov = np.array([[row.cov_xx_m2, row.cov_xy_m2], [row.cov_xy_m2, row.cov_yy_m2]])
+        # every point of the ring is at Mahalanobis distance 3 (float32 positions)
+        m = np.einsum("na,ab,nb->n", d, np.linalg.inv(cov), d)
+        np.testing.assert_allclose(np.sqrt(m), 3.0, rtol=2e-3)
+    # the search circles are centred on the predicted position of each plan
+    est = run.slots[run.slots.trigger != "initial"]
+    circles, _ = _column(chunks["world/search_circle"], "LineStrips3D:strips")
+    centres = np.array([np.asarray(c[0])[:-1, :2].mean(axis=0) for c in circles])
+    np.testing.assert_allclose(centres[:, 0], est.centre_r_m * np.cos(est.centre_phi_rad), atol=1e-3)
+    assert len(memory.entities["world/predicted_track"]["tti"]) == len(slots)
