@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """nfsim benchmark: the per-TTI gain kernels (fixed and moving focus) against a naive reference and
-the machine's floor, the cost of an estimation slot, of a simulated second, and a study's
+the machine's floor, the cost of an estimation slot, of a simulated second (and the trajectory-aware
+scheme's against Algorithm 2's at 5, 25 and 45 m), and a study's
 throughput with 1 and 2 Dask workers beside the machine's own 1 -> 2 process scaling of the same
 compiled loop, measured in the same run. Prints a table and writes JSON (``--json out.json``).
 Plain timing, best of a few repeats; run it on an otherwise idle machine.
@@ -26,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nfsim  # noqa: E402
 
-TARGETS = {"kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9}
+TARGETS = {"kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
+           "predictive_vs_adaptive": 1.0}
 
 
 def best(fn, repeats=5):
@@ -191,6 +193,22 @@ def bench_trajectory(results, quick):
     results["trajectory_s_per_simulated_s"] = out
 
 
+def bench_predictive(results, quick):
+    """Wall time per simulated second of the trajectory-aware scheme against Algorithm 2 (issue 12's target at
+    25 m: no more than Algorithm 2), whole Bezier tracks of 8 seeds (2 quick) at 5, 25 and 45 m, best of 3."""
+    if "predictive" not in nfsim.scheme_names():  # the code before issue 12
+        return
+    seeds = range(2 if quick else 8)
+    out = {}
+    for r0 in (5.0, 25.0, 45.0):
+        for scheme in ("adaptive", "predictive"):
+            config = nfsim.LinkConfig(scheme=scheme, r0=r0)
+            duration = sum(nfsim.simulate(config, seed=s).summary["duration_s"] for s in seeds)
+            out[f"{scheme}_r0_{int(r0)}m"] = best(lambda: [nfsim.simulate(config, seed=s) for s in seeds], 3) / duration
+        out[f"ratio_r0_{int(r0)}m"] = out[f"predictive_r0_{int(r0)}m"] / out[f"adaptive_r0_{int(r0)}m"]
+    results["predictive_s_per_simulated_s"] = out
+
+
 def _kernel_worker(args):
     """One process's share of the scaling measurement: the gain kernel over the bench track, timed after a barrier."""
     start, repeats = args
@@ -269,6 +287,7 @@ def main(argv=None) -> int:
     bench_kernel(results, args.quick)
     bench_slot(results, args.quick)
     bench_trajectory(results, args.quick)
+    bench_predictive(results, args.quick)
     bench_machine_scaling(results, args.quick)
     if not args.skip_study:
         bench_study(results, args.quick)
@@ -281,6 +300,9 @@ def main(argv=None) -> int:
     if "moving_over_fixed" in results:
         checks["moving focus within 2x of fixed"] = results["moving_over_fixed"] <= TARGETS["moving_vs_fixed"]
         checks["moving focus max abs diff < 1e-6"] = results["moving_kernel_max_abs_diff"] < 1e-6
+    if "predictive_s_per_simulated_s" in results:
+        checks["predictive wall time at 25 m <= Algorithm 2's"] = (
+            results["predictive_s_per_simulated_s"]["ratio_r0_25m"] <= TARGETS["predictive_vs_adaptive"])
     if "study_trajectories_per_s" in results:
         # the study's 1 -> 2 worker ratio against the machine's own for the same compiled loop (this VM's
         # two vCPUs share vector units: two AVX-512 loops scale 1.56-1.72x, not 2x)
@@ -304,6 +326,8 @@ def main(argv=None) -> int:
         ("machine 2 / 1 processes (gain loop)", results["machine_scaling"]["ratio"]),
         *[(f"slot cost {k} [us]", v) for k, v in results["slot_us"].items()],
         *[(f"{k} [s wall / s simulated]", v) for k, v in results["trajectory_s_per_simulated_s"].items()],
+        *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"predictive / adaptive {k[6:]}", v)
+          for k, v in results.get("predictive_s_per_simulated_s", {}).items()],
         *[(f"study {k} [trajectories / s]" if k != "ratio" else "study 2 / 1 workers", v)
           for k, v in results.get("study_trajectories_per_s", {}).items()],
         ("bench wall time [s]", results["bench_wall_s"]),
