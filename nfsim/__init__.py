@@ -12,6 +12,8 @@ from .physics import *  # noqa: F401,F403  (geometry, channel, closed-form beam 
 from .physics import __all__ as _physics_all
 from .algorithms.tracking import get_scheme, register_scheme, scheme_names, unregister_scheme  # noqa: F401
 from .sim import (  # the event-driven TDD link simulator and its trajectories
+    CellConfig,
+    CellResult,
     LinkConfig,
     RunResult,
     bezier_trajectory,
@@ -29,6 +31,8 @@ __all__ = [
     *_physics_all,
     *_algorithms_all,
     "LinkConfig",
+    "CellConfig",
+    "CellResult",
     "RunResult",
     "simulate",
     "bezier_trajectory",

@@ -7,6 +7,7 @@
 """
 
 from .base_station import BaseStation, FrontEnd
+from .cell import CELL_FIELDS, UE_FIELDS, CellConfig, CellResult, simulate_cell
 from .config import TRAJECTORIES, LinkConfig
 from .engine import make_policy, make_trajectory, run_streams, simulate
 from .mobility import (
@@ -23,11 +24,17 @@ from .mobility import (
 from .results import SUMMARY_FIELDS, RunResult, fixed_parameters, slot_sums, summaries
 from .schedulers import get_scheduler, register_scheduler, scheduler_names
 from .size import MAX_ELEMENTS, MAX_RUN_TTIS, RunSize, check_run_size, run_size
-from .streams import ue_streams
+from .streams import ue_seed, ue_streams
 from .ue import UE
 
 __all__ = [
     "LinkConfig",
+    "CellConfig",
+    "CellResult",
+    "simulate_cell",
+    "CELL_FIELDS",
+    "UE_FIELDS",
+    "ue_seed",
     "TRAJECTORIES",
     "simulate",
     "make_policy",

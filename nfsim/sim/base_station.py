@@ -54,12 +54,21 @@ class SlotOutcome:
 
 @dataclass(frozen=True)
 class Burst:
-    """One UL pilot burst on the front end: whose, from which TTI, for how many TTIs, its air time [s]."""
+    """One UL pilot burst on the front end: whose, from which TTI, for how many TTIs, its air time [s].
+
+    ``due``: the TTI the burst was requested for (its scheme's next slot, or an outage request's
+    arrival); ``deadline``: the TTI its scheme's coherence interval expires (the previous burst's
+    first TTI plus the decision's interval), or the request's arrival for an outage. A burst that
+    starts after its deadline is a deadline miss; ``start - deadline`` its lateness, ``start - due``
+    its wait for the shared front end.
+    """
 
     ue: int
     start: int
     ttis: int
     air_time: float
+    due: int = -1
+    deadline: int = -1
 
 
 class Estimator:
@@ -141,6 +150,7 @@ class FrontEnd:
         self.env = env
         self.scheduler = get_scheduler(scheduler)
         self.holder = None
+        self.last_ue = -1  # the UE of the latest granted burst (round robin)
         self.free_from = 0
         self.queue: list[tuple[object, int, int, simpy.Event]] = []  # (tracker, since, order, event)
         self._order = 0
@@ -150,6 +160,7 @@ class FrontEnd:
     def request(self, tracker, now: int):
         if self.holder is None and now >= self.free_from and not self.queue:
             self.holder = tracker
+            self.last_ue = tracker.ue.index
             return None
         event = self.env.event()
         self.queue.append((tracker, now, self._order, event))
@@ -164,7 +175,8 @@ class FrontEnd:
         run before the burst's outcome is applied, as in the chapter's frame, where the burst's
         estimate serves DL only from the TTI the burst ends.
         """
-        self.bursts.append(Burst(tracker.ue.index, int(start), int(ttis), float(air_time)))
+        self.bursts.append(Burst(tracker.ue.index, int(start), int(ttis), float(air_time),
+                                 int(getattr(tracker, "due", start)), int(getattr(tracker, "deadline", start))))
         yield self.env.timeout(0)
         if ttis > 1:
             yield self.env.timeout(ttis - 1)
@@ -188,9 +200,10 @@ class FrontEnd:
         self._armed = False
         if self.holder is not None or not self.queue:
             return
-        j = self.scheduler(self.queue, int(self.env.now))
+        j = self.scheduler(self.queue, int(self.env.now), self.last_ue)
         tracker, _, _, event = self.queue.pop(j)
         self.holder = tracker
+        self.last_ue = tracker.ue.index
         event.succeed()
 
     def busy_ttis(self, n_tti: int) -> np.ndarray:
@@ -207,6 +220,9 @@ class Tracker:
     def __init__(self, ue, policy, estimator, config) -> None:
         self.ue, self.policy, self.estimator, self.config = ue, policy, estimator, config
         self.next_slot = 0
+        self.due = 0  # the TTI the pending burst is requested for
+        self.placed = 0  # the TTI its request was placed: the decision that scheduled it, or an outage's arrival
+        self.deadline = 0  # the TTI the current beam's coherence interval expires (Burst)
         self.waiting = False
         self.process: simpy.Process | None = None
         self.slot_log = SlotLog()
@@ -269,19 +285,27 @@ class BaseStation:
         t.log(k1, "initial", None, decision, None)
         state, busy, last = decision.state, 1, k1
         interval = decision.interval_ttis
+        t.placed = k1
         while True:
             t.next_slot = last + max(interval, busy)
+            t.deadline = last + interval
             t.waiting = True
             try:
                 yield env.timeout(t.next_slot - env.now)
                 trigger = "scheduled"
             except simpy.Interrupt:
                 trigger = "outage"
+                t.deadline = t.placed = int(env.now)  # an outage request wants its burst now
             t.waiting = False
-            due = t.next_slot = int(env.now)
+            if env.now >= ue.n_tti:  # this UE's track ended (a cell runs until its longest one ends)
+                return
+            due = t.due = t.next_slot = int(env.now)
             grant = self.front_end.request(t, due)
             if grant is not None:  # another UE's burst holds the front end: wait for it
                 yield grant
+                if env.now >= ue.n_tti:
+                    self.front_end.release(t, int(env.now))
+                    return
             k = int(env.now)
             t.next_slot = k
             plan = policy.plan(state, k, trigger)
@@ -291,6 +315,7 @@ class BaseStation:
             decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, grid), int(env.now))
             state, interval, last = decision.state, decision.interval_ttis, k
             t.next_slot = k + max(interval, busy)
+            t.placed = int(env.now)  # the next burst's request is known from now on (fifo's arrival)
             self.front_end.release(t, k + busy)
             ue.serve(int(env.now), decision.beam)
             t.log(k, trigger, out, decision, plan, due)

@@ -133,19 +133,20 @@ def _derive(config: LinkConfig, spec, seed, trajectory: Trajectory, duration: fl
 def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True):
     """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
 
-    Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
+    ``n_tti``: one number for every UE, or one per UE (a UE leaves when its track ends; the cell runs
+    until the last one does). Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
     """
     env = CountingEnvironment()
     bs = BaseStation(env, scheduler=scheduler)
     served = []
-    k = np.arange(n_tti)
-    for index, (config, trajectory, streams) in enumerate(members):
+    lengths = [int(n_tti)] * len(members) if np.ndim(n_tti) == 0 else [int(n) for n in n_tti]
+    for index, ((config, trajectory, streams), n_ue) in enumerate(zip(members, lengths)):
         policy = make_policy(config)
-        r, phi = trajectory.polar(k * config.tti)
+        r, phi = trajectory.polar(np.arange(n_ue) * config.tti)
         ue = UE(env, index, config.dma, np.asarray(r, dtype=float), np.asarray(phi, dtype=float),
                 outage_gain=config.outage_gain, request_delay_ttis=config.request_delay_ttis)
         grids: list[np.ndarray] | None = [] if keep_grids else None
-        blockages = _blockage_intervals(config, streams["blockage"], n_tti)
+        blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
         tracker = bs.add(ue, policy, estimator, config)
         if policy.estimates:  # a UE served by a tracker that never estimates has nothing to request
@@ -153,8 +154,14 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         if blockages:
             env.process(ue.blockages(blockages))
         served.append((ue, tracker, grids))
-    env.run(until=n_tti)
+    env.run(until=max(lengths))
     return env, bs, served
+
+
+def _is_cell(config) -> bool:
+    from .cell import CellConfig
+
+    return isinstance(config, CellConfig)
 
 
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
@@ -163,9 +170,11 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
 
     Parameters
     ----------
-    config : LinkConfig or dict, optional
+    config : LinkConfig, CellConfig or dict, optional
         The link (default ``LinkConfig()``: adaptive scheme, r0 = 25 m, kappa = 0.5, a Bezier track).
-        A dict is passed to :meth:`LinkConfig.from_dict`.
+        A dict is passed to :meth:`LinkConfig.from_dict`. A :class:`~nfsim.sim.cell.CellConfig`
+        simulates several UEs on one base station and returns a
+        :class:`~nfsim.sim.cell.CellResult` (:func:`~nfsim.sim.cell.simulate_cell`).
     seed : int or numpy.random.SeedSequence
         Seeds the run's independent streams (trajectory, scatterers, noise, blockage).
     trajectory : Trajectory, optional
@@ -201,6 +210,12 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     start_wall = time.perf_counter()
     if config is None:
         config = LinkConfig()
+    elif _is_cell(config):  # several UEs on one base station (nfsim.sim.cell)
+        from .cell import simulate_cell
+
+        if trajectory is not None or recorder is not None:
+            raise NfsimTypeError("'trajectory' and 'recorder' apply to one link, not to a CellConfig (got one)")
+        return simulate_cell(config, seed, record=record, keep_grids=keep_grids, check_memory=check_memory)
     elif isinstance(config, dict):
         config = LinkConfig.from_dict(config)
     elif not isinstance(config, LinkConfig):

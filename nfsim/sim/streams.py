@@ -13,7 +13,7 @@ import numpy as np
 
 from .._validate import check_int
 
-__all__ = ["STREAMS", "run_streams", "ue_streams"]
+__all__ = ["STREAMS", "run_streams", "ue_streams", "ue_seed"]
 
 STREAMS = ("trajectory", "scatterer", "noise", "blockage")
 
@@ -41,3 +41,14 @@ def ue_streams(seed, ue: int = 0) -> dict[str, np.random.Generator]:
 def run_streams(seed) -> dict[str, np.random.Generator]:
     """The streams of a one-UE run (UE 0): trajectory, scatterer, noise, blockage."""
     return ue_streams(seed, 0)
+
+
+def ue_seed(seed, ue: int) -> np.random.SeedSequence:
+    """The seed whose one-UE run draws exactly UE ``ue``'s streams of the cell seeded by ``seed``.
+
+    ``run_streams(ue_seed(seed, u)) == ue_streams(seed, u)`` stream for stream: a UE of a cell can
+    be re-run alone (e.g. to derive a benchmark's parameters, or to compare with the cell).
+    """
+    ss = _root(seed)
+    ue = check_int("ue", ue, ge=0)
+    return ss if ue == 0 else _child(ss, len(STREAMS), ue)

@@ -1,0 +1,338 @@
+"""Many users on one DMA base station (the chapter's first future direction): :class:`CellConfig` and :func:`simulate_cell`.
+
+The model (README "Many users on one base station"):
+
+- **K UEs**, each with its own track (its own Bezier draw in its own box), its own tracking state
+  and scheme (any registered scheme; mixed schemes allowed), its own random streams
+  (:func:`nfsim.sim.streams.ue_streams`: UE u's streams depend on (seed, u) only, so UE 0 of a
+  cell of one is today's single link, bit for bit, and the UEs present in two cells of different K
+  draw the same tracks, scatterers and noise).
+- **One analog front end.** The DMA holds one set of Lorentzian weights at a time, so the UL pilot
+  bursts (S_r reconfigurations and their pilots) are serialised by the base station's front end
+  (:class:`~nfsim.sim.base_station.FrontEnd`); a due burst that finds it busy waits, chosen by a
+  scheduler (:mod:`nfsim.sim.schedulers`: ``fifo``, ``round_robin``, ``edf``), while the UE's beam
+  goes stale and its exact per-TTI gain keeps falling.
+- **Downlink: FDMA with frequency-selective beamforming** (the chapter's suggestion). Each UE
+  keeps its own beam on its own subband, a share w_u of the band (``shares``; default 1 / K each);
+  beams of different subbands do not interfere, and the BS's DL power is split like the band, so
+  each UE's SNR is the single link's (power and noise both scale with w_u). *This is the model's
+  assumption*: a DMA's frequency response lets it realise a different beam per subband.
+- **TDD air time is shared**: while the front end sweeps for one UE it serves no DL for any of
+  them, and a moving beam's refocus (one analog reconfiguration) interrupts every subband. The
+  cell's pilot overhead is the air time of all bursts and refocuses together over the run;
+  UE u's spectral efficiency is w_u (1 - cell overhead) mean_k log2(1 + SNR_u,k), the cell's the
+  sum over its UEs.
+- **Layout.** ``layout = "azimuth"`` (default) spreads the users' boxes evenly in azimuth over
+  ``azimuth_span`` (120 degrees: +-60 degrees about the link's ``phi0``, the array's useful field
+  of view) at the link's r0: UE u at phi0 + (u + 1/2 - K/2) span / K (a cell of one stays at
+  phi0). ``"same"``: every box at phi0. A user's own ``phi0`` (or any field) in ``users`` wins.
+  A Bezier box keeps every point ``min_range`` from the array axis, so boxes near the edge of the
+  field of view are smaller at short range.
+- **Duration**: each UE until its own track ends (or the link's ``duration``): it then leaves the
+  cell; the cell runs until the last one leaves, and its overhead is over that time.
+
+Deadlines (:class:`~nfsim.sim.base_station.Burst`): a scheduled burst's deadline is the TTI its
+scheme's coherence interval expires, an outage request's its arrival; a burst that starts after
+its deadline is a **deadline miss** (lateness = start - deadline), its queueing delay start - due.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import pandas as pd
+
+from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_scalar, short_repr
+from ..algorithms.tracking import get_scheme
+from .config import LinkConfig
+from .results import build_result
+from .schedulers import scheduler_names
+from .size import MAX_USERS, check_run_size
+from .streams import ue_seed, ue_streams
+
+__all__ = ["CellConfig", "CellResult", "simulate_cell", "LAYOUTS", "UE_FIELDS", "CELL_FIELDS"]
+
+LAYOUTS = ("azimuth", "same")
+
+# a user may not change what the one base station fixes for all of them
+_SHARED = ("dma", "tti", "duration")
+
+UE_FIELDS = (
+    "ue", "scheme", "r0_m", "phi0_rad", "share", "mean_gain", "p05_gain", "min_gain", "frac_below_kappa", "kappa_ok",
+    "n_estimations", "n_outage_requests", "n_bursts", "deadline_misses", "mean_lateness_ttis", "max_lateness_ttis",
+    "mean_queue_ttis", "max_queue_ttis", "own_pilot_overhead", "n_refocus", "spectral_efficiency",
+)
+CELL_FIELDS = (
+    "n_users", "scheduler", "layout", "duration_s", "n_tti", "mean_gain", "p05_gain", "worst_frac_below_kappa",
+    "share_users_ok", "n_bursts", "deadline_misses", "miss_rate", "mean_lateness_s", "max_lateness_s",
+    "mean_queue_s", "max_queue_s", "front_end_busy", "pilot_overhead", "sum_spectral_efficiency", "n_events",
+    "wall_time_s",
+)
+
+# a UE "keeps kappa" if at most this share of its TTIs is below kappa (the issue's 95 % criterion)
+KAPPA_OK_SHARE = 0.05
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """A cell: one base station (its DMA, frame and front-end scheduler) and its K users (module docstring).
+
+    Parameters
+    ----------
+    link : LinkConfig or dict
+        What every user shares and the defaults of each user's own fields (scheme, r0, speed, ...).
+    users : int or sequence of dict
+        K users on the link's defaults, or one mapping per user of :class:`LinkConfig` fields that
+        user changes (e.g. ``{"scheme": "predictive", "r0": 15}``); ``dma``, ``tti`` and
+        ``duration`` belong to the base station and cannot differ per user.
+    scheduler : str
+        The front end's queue discipline (:func:`nfsim.sim.scheduler_names`).
+    layout : {"azimuth", "same"}
+        Where the users' boxes are (module docstring).
+    azimuth_span : float
+        The azimuth range [rad] the ``"azimuth"`` layout spreads the boxes over (2 pi / 3).
+    shares : sequence of float, optional
+        Each user's DL bandwidth share (normalised to sum 1); default 1 / K each.
+    """
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    users: int | tuple = 1
+    scheduler: str = "fifo"
+    layout: str = "azimuth"
+    azimuth_span: float = 2.0 * math.pi / 3.0
+    shares: tuple | None = None
+    configs: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        link = self.link
+        if isinstance(link, dict):
+            link = LinkConfig.from_dict(link)
+        elif not isinstance(link, LinkConfig):
+            raise NfsimTypeError(f"'link' must be a LinkConfig or a dict (got {type(link).__name__})")
+        set_(self, "link", link)
+        users = self.users
+        if isinstance(users, (list, tuple)):
+            if not users:
+                raise NfsimValueError("'users' must hold at least one user (got an empty list)")
+            for u, spec in enumerate(users):
+                if not isinstance(spec, dict):
+                    raise NfsimTypeError(f"'users[{u}]' must be a mapping of LinkConfig fields (got {short_repr(spec)})")
+            overrides = tuple(dict(spec) for spec in users)
+        else:
+            overrides = tuple({} for _ in range(check_int("users", users, ge=1, le=MAX_USERS)))
+        if len(overrides) > MAX_USERS:
+            raise NfsimValueError(f"'users' must hold at most {MAX_USERS} users (got {len(overrides)})")
+        set_(self, "users", overrides if isinstance(users, (list, tuple)) else len(overrides))
+        check_choice("scheduler", self.scheduler, scheduler_names())
+        check_choice("layout", self.layout, LAYOUTS)
+        set_(self, "azimuth_span", check_scalar("azimuth_span", self.azimuth_span, gt=0.0, lt=math.pi))
+        k = len(overrides)
+        if self.shares is not None:
+            shares = self.shares if isinstance(self.shares, (list, tuple)) else (self.shares,)
+            if len(shares) != k:
+                raise NfsimValueError(f"'shares' must hold one share per user ({k}) (got {len(shares)})")
+            shares = tuple(check_scalar(f"shares[{u}]", w, gt=0.0) for u, w in enumerate(shares))
+            total = sum(shares)
+            set_(self, "shares", tuple(w / total for w in shares))
+        configs = []
+        for u, spec in enumerate(overrides):
+            for name in _SHARED:
+                if name in spec:
+                    raise NfsimValueError(f"'users[{u}].{name}' cannot differ per user: the base station's "
+                                          f"'link.{name}' holds for every user (got {short_repr(spec[name])})")
+            changes = dict(spec)
+            if self.layout == "azimuth" and "phi0" not in changes:
+                changes["phi0"] = link.phi0 + (u + 0.5 - 0.5 * k) * self.azimuth_span / k
+            try:
+                configs.append(link.replace(**changes) if changes else link)
+            except (NfsimValueError, NfsimTypeError) as exc:
+                raise type(exc)(f"users[{u}]: {exc}") from None
+        set_(self, "configs", tuple(configs))
+
+    @property
+    def n_users(self) -> int:
+        return len(self.configs)
+
+    def share(self, u: int) -> float:
+        """UE u's DL bandwidth share."""
+        return self.shares[u] if self.shares is not None else 1.0 / self.n_users
+
+    def replace(self, **changes) -> "CellConfig":
+        """A copy with some fields changed (validated again)."""
+        values = dict(link=self.link, users=self.users, scheduler=self.scheduler, layout=self.layout,
+                      azimuth_span=self.azimuth_span, shares=self.shares)
+        unknown = sorted(set(changes) - set(values))
+        if unknown:
+            raise NfsimTypeError(f"unknown CellConfig field {unknown[0]!r} (known: {', '.join(sorted(values))})")
+        values.update(changes)
+        return CellConfig(**values)
+
+
+@dataclass(frozen=True, eq=False)
+class CellResult:
+    """One simulated cell: each UE's :class:`RunResult` (``runs``), the per-UE rows and the cell summary.
+
+    ``tti`` and ``slots`` are the UEs' tables stacked (their ``ue`` column tells them apart),
+    ``bursts`` the front end's log (one row per burst: ue, start, ttis, air_time_s, due, deadline,
+    lateness_ttis, queue_ttis), ``users`` one row per UE (:data:`UE_FIELDS`), ``summary`` the cell's
+    values (:data:`CELL_FIELDS`).
+    """
+
+    config: CellConfig
+    seed: object
+    runs: tuple
+    users: pd.DataFrame
+    summary: dict
+    burst_columns: dict
+    n_events: int
+    wall_time_s: float
+
+    @cached_property
+    def tti(self) -> pd.DataFrame:
+        return pd.concat([run.tti for run in self.runs], ignore_index=True)
+
+    @cached_property
+    def slots(self) -> pd.DataFrame:
+        return pd.concat([run.slots for run in self.runs], ignore_index=True)
+
+    @cached_property
+    def bursts(self) -> pd.DataFrame:
+        return pd.DataFrame(self.burst_columns)
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return (f"CellResult(n_users={s['n_users']}, scheduler={s['scheduler']!r}, n_tti={s['n_tti']}, "
+                f"share_users_ok={s['share_users_ok']:.3f}, pilot_overhead={s['pilot_overhead']:.4f})")
+
+
+def _burst_columns(front_end, tti_s: float) -> dict:
+    b = front_end.bursts
+    start = np.array([x.start for x in b], dtype=np.int64)
+    due = np.array([x.due for x in b], dtype=np.int64)
+    deadline = np.array([x.deadline for x in b], dtype=np.int64)
+    return dict(ue=np.array([x.ue for x in b], dtype=np.int64), start=start,
+                ttis=np.array([x.ttis for x in b], dtype=np.int64),
+                air_time_s=np.array([x.air_time for x in b], dtype=float), due=due, deadline=deadline,
+                lateness_ttis=np.maximum(start - deadline, 0), queue_ttis=start - due)
+
+
+def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = False,
+                  check_memory: bool = True) -> CellResult:
+    """Simulate one cell of K UEs on one DMA base station, TTI by TTI (module docstring).
+
+    Parameters
+    ----------
+    cell : CellConfig
+    seed : int or numpy.random.SeedSequence
+        UE u draws from :func:`nfsim.sim.streams.ue_streams` ``(seed, u)``.
+    record : str or path, optional
+        A Rerun recording of the cell (every UE, the front end's occupancy; :mod:`nfsim.recording`).
+    keep_grids : bool
+        Keep every slot's grid points (recording keeps them).
+    check_memory : bool
+        As :func:`nfsim.simulate`.
+
+    Returns
+    -------
+    CellResult
+        Alone, a cell of one UE gives that UE's ``RunResult`` exactly (``runs[0]``).
+    """
+    from .engine import _derive, _run_cell, _seed_value, make_trajectory
+
+    start_wall = time.perf_counter()
+    if not isinstance(cell, CellConfig):
+        raise NfsimTypeError(f"'cell' must be a CellConfig (got {type(cell).__name__})")
+    configs = cell.configs
+    base = cell.link
+    streams = [ue_streams(seed, u) for u in range(len(configs))]
+    tracks = [make_trajectory(cfg, s["trajectory"]) for cfg, s in zip(configs, streams)]
+    # each UE until its own track ends (or the link's duration); the cell until the last one does
+    durations = [t.duration if base.duration is None else min(t.duration, base.duration) for t in tracks]
+    n_floats = [math.floor(d / base.tti + 1e-9) + 1.0 if math.isfinite(d / base.tti) else math.inf for d in durations]
+    keep_grids = keep_grids or record is not None
+    estimates = any(get_scheme(c.scheme).estimates for c in configs)
+    check_run_size(base, n_tti=max(n_floats), n_users=len(configs), estimates=estimates, keep_grids=keep_grids,
+                   memory=check_memory)
+    lengths = [int(n) for n in n_floats]
+    for u, (n, d) in enumerate(zip(lengths, durations)):
+        if n < base.initial_gap_ttis + 2:
+            raise NfsimValueError(f"'duration' must span at least {base.initial_gap_ttis + 2} TTIs of {base.tti:g} s "
+                                  f"(got {d!r}: the track of UE {u})")
+    n_tti = max(lengths)
+    members, derived = [], []
+    for u, (cfg, s, track) in enumerate(zip(configs, streams, tracks)):
+        spec = get_scheme(cfg.scheme)
+        d = None
+        if spec.derivation is not None and spec.derivation.needed(cfg.params):
+            # derived from its source scheme run alone on the same UE's track and streams
+            cfg, d = _derive(cfg, spec, ue_seed(seed, u), track, durations[u])
+        members.append((cfg, track, s))
+        derived.append(d)
+    env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids)
+    seed_value = _seed_value(seed)
+    runs = tuple(build_result(cfg, seed_value, track, ue, tracker, bs.front_end, grids, n_events=env.n_events,
+                              start_wall=start_wall, derived=d)
+                 for (cfg, track, _), (ue, tracker, grids), d in zip(members, served, derived))
+    bursts = _burst_columns(bs.front_end, base.tti)
+    users, summary = _cell_tables(cell, runs, bursts, n_tti, env.n_events)
+    summary["wall_time_s"] = time.perf_counter() - start_wall
+    result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
+    if record is not None:
+        from ..recording import RerunRecorder
+
+        RerunRecorder(record).record_cell(result)
+    return result
+
+
+def _cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int) -> tuple[pd.DataFrame, dict]:
+    """The per-UE rows and the cell's summary (module docstring: overhead and spectral efficiency)."""
+    base = cell.link
+    tti_s = base.tti
+    duration_s = n_tti * tti_s
+    refocus = [int(np.asarray(run.tti_columns["refocus"]).sum()) for run in runs]
+    air = float(bursts["air_time_s"].sum()) + sum(refocus) * base.reconfiguration_time
+    overhead = air / duration_s
+    rows = []
+    for u, (run, cfg) in enumerate(zip(runs, cell.configs)):
+        s = run.summary
+        mine = bursts["ue"] == u
+        late, queue = bursts["lateness_ttis"][mine], bursts["queue_ttis"][mine]
+        rate = np.log2(1.0 + 10.0 ** (np.asarray(run.tti_columns["snr_db"]) / 10.0))
+        share = cell.share(u)
+        rows.append(dict(
+            ue=u, scheme=cfg.scheme, r0_m=cfg.r0, phi0_rad=cfg.phi0, share=share, mean_gain=s["mean_gain"],
+            p05_gain=s["p05_gain"], min_gain=s["min_gain"], frac_below_kappa=s["frac_below_kappa"],
+            kappa_ok=bool(s["frac_below_kappa"] <= KAPPA_OK_SHARE), n_estimations=s["n_estimations"],
+            n_outage_requests=s["n_outage_requests"], n_bursts=int(mine.sum()),
+            deadline_misses=int((late > 0).sum()), mean_lateness_ttis=float(late.mean()) if late.size else 0.0,
+            max_lateness_ttis=int(late.max()) if late.size else 0,
+            mean_queue_ttis=float(queue.mean()) if queue.size else 0.0,
+            max_queue_ttis=int(queue.max()) if queue.size else 0, own_pilot_overhead=s["pilot_overhead"],
+            n_refocus=refocus[u], spectral_efficiency=float(share * (1.0 - overhead) * rate.mean()),
+        ))
+    users = pd.DataFrame(rows, columns=list(UE_FIELDS))
+    gains = np.concatenate([np.asarray(run.tti_columns["gain"]) for run in runs])
+    late, queue = bursts["lateness_ttis"], bursts["queue_ttis"]
+    n_b = int(late.size)
+    busy = float(bursts["ttis"].sum()) / n_tti
+    summary = dict(
+        n_users=len(runs), scheduler=cell.scheduler, layout=cell.layout, duration_s=duration_s, n_tti=n_tti,
+        mean_gain=float(gains.mean()), p05_gain=float(np.percentile(gains, 5)),
+        worst_frac_below_kappa=float(users["frac_below_kappa"].max()),
+        share_users_ok=float(users["kappa_ok"].mean()), n_bursts=n_b, deadline_misses=int((late > 0).sum()),
+        miss_rate=float((late > 0).mean()) if n_b else 0.0,
+        mean_lateness_s=float(late.mean()) * tti_s if n_b else 0.0,
+        max_lateness_s=float(late.max()) * tti_s if n_b else 0.0,
+        mean_queue_s=float(queue.mean()) * tti_s if n_b else 0.0,
+        max_queue_s=float(queue.max()) * tti_s if n_b else 0.0,
+        front_end_busy=busy, pilot_overhead=overhead,
+        sum_spectral_efficiency=float(users["spectral_efficiency"].sum()), n_events=int(n_events),
+        wall_time_s=float("nan"),
+    )
+    return users, summary
+
