@@ -167,3 +167,86 @@ def test_bad_cells_are_refused_in_one_line(kwargs, message):
         CellConfig(nfsim.LinkConfig(), **kwargs)
     assert message in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_a_many_user_study_runs_aggregates_and_finds_the_capacity(tmp_path):
+    from nfsim.study.runner import run_study
+    from nfsim.study.scenario import scenario_from_dict
+
+    raw = {"study": {"name": "mu", "seed": 3, "trajectories": 2, "batch": 2, "schemes": ["adaptive"],
+                     "figure": "multi_user"},
+           "link": {"duration": 0.05, "r0": 25.0}, "cell": {"scheduler": "edf"},
+           "sweep": {"cell.users": [1, 3], "cell.scheduler": ["fifo", "edf"]}}
+    scenario = scenario_from_dict(raw)
+    run_study(scenario, tmp_path, workers=0)
+    import pandas as pd
+
+    agg = pd.read_csv(tmp_path / "aggregate.csv")
+    summary = pd.read_csv(tmp_path / "summary.csv")
+    assert len(agg) == 4 and set(agg.n_users) == {1, 3}
+    for _, row in agg.iterrows():
+        cells = summary[(summary["cell.users"] == row["cell.users"]) & (summary["cell.scheduler"] == row["cell.scheduler"])]
+        assert row.share_users_ok == pytest.approx(cells.n_users_ok.sum() / cells.n_users.sum())
+    # the cell of 3 at point (3, fifo): its first cell equals simulate_cell on the same seed
+    from nfsim.study.tasks import trajectory_seed
+
+    point = {"cell.users": 3, "cell.scheduler": "fifo"}
+    direct = simulate_cell(scenario.cell_config(point, "adaptive"), seed=trajectory_seed(3, point, 0))
+    first = summary[(summary["cell.users"] == 3) & (summary["cell.scheduler"] == "fifo")].iloc[0]
+    assert first.pilot_overhead == pytest.approx(direct.summary["pilot_overhead"], rel=1e-12)
+    cap = pd.read_csv(tmp_path / "capacity.csv")
+    assert set(cap.columns) >= {"scheme", "cell.scheduler", "capacity"}
+    from nfsim.study.figures import draw_figures
+
+    assert [p.name for p in draw_figures(tmp_path)] == ["multi_user_vs_k.png"]
+
+
+def test_the_capacity_is_the_largest_k_up_to_which_95_percent_keep_kappa():
+    import pandas as pd
+
+    from nfsim.study.aggregate import capacity
+    from nfsim.study.scenario import scenario_from_dict
+
+    scenario = scenario_from_dict({"study": {"schemes": ["adaptive"]}, "sweep": {"cell.users": [1, 2, 4, 8]}})
+    agg = pd.DataFrame({"scheme": "adaptive", "cell.users": [1, 2, 4, 8], "n_users": [1, 2, 4, 8],
+                        "share_users_ok": [1.0, 0.96, 0.9, 0.97]})
+    row = capacity(agg, scenario).iloc[0]
+    assert row.capacity == 2 and row.k_max_studied == 8 and row.k_max_ok_any == 8  # K = 8 passes again: not counted
+    agg["share_users_ok"] = 0.5
+    assert capacity(agg, scenario).iloc[0].capacity == 0
+
+
+@pytest.mark.parametrize("raw, message", [
+    ({"cell": {"users": 0}}, "[cell] 'users' must be >= 1 (got 0)"),
+    ({"cell": {"colour": 1}}, "unknown key 'cell.colour' (known: users, scheduler, layout, azimuth_span)"),
+    ({"sweep": {"cell.users": [1, 2000]}}, "'users' must be <= 1024 (got 2000)"),
+    ({"sweep": {"cell.scheduler": ["edf", "lifo"]}}, "'scheduler' must be one of fifo, round_robin, edf (got 'lifo')"),
+    ({"sweep": {"cell.queue": [1]}}, "unknown key 'sweep.cell.queue' (cell keys: users, scheduler, layout"),
+])
+def test_bad_many_user_scenarios_are_refused_in_one_line(raw, message):
+    from nfsim.study.scenario import ScenarioError, scenario_from_dict
+
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict({"study": {"schemes": ["adaptive"]}, **raw}, source="mu.toml")
+    assert message in str(info.value) and str(info.value).startswith("mu.toml: ")
+    assert "\n" not in str(info.value)
+
+
+def test_the_multi_user_scenario_file_loads():
+    from nfsim.study.scenario import load_scenario
+
+    s = load_scenario("scenarios/multi_user.toml")
+    assert s.cell is not None and s.trajectories == 200
+    assert len(s.points()) == 7 * 3 * 2
+    assert set(s.schemes) == {"adaptive", "predictive"}
+
+
+def test_cli_compare_users_shows_every_scheduler(capsys):
+    from nfsim.cli import main
+
+    assert main(["compare", "--users", "2", "--duration", "0.05", "--r0", "25"]) == 0
+    out = capsys.readouterr().out
+    for name in ("fifo", "round_robin", "edf", "adaptive", "predictive", "share_users_ok"):
+        assert name in out
+    assert main(["compare", "--users", "0"]) == 2
+    assert "'users' must be >= 1 (got 0)" in capsys.readouterr().err

@@ -1,8 +1,10 @@
 """The simulator's CLI commands: ``nfsim simulate ...`` (one run, prints its summary) and ``nfsim compare``.
 
 ``nfsim compare`` (the default command of ``nfsim`` without arguments) runs the registered
-schemes marked for comparison (the chapter's four) on the default DMA over the same seeded
-Bezier track and prints one line per scheme. Scheme names come from the registry
+schemes marked for comparison (the chapter's four and the trajectory-aware ``predictive``) on the
+default DMA over the same seeded Bezier track and prints one line per scheme. ``--users K`` runs
+one seeded cell of K UEs instead, with every scheduler and the adaptive and predictive schemes
+side by side (:mod:`nfsim.sim.cell`). Scheme names come from the registry
 (:func:`nfsim.scheme_names`), so a scheme registered before the parser is built is a choice.
 """
 
@@ -16,10 +18,13 @@ import tomllib
 import pandas as pd
 
 from ..algorithms.tracking import get_scheme, scheme_names, schemes
+from .cell import CellConfig, simulate_cell
 from .config import TRAJECTORIES, LinkConfig
 from .engine import simulate
+from .schedulers import scheduler_names
 
-__all__ = ["add_sim_commands", "compare_schemes", "format_summary", "COMPARE_COLUMNS", "default_schemes"]
+__all__ = ["add_sim_commands", "compare_schemes", "compare_schedulers", "format_summary", "COMPARE_COLUMNS",
+           "CELL_COLUMNS", "default_schemes"]
 
 COMPARE_COLUMNS = ("mean_gain", "p05_gain", "frac_below_kappa", "n_estimations", "mean_interval_s",
                    "pilot_overhead", "spectral_efficiency", "mean_position_error_m", "wall_time_s")
@@ -36,6 +41,12 @@ def _link_args(p: argparse.ArgumentParser, *, duration: float | None) -> None:
     g.add_argument("--speed", type=float, default=10.0, help="mean (bezier) or constant speed [m/s]")
     g.add_argument("--duration", type=float, default=duration, help="simulated time [s] (default: the whole track)")
     g.add_argument("--tti", type=float, default=0.5e-3, help="TTI [s]")
+
+
+CELL_COLUMNS = ("share_users_ok", "worst_frac_below_kappa", "mean_gain", "p05_gain", "deadline_misses", "miss_rate",
+                "mean_queue_s", "max_lateness_s", "front_end_busy", "pilot_overhead", "sum_spectral_efficiency",
+                "wall_time_s")
+CELL_SCHEMES = ("adaptive", "predictive")
 
 
 def _config(args, scheme: str) -> LinkConfig:
@@ -69,6 +80,15 @@ def format_summary(summary: dict) -> str:
 
 def _simulate(args) -> int:
     get_scheme(args.scheme)  # an unknown scheme: one line naming the registered ones
+    if args.users != 1:
+        cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler)
+        result = simulate_cell(cell, seed=args.seed, record=args.record)
+        print(format_summary(result.summary))
+        with pd.option_context("display.width", 220, "display.max_columns", 30, "display.float_format", "{:.4g}".format):
+            print(result.users.to_string(index=False))
+        if args.record:
+            print(f"recording written to {args.record}")
+        return 0
     run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record, keep_grids=bool(args.record))
     print(format_summary(run.summary))
     if run.derived:
@@ -94,8 +114,35 @@ def compare_schemes(config: LinkConfig | None = None, seed: int = 1, schemes=Non
     return pd.DataFrame(rows).set_index("scheme")
 
 
+def compare_schedulers(config: LinkConfig, users: int, seed: int = 1, schemes=CELL_SCHEMES, schedulers=None):
+    """One seeded cell of ``users`` UEs per scheme and scheduler; one row each (a DataFrame of cell summaries)."""
+    rows = []
+    for scheme in schemes:
+        for name in scheduler_names() if schedulers is None else schedulers:
+            result = simulate_cell(CellConfig(config.replace(scheme=scheme), users=users, scheduler=name), seed=seed)
+            rows.append({"scheme": scheme, **result.summary})
+    return pd.DataFrame(rows).set_index(["scheme", "scheduler"])
+
+
+def _compare_cell(args, start: float) -> int:
+    config = _config(args, "adaptive")
+    cell = CellConfig(config, users=args.users)  # validates K before any work
+    table = compare_schedulers(config, cell.n_users, seed=args.seed)
+    print(f"one seeded cell (seed {args.seed}) of {cell.n_users} UEs, boxes spread over 120 degrees at r0 = "
+          f"{config.r0:g} m, {table.n_tti.iloc[0]} TTIs of {config.tti * 1e3:g} ms, one DMA front end:")
+    with pd.option_context("display.width", 220, "display.max_columns", 20, "display.float_format", "{:.4g}".format):
+        print(table[list(CELL_COLUMNS)].to_string())
+    print("share_users_ok = UEs with >= 95 % of their TTIs above kappa; a deadline miss is a burst that starts after "
+          "its coherence deadline; pilot_overhead = the cell's air time in bursts and refocuses; "
+          "sum_spectral_efficiency under FDMA, 1/K of the band each.")
+    print(f"({time.perf_counter() - start:.1f} s)")
+    return 0
+
+
 def _compare(args) -> int:
     start = time.perf_counter()
+    if args.users != 1:
+        return _compare_cell(args, start)
     config = _config(args, "adaptive")
     table = compare_schemes(config, seed=args.seed)
     print(f"{len(table)} schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
@@ -146,8 +193,14 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
     sim.add_argument("--record", default=None, metavar="FILE.rrd", help="write a Rerun recording of the run")
     sim.add_argument("--block", type=_pair, action="append", metavar="START,DURATION",
                      help="force a LoS blockage [s] (repeatable)")
+    sim.add_argument("--users", type=int, default=1, metavar="K",
+                     help="simulate a cell of K UEs on one DMA base station (boxes spread in azimuth)")
+    sim.add_argument("--scheduler", default="fifo", metavar="NAME",
+                     help="the front end's scheduler of a cell: " + ", ".join(scheduler_names()))
     sim.set_defaults(func=_simulate, make_dma=make_dma)
     cmp_ = sub.add_parser("compare", help="the schemes on one track, as a table (the default command)")
     add_dma_args(cmp_)
     _link_args(cmp_, duration=0.5)
+    cmp_.add_argument("--users", type=int, default=1, metavar="K",
+                      help="compare the schedulers on one cell of K UEs (adaptive and predictive) instead")
     cmp_.set_defaults(func=_compare, make_dma=make_dma)

@@ -9,7 +9,10 @@ from .scenario import Scenario
 from .storage import StudyError
 from .tasks import GAIN_BINS
 
-__all__ = ["summary_table", "aggregate", "derive", "derive_fixed", "hist_quantile"]
+__all__ = ["summary_table", "aggregate", "aggregate_cells", "capacity", "derive", "derive_fixed", "hist_quantile"]
+
+# a scheduler's capacity: the largest K at which this share of the UEs keep kappa (issue 13)
+CAPACITY_SHARE = 0.95
 
 _INTERNAL = ("point", "gain_hist", "wall_time_s", "slots_n", "slots_sum_t_c_s", "slots_n_depth", "slots_sum_depth_m",
              "slots_sum_width_rad")
@@ -42,6 +45,8 @@ def hist_quantile(counts: np.ndarray, q: float) -> float:
 
 def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     """One row per scheme and parameter point: means, percentile bands of the per-TTI gain, counts."""
+    if scenario.cell is not None:
+        return aggregate_cells(frame, scenario)
     rows = []
     frame = _sorted(frame, scenario)
     for (point, scheme), grp in frame.groupby(["point", "scheme"], sort=False):
@@ -106,3 +111,56 @@ def derive(frame: pd.DataFrame, scheme: str, how: str) -> dict[int, dict]:
 def derive_fixed(adaptive: pd.DataFrame, how: str) -> dict[int, dict]:
     """The fixed benchmark's T_fix, Dr_fix, Dphi_fix from adaptive rows (:func:`derive` for ``"fixed"``)."""
     return derive(adaptive, "fixed", how)
+
+
+def aggregate_cells(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """A many-user study: one row per scheme and point, over its cells (``n_trajectories`` cells).
+
+    share_users_ok: the UEs of all cells that keep >= 95 % of their TTIs above kappa, over all UEs;
+    gain percentiles pooled over every UE's TTIs; miss_rate: deadline misses over bursts; the means
+    over cells of the lateness, queueing delay, front-end occupancy, cell pilot overhead and sum
+    spectral efficiency (nfsim.sim.cell).
+    """
+    rows = []
+    frame = _sorted(frame, scenario)
+    for (point, scheme), grp in frame.groupby(["point", "scheme"], sort=False):
+        hist = np.sum(np.stack(grp.gain_hist.to_numpy()), axis=0)
+        n_bursts = int(grp.n_bursts.sum())
+        row = {"scheme": scheme, **{k: grp[k].iloc[0] for k in scenario.swept}, "n_trajectories": len(grp),
+               "n_users": int(grp.n_users.iloc[0]), "n_ue_tti": int(grp.n_ue_tti.sum())}
+        row["share_users_ok"] = float(grp.n_users_ok.sum() / grp.n_users.sum())
+        row["mean_gain"] = float(np.average(grp.mean_gain, weights=grp.n_ue_tti))
+        for q, name in ((0.05, "gain_p05"), (0.5, "gain_p50")):
+            row[name] = hist_quantile(hist, q)
+        row["frac_below_kappa"] = float(np.average(grp.frac_below_kappa, weights=grp.n_ue_tti))
+        row["mean_worst_frac_below_kappa"] = float(grp.worst_frac_below_kappa.mean())
+        row["estimations_per_ue_s"] = float(grp.n_estimations.sum() / (grp.n_users * grp.duration_s).sum())
+        row["miss_rate"] = float(grp.deadline_misses.sum() / n_bursts) if n_bursts else 0.0
+        for col in ("mean_lateness_s", "max_lateness_s", "mean_queue_s", "max_queue_s", "front_end_busy",
+                    "pilot_overhead", "sum_spectral_efficiency"):
+            row[col if col.startswith(("mean_", "max_")) else f"mean_{col}"] = float(grp[col].mean())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def capacity(agg: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """Per scheme and every swept key but ``cell.users``: the largest K whose share_users_ok >= 95 %.
+
+    0 when even the smallest K studied misses it; ``k_max_studied`` says how far the sweep went (a
+    capacity equal to it is a lower bound).
+    """
+    keys = [k for k in scenario.swept if k != "cell.users"]
+    rows = []
+    for values, grp in agg.groupby(["scheme", *keys], sort=False):
+        values = values if isinstance(values, tuple) else (values,)
+        grp = grp.sort_values("n_users")
+        ok = grp[grp.share_users_ok >= CAPACITY_SHARE]
+        # the largest K such that it and every smaller K studied keep the share
+        cap = 0
+        for k, share in zip(grp.n_users, grp.share_users_ok):
+            if share < CAPACITY_SHARE:
+                break
+            cap = int(k)
+        rows.append({**dict(zip(["scheme", *keys], values)), "capacity": cap,
+                     "k_max_studied": int(grp.n_users.max()), "k_max_ok_any": int(ok.n_users.max()) if len(ok) else 0})
+    return pd.DataFrame(rows)

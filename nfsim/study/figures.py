@@ -196,6 +196,48 @@ def _tracking(agg, manifest, plt):
     return {"tracking_vs_r0.png": fig}
 
 
+_SCHEDULER_LS = {"fifo": "-", "round_robin": "--", "edf": ":"}
+
+
+def _multi_user(agg, manifest, plt):
+    """Many users on one DMA (issue 13): versus K, the share of UEs keeping >= 95 % of their TTIs above kappa,
+    the cell's pilot overhead and its sum spectral efficiency; one line per scheme (colour), scheduler (line
+    style) and every other swept key, e.g. r0 (marker)."""
+    if "n_users" not in agg.columns:
+        raise StudyError("figure 'multi_user' needs a many-user study (a [cell] table or a swept 'cell.users')")
+    group_keys = [k for k in manifest["swept"] if k in agg.columns and k not in ("cell.users", "cell.scheduler")]
+    fig, (ax_s, ax_o, ax_e) = plt.subplots(1, 3, figsize=(16, 4.8))
+    keys = ["scheme"] + (["cell.scheduler"] if "cell.scheduler" in agg.columns else []) + group_keys
+    for gi, (values, grp) in enumerate(agg.groupby(keys, sort=False)):
+        values = values if isinstance(values, tuple) else (values,)
+        label = dict(zip(keys, values))
+        scheme = label["scheme"]
+        color, _ = _style(scheme)
+        ls = _SCHEDULER_LS.get(label.get("cell.scheduler"), "-")
+        others = [label[k] for k in group_keys]
+        marker = _MARKERS[hash(tuple(others)) % len(_MARKERS)] if others else "o"
+        if group_keys:
+            marker = _MARKERS[sorted(agg[group_keys[0]].unique()).index(others[0]) % len(_MARKERS)]
+        text = ", ".join(str(v) if not isinstance(v, float) else f"{v:g}" for v in values)
+        grp = grp.sort_values("n_users")
+        ax_s.plot(grp.n_users, 100 * grp.share_users_ok, color=color, ls=ls, marker=marker, ms=4, label=text)
+        ax_o.plot(grp.n_users, 100 * grp.mean_pilot_overhead, color=color, ls=ls, marker=marker, ms=4)
+        ax_e.plot(grp.n_users, grp.mean_sum_spectral_efficiency, color=color, ls=ls, marker=marker, ms=4)
+    ax_s.axhline(95, color="0.4", lw=0.8, ls="--")
+    ax_s.set_ylabel("UEs with >= 95 % of TTIs above kappa [%]")
+    ax_o.set_ylabel("cell pilot overhead [% of air time]")
+    ax_e.set_ylabel("cell sum spectral efficiency [bit/s/Hz]")
+    for ax in (ax_s, ax_o, ax_e):
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("K, users on one DMA base station")
+        ax.grid(alpha=0.3)
+    ax_s.legend(fontsize=7, loc="lower left", title=" / ".join(keys), title_fontsize=7)
+    fig.suptitle(f"{manifest['name']}: users that keep kappa, pilot overhead and sum spectral efficiency vs K "
+                 "(line style: scheduler fifo -, round_robin --, edf :)")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return {"multi_user_vs_k.png": fig}
+
+
 def _legend(ax, ax2):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -209,7 +251,7 @@ def draw_figures(folder) -> list[Path]:
     manifest, agg = _load(folder)
     kind = manifest.get("figure", "none")
     plt = _plt()
-    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking}
+    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking, "multi_user": _multi_user}
     if kind not in makers:
         raise StudyError(f"the study in {folder} names no figure (study.figure = {kind!r})")
     need = {"kappa": "kappa", "r0": "r0", "tracking": "r0"}.get(kind)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .aggregate import aggregate, derive, summary_table
+from .aggregate import aggregate, capacity, derive, summary_table
 from .scenario import Scenario
 from .storage import StudyDir, StudyError
 from ..algorithms.tracking import get_scheme
@@ -207,7 +207,10 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
             rows = [dict(point=p, **v) for p, v in sorted(values.items())]
             study.write_csv(f"{scheme}_parameters.csv", pd.DataFrame(rows))
         study.write_csv("summary.csv", summary_table(frame, scenario))
-        study.write_csv("aggregate.csv", aggregate(frame, scenario))
+        agg = aggregate(frame, scenario)
+        study.write_csv("aggregate.csv", agg)
+        if scenario.cell is not None and "cell.users" in scenario.swept:
+            study.write_csv("capacity.csv", capacity(agg, scenario))
         return dict(tasks=len(tasks), ran=len(todo), reused=len(tasks) - len(todo))
     finally:
         if backend is not None:

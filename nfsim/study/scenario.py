@@ -29,6 +29,10 @@ Layout (every table but [study] optional)::
     [fixed]                      # how a derived benchmark (the fixed one) gets T_fix, Dr_fix, Dphi_fix
     derive = "per_point"         # "per_point" | "pooled" | "given" (use link.t_fix etc.)
 
+    [cell]                       # a many-user study (nfsim.sim.cell.CellConfig): each "trajectory" is a
+    users = 8                    # cell of K UEs, every one on the task's scheme; sweep "cell.users",
+    scheduler = "edf"            # "cell.scheduler", "cell.layout", "cell.azimuth_span" like any key
+
 Schemes come from the registry (:mod:`nfsim.algorithms.tracking.registry`): a scheme registered
 in the process (or through the ``nfsim.schemes`` entry point) is a valid name. A scheme whose
 parameters are derived from another's slots takes its derivation from a table named after it
@@ -51,10 +55,11 @@ from .._validate import NfsimTypeError, NfsimValueError, short_repr
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
-FIGURES = ("kappa", "r0", "overhead", "tracking", "none")
+FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "none")
+CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span")
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
-_TABLES = {"study", "dma", "link", "sweep", "schemes"}
+_TABLES = {"study", "dma", "link", "sweep", "schemes", "cell"}
 
 
 def _derived_tables() -> set[str]:
@@ -88,6 +93,7 @@ class Scenario:
     plugins: tuple[str, ...] = ()
     max_run_bytes: float = 0.0  # the largest memory estimate of one run over the sweep (nfsim.sim.size)
     also: tuple = ()  # more grids ([[sweep.also]]), each like ``sweep``
+    cell: dict | None = None  # a many-user study's [cell] table (None: one UE per run)
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -118,6 +124,8 @@ class Scenario:
 
     def base_value(self, key: str):
         """The value of a swept key at the base point ([link], [dma], [schemes.<name>] or their defaults)."""
+        if key.startswith("cell."):
+            return getattr(self.cell_config({}, self.schemes[0]), key[5:])
         if key.startswith("dma."):
             return getattr(self.link_config({}, self.schemes[0]).dma, key[4:])
         if "." in key:
@@ -133,6 +141,8 @@ class Scenario:
         dma = dict(self.dma)
         options = {name: dict(opts) for name, opts in (self.scheme_options or {}).items()}
         for key, value in point.items():
+            if key.startswith("cell."):
+                continue  # the cell's own (cell_config)
             if key.startswith("dma."):
                 dma[key[4:]] = value
             elif "." in key:  # <scheme>.<parameter>
@@ -151,6 +161,14 @@ class Scenario:
             link["scheme_options"] = options
         return LinkConfig.from_dict(link)
 
+    def cell_config(self, point: dict, scheme: str, *, derived: dict | None = None):
+        """The CellConfig of one point and scheme of a many-user study (every user on ``scheme``)."""
+        from ..sim import CellConfig
+
+        values = dict(self.cell or {})
+        values.update({k[5:]: v for k, v in point.items() if k.startswith("cell.")})
+        return CellConfig(self.link_config(point, scheme, derived=derived), **values)
+
     def fingerprint(self) -> str:
         """A hash of everything that changes results (not the description), for safe resumption."""
         body = {
@@ -168,6 +186,8 @@ class Scenario:
             body["plugins"] = list(self.plugins)
         if self.also:
             body["also"] = [[[k, list(v)] for k, v in grid] for grid in self.also]
+        if self.cell is not None:
+            body["cell"] = self.cell
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -197,6 +217,7 @@ class Scenario:
                       **({"also": [{k: list(v) for k, v in grid} for grid in self.also]} if self.also else {})},
             **{name: {"derive": self.derive} for name in self.schemes if name in _derived_tables()},
             **({"schemes": {k: dict(v) for k, v in self.scheme_options.items()}} if self.scheme_options else {}),
+            **({"cell": dict(self.cell)} if self.cell is not None else {}),
         }
 
 
@@ -251,7 +272,10 @@ def _grid(source: str, where: str, table: dict, schemes) -> tuple:
     link_fields = set(LinkConfig.__dataclass_fields__) - {"scheme", "dma"}
     dma_fields = set(DMA.__dataclass_fields__)
     for key, values in table.items():
-        if key.startswith("dma."):
+        if key.startswith("cell."):
+            if key[5:] not in CELL_KEYS:
+                raise ScenarioError(f"{source}: unknown key '{where}.{key}' (cell keys: {', '.join(CELL_KEYS)})")
+        elif key.startswith("dma."):
             if key[4:] not in dma_fields:
                 raise ScenarioError(f"{source}: unknown key '{where}.{key}' (DMA fields: {', '.join(sorted(dma_fields))})")
         elif "." in key:
@@ -356,10 +380,19 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         raise _err(source, "sweep.also", "a list of non-empty tables ([[sweep.also]]) of swept keys", also_raw)
     sweep = _grid(source, "sweep", sweep_raw, schemes)
     also = tuple(_grid(source, f"sweep.also[{i}]", g, schemes) for i, g in enumerate(also_raw))
+    cell = raw.get("cell")
+    if cell is not None:
+        for key in cell:
+            if key not in CELL_KEYS:
+                raise ScenarioError(f"{source}: unknown key 'cell.{key}' (known: {', '.join(CELL_KEYS)})")
+        cell = dict(cell)
+    elif any(k.startswith("cell.") for grid in (sweep, *also) for k, _ in grid):
+        cell = {}  # a swept cell key makes it a many-user study
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
-                        derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins), also=also)
+                        derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins), also=also,
+                        cell=cell)
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
@@ -369,6 +402,11 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         LinkConfig.from_dict({**link, "dma": dict(dma), **({"scheme_options": scheme_options} if scheme_options else {})})
     except (NfsimValueError, NfsimTypeError) as exc:
         raise ScenarioError(f"{source}: [link] {exc}") from None
+    if cell is not None:
+        try:
+            scenario.cell_config({}, schemes[0])
+        except (NfsimValueError, NfsimTypeError) as exc:
+            raise ScenarioError(f"{source}: [cell] {exc}") from None
     n_points = sum(math.prod(len(v) for _, v in grid) for grid in (sweep, *also))
     if n_points > 100_000:
         raise _err(source, "sweep", "at most 100000 points", n_points)
@@ -378,12 +416,13 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             where = ", ".join(f"{k}={short_repr(v)}" for k, v in point.items())
             try:
                 config = scenario.link_config(point, scheme)
+                n_users = scenario.cell_config(point, scheme).n_users if cell is not None else 1
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
             at = f"[sweep] at {where}" if where else "[link]"
             spec = get_scheme(scheme)
             try:  # the size of one run, before any work (its memory checked against one run at a time)
-                size = check_run_size(config, estimates=spec.estimates, keep_grids=False)
+                size = check_run_size(config, n_users=n_users, estimates=spec.estimates, keep_grids=False)
                 largest = max(largest, size.bytes)
                 if spec.derivation is None or not spec.derivation.needed(config.params):
                     spec.policy(config, config.params)  # the policy's own checks (e.g. a kappa it cannot solve)

@@ -55,7 +55,9 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
     n, b = scenario.trajectories, scenario.batch
     for i, point in enumerate(scenario.points()):
         for scheme in scenario.schemes:
-            stage = 1 if get_scheme(scheme).derivation is not None and scenario.derive != "given" else 0
+            # a cell derives a benchmark per user, alone on that user's track (nfsim.sim.cell)
+            stage = 1 if (get_scheme(scheme).derivation is not None and scenario.derive != "given"
+                          and scenario.cell is None) else 0
             for k, start in enumerate(range(0, n, b)):
                 tasks.append(Task(i, point, scheme, k, tuple(range(start, min(start + b, n))), stage))
     return tasks
@@ -83,6 +85,8 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
         raise RuntimeError(f"injected fault in task {task.task_id}")
     for module in scenario.plugins:  # a worker process registers the study's own schemes first
         import_plugin(module)
+    if scenario.cell is not None:
+        return _cell_rows(scenario, task, record_dir, record_first)
     config = scenario.link_config(task.point, task.scheme, derived=fixed)
     rows = []
     for j in task.trajectories:
@@ -93,6 +97,44 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
         run = simulate(config, seed=trajectory_seed(scenario.seed, task.point, j), record=record,
                        keep_grids=record is not None, check_memory=False)
         rows.append(_row(scenario, task, j, run))
+    return pd.DataFrame(rows)
+
+
+def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) -> pd.DataFrame:
+    """A many-user task: one row per cell (the cell's summary, its UEs' counts and pooled gains)."""
+    import os
+
+    from ..sim import simulate_cell
+
+    cell = scenario.cell_config(task.point, task.scheme)
+    rows = []
+    for j in task.trajectories:
+        record = None
+        if record_dir is not None and j < record_first:
+            record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-c{j:06d}.rrd")
+        result = simulate_cell(cell, seed=trajectory_seed(scenario.seed, task.point, j), record=record,
+                               check_memory=False)
+        s = dict(result.summary)
+        wall = s.pop("wall_time_s", float("nan"))
+        users = result.users
+        gains = np.concatenate([np.asarray(run.tti_columns["gain"]) for run in result.runs])
+        counts, _ = np.histogram(gains, bins=GAIN_BINS, range=(0.0, 1.0))
+        n_ue_tti = int(gains.size)
+        rows.append({
+            "point": task.point_index,
+            **{k: task.point[k] for k in scenario.swept},
+            "scheme": task.scheme,
+            "trajectory_index": j,
+            "seed": scenario.seed,
+            **{k: v for k, v in s.items() if k not in ("scheduler", "layout")},
+            "n_users_ok": int(users.kappa_ok.sum()),
+            "n_ue_tti": n_ue_tti,
+            "frac_below_kappa": float(np.mean(gains < cell.link.kappa)),
+            "n_estimations": int(users.n_estimations.sum()),
+            "mean_user_p05_gain": float(users.p05_gain.mean()),
+            "gain_hist": counts.astype(np.int64),
+            "wall_time_s": wall,
+        })
     return pd.DataFrame(rows)
 
 
