@@ -21,6 +21,13 @@ What a recording holds (timelines ``tti``, a sequence, and ``time``, a duration 
     events                estimation slots, UE requests and blockage edges (TextLog)
 plus a saved default blueprint: the 3D scene beside the gain / SNR / T_c time series and the log.
 
+A cell of several UEs (``RerunRecorder.record_cell``, a :class:`nfsim.sim.CellResult`) logs each
+UE's entities under ``world/ue<u>/...``, ``metrics/ue<u>/...`` and ``events/ue<u>`` (the array
+once, each UE in its own colour), plus the front end's occupancy:
+    frontend/holder       the UE whose burst holds the front end, -1 while it is free (Scalars, a step per burst)
+    frontend/bursts       one line per burst: whose, when, its wait and its lateness (TextLog)
+and a blueprint with the scene, every UE's gain, the occupancy and the events.
+
 Rerun is imported only here, and only when a :class:`RerunRecorder` records: saving to a file
 opens no socket. (The ``rerun`` viewer CLI sends analytics unless the environment sets ``CI``.)
 This module imports nothing of nfsim: it reads a run's tables by their column names, so the
@@ -34,7 +41,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES", "FILTER_ENTITIES"]
+__all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES", "FILTER_ENTITIES",
+           "CELL_ENTITIES", "ue_entity"]
 
 ENTITIES = (
     "world/array", "world/track", "world/ue", "world/beam", "world/grid", "world/search_circle",
@@ -42,6 +50,77 @@ ENTITIES = (
     "metrics/gain", "metrics/kappa", "metrics/snr_db", "metrics/t_c_ms", "events",
 )
 FILTER_ENTITIES = ("world/predicted_track", "world/covariance")  # only a scheme with a motion model has them
+CELL_ENTITIES = ("frontend/holder", "frontend/bursts")
+
+# a colour per UE of a cell (tab10), so tracks, positions and beams of one UE match
+_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+def ue_entity(entity: str, u: int) -> str:
+    """Where UE ``u`` of a cell logs ``entity`` (world/ue3/track, metrics/ue3/gain, events/ue3)."""
+    head, _, tail = entity.partition("/")
+    return f"{head}/ue{u}" + (f"/{tail}" if tail else "")
+
+
+class _UESink:
+    """A sink that logs one UE of a cell: its entities renamed (:func:`ue_entity`), its colour, the array once."""
+
+    _OWN_COLOUR = ("world/track", "world/ue", "world/beam")
+
+    def __init__(self, sink, u: int) -> None:
+        self.sink, self.u = sink, u
+        self.colour = _PALETTE[u % len(_PALETTE)]
+
+    def static_points(self, entity, positions, **kw):
+        if entity == "world/array":
+            if self.u == 0:
+                self.sink.static_points(entity, positions, **kw)
+            return
+        self.sink.static_points(ue_entity(entity, self.u), positions, **kw)
+
+    def static_strip(self, entity, points, **kw):
+        if entity in self._OWN_COLOUR:
+            kw["color"] = self.colour
+        self.sink.static_strip(ue_entity(entity, self.u), points, **kw)
+
+    def points(self, entity, ttis, tti_s, positions, lengths=None, **kw):
+        if entity in self._OWN_COLOUR:
+            kw["color"] = self.colour
+        self.sink.points(ue_entity(entity, self.u), ttis, tti_s, positions, lengths=lengths, **kw)
+
+    def strips(self, entity, ttis, tti_s, strips, **kw):
+        self.sink.strips(ue_entity(entity, self.u), ttis, tti_s, strips, **kw)
+
+    def scalars(self, entity, ttis, tti_s, values):
+        if entity == "metrics/kappa" and self.u:
+            return  # one kappa line for the cell
+        self.sink.scalars(entity if entity == "metrics/kappa" else ue_entity(entity, self.u), ttis, tti_s, values)
+
+    def texts(self, entity, ttis, tti_s, texts, levels):
+        self.sink.texts(ue_entity(entity, self.u), ttis, tti_s, texts, levels)
+
+
+def _log_cell(cell, sink) -> None:
+    """Every UE of a cell (its own entities) and the front end's occupancy (module docstring)."""
+    for u, run in enumerate(cell.runs):
+        _log_run(run, _UESink(sink, u))
+    b = cell.burst_columns
+    tti_s = cell.config.link.tti
+    if len(b["start"]):
+        order = np.argsort(b["start"], kind="stable")
+        start, ttis, ue = b["start"][order], b["ttis"][order], b["ue"][order]
+        # a step: the holder from each burst's first TTI, -1 from its end unless the next burst starts there
+        at = np.concatenate([start, start + ttis])
+        value = np.concatenate([ue, np.full(len(ue), -1)])
+        keep = np.ones(len(at), dtype=bool)
+        keep[len(ue):] = ~np.isin(start + ttis, start)
+        idx = np.argsort(at[keep], kind="stable")
+        sink.scalars("frontend/holder", at[keep][idx], tti_s, value[keep][idx].astype(float))
+        lines = [f"UE {u} burst TTIs {s}-{s + n - 1}, waited {q} TTIs, {'late by ' + str(d) + ' TTIs' if d else 'on time'}"
+                 for u, s, n, q, d in zip(ue, start, ttis, b["queue_ttis"][order], b["lateness_ttis"][order])]
+        levels = ["WARN" if d else "INFO" for d in b["lateness_ttis"][order]]
+        sink.texts("frontend/bursts", start, tti_s, lines, levels)
 
 
 @runtime_checkable
@@ -173,6 +252,11 @@ class MemoryRecorder:
         self.entities = {}
         _log_run(run, self)
 
+    def record_cell(self, cell) -> None:
+        self.runs.append(cell)
+        self.entities = {}
+        _log_cell(cell, self)
+
     # the sink interface -------------------------------------------------------------------
     def static_points(self, entity, positions, **_):
         self.entities[entity] = dict(kind="points", static=True, positions=np.asarray(positions))
@@ -211,6 +295,22 @@ class RerunRecorder:
     def __init__(self, path, *, application_id: str = "nfsim") -> None:
         self.path = Path(path)
         self.application_id = application_id
+
+    def record_cell(self, cell) -> None:
+        """Write a cell of several UEs (a :class:`nfsim.sim.CellResult`; module docstring)."""
+        import rerun as rr
+
+        s = cell.summary
+        rec = rr.RecordingStream(self.application_id,
+                                 recording_id=f"cell-{s['n_users']}-{s['scheduler']}-seed_{cell.seed}")
+        rec.save(self.path, default_blueprint=_cell_blueprint(s["n_users"]))
+        self._rec, self._rr = rec, rr
+        try:
+            _log_cell(cell, self)
+            rec.flush()
+        finally:
+            rec.disconnect()
+            self._rec = self._rr = None
 
     def record(self, run) -> None:
         import rerun as rr
@@ -275,6 +375,26 @@ def _blueprint():
                 rrb.TimeSeriesView(origin="metrics/snr_db", name="DL SNR [dB]"),
                 rrb.TimeSeriesView(origin="metrics/t_c_ms", name="T_c [ms]"),
                 rrb.TextLogView(origin="events", name="events"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _cell_blueprint(n_users: int):
+    import rerun.blueprint as rrb
+
+    gains = [f"metrics/ue{u}/gain" for u in range(n_users)] + ["metrics/kappa"]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name=f"array and {n_users} UEs: tracks, positions, beams, grids"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="metrics", contents=gains, name="gain G/G_opt per UE"),
+                rrb.TimeSeriesView(origin="frontend/holder", name="front end: UE holding it (-1 free)"),
+                rrb.TextLogView(origin="frontend", name="bursts"),
+                rrb.TextLogView(origin="events", name="events"),
+                row_shares=[3, 2, 2, 2],
             ),
             column_shares=[3, 2],
         ),

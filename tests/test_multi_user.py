@@ -250,3 +250,31 @@ def test_cli_compare_users_shows_every_scheduler(capsys):
         assert name in out
     assert main(["compare", "--users", "0"]) == 2
     assert "'users' must be >= 1 (got 0)" in capsys.readouterr().err
+
+
+def test_a_cell_recording_holds_every_ue_and_the_front_end(tmp_path):
+    from nfsim.recording import MemoryRecorder, RerunRecorder
+
+    cell = simulate_cell(CellConfig(nfsim.LinkConfig(r0=8.0, duration=0.05), users=3, scheduler="edf"), seed=4,
+                         keep_grids=True)
+    mem = MemoryRecorder()
+    mem.record_cell(cell)
+    for u in range(3):
+        for name in ("world/ue{u}/track", "world/ue{u}/ue", "world/ue{u}/beam", "world/ue{u}/grid",
+                     "metrics/ue{u}/gain", "events/ue{u}"):
+            assert name.format(u=u) in mem.entities, name.format(u=u)
+        gain = mem.entities[f"metrics/ue{u}/gain"]["values"]
+        assert np.array_equal(gain, np.asarray(cell.runs[u].tti_columns["gain"]))
+    holder = mem.entities["frontend/holder"]
+    b = cell.bursts.sort_values("start")
+    # at each burst's first TTI the holder is that burst's UE
+    at = dict(zip(holder["tti"].tolist(), holder["values"].tolist()))
+    assert all(at[s] == u for s, u in zip(b.start, b.ue))
+    assert set(holder["values"]) <= {-1.0, 0.0, 1.0, 2.0}
+    assert "world/array" in mem.entities and "world/ue1/array" not in mem.entities
+    path = tmp_path / "cell.rrd"
+    RerunRecorder(path).record_cell(cell)
+    import rerun.chunk as rc
+
+    entities = {c.entity_path.lstrip("/") for c in rc.RrdReader(path).stream().to_chunks()}
+    assert {"frontend/holder", "frontend/bursts", "world/array", "world/ue2/track", "metrics/ue2/gain"} <= entities
