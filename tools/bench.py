@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nfsim  # noqa: E402
 
-TARGETS = {"kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
+TARGETS = {"cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
            "predictive_vs_adaptive": 1.0}
 
 
@@ -209,6 +209,37 @@ def bench_predictive(results, quick):
     results["predictive_s_per_simulated_s"] = out
 
 
+def bench_cell(results, quick):
+    """A cell's cost per UE and simulated second against its users run alone (issue 13: within 1.3x at K = 64),
+    and its peak traced memory per UE (flat in K). r0 = 25 m, Algorithm 2, 1 s of motion, the "same" layout
+    (so UE u is the same track whatever K), K = 1, 8, 64; "alone" runs each UE of the K = 64 cell by itself
+    (nfsim.sim.streams.ue_seed); best of 3 (1 quick)."""
+    import tracemalloc
+
+    if not hasattr(nfsim, "CellConfig"):  # the code before issue 13
+        return
+    from nfsim.sim import CellConfig, simulate_cell
+    from nfsim.sim.streams import ue_seed
+
+    link = nfsim.LinkConfig(r0=25.0, duration=1.0)
+    repeats = 1 if quick else 3
+    out = {}
+    for k in (1, 8, 64):
+        cell = CellConfig(link, users=k, layout="same", scheduler="edf")
+        ue_s = sum(len(r.tti_columns["gain"]) for r in simulate_cell(cell, seed=7).runs) * link.tti
+        out[f"cell_k{k}"] = best(lambda: simulate_cell(cell, seed=7), repeats) / ue_s
+        tracemalloc.start()
+        simulate_cell(cell, seed=7)
+        out[f"peak_bytes_per_ue_k{k}"] = tracemalloc.get_traced_memory()[1] / k
+        tracemalloc.stop()
+    cell = CellConfig(link, users=64, layout="same")
+    alone_s = sum(nfsim.simulate(cfg, seed=ue_seed(7, u)).summary["duration_s"] for u, cfg in enumerate(cell.configs))
+    out["alone_k64"] = best(lambda: [nfsim.simulate(cfg, seed=ue_seed(7, u)) for u, cfg in enumerate(cell.configs)],
+                            repeats) / alone_s
+    out["ratio_k64_vs_alone"] = out["cell_k64"] / out["alone_k64"]
+    results["cell_s_per_ue_simulated_s"] = out
+
+
 def _kernel_worker(args):
     """One process's share of the scaling measurement: the gain kernel over the bench track, timed after a barrier."""
     start, repeats = args
@@ -288,6 +319,7 @@ def main(argv=None) -> int:
     bench_slot(results, args.quick)
     bench_trajectory(results, args.quick)
     bench_predictive(results, args.quick)
+    bench_cell(results, args.quick)
     bench_machine_scaling(results, args.quick)
     if not args.skip_study:
         bench_study(results, args.quick)
@@ -308,6 +340,9 @@ def main(argv=None) -> int:
         # two vCPUs share vector units: two AVX-512 loops scale 1.56-1.72x, not 2x)
         checks["study scaling within 10 % of the machine's"] = (
             results["study_trajectories_per_s"]["ratio"] >= TARGETS["study_vs_machine"] * results["machine_scaling"]["ratio"])
+    if "cell_s_per_ue_simulated_s" in results:
+        checks["cell of 64 within 1.3x of its users alone"] = (
+            results["cell_s_per_ue_simulated_s"]["ratio_k64_vs_alone"] <= TARGETS["cell_vs_alone"])
     results["targets_met"] = checks
     rows = [
         ("naive reference [ns / element / TTI]", results["naive_ns_per_element_tti"]),
