@@ -7,9 +7,9 @@
 """
 
 from .base_station import BaseStation, FrontEnd
-from .cell import CELL_FIELDS, UE_FIELDS, CellConfig, CellResult, simulate_cell
+from .cell import CELL_FIELDS, UE_FIELDS, CellConfig, CellResult
 from .config import TRAJECTORIES, LinkConfig
-from .engine import make_policy, make_trajectory, run_streams, simulate
+from .engine import make_policy, make_trajectory, run_streams, simulate, simulate_cell
 from .mobility import (
     CircleTrajectory,
     PolylineTrajectory,

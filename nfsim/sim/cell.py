@@ -1,4 +1,6 @@
-"""Many users on one DMA base station (the chapter's first future direction): :class:`CellConfig` and :func:`simulate_cell`.
+"""Many users on one DMA base station (the chapter's first future direction): :class:`CellConfig`, its results.
+
+:func:`nfsim.sim.engine.simulate_cell` runs a cell (``nfsim.simulate`` does, given a CellConfig).
 
 The model (README "Many users on one base station"):
 
@@ -47,14 +49,11 @@ import numpy as np
 import pandas as pd
 
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_scalar, short_repr
-from ..algorithms.tracking import get_scheme
 from .config import LinkConfig
-from .results import build_result
 from .schedulers import scheduler_names
-from .size import MAX_USERS, check_run_size
-from .streams import ue_seed, ue_streams
+from .size import MAX_USERS
 
-__all__ = ["CellConfig", "CellResult", "simulate_cell", "LAYOUTS", "UE_FIELDS", "CELL_FIELDS"]
+__all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "LAYOUTS", "UE_FIELDS", "CELL_FIELDS"]
 
 LAYOUTS = ("azimuth", "same")
 
@@ -210,7 +209,7 @@ class CellResult:
                 f"share_users_ok={s['share_users_ok']:.3f}, pilot_overhead={s['pilot_overhead']:.4f})")
 
 
-def _burst_columns(front_end, tti_s: float) -> dict:
+def burst_columns(front_end, tti_s: float) -> dict:
     b = front_end.bursts
     start = np.array([x.start for x in b], dtype=np.int64)
     due = np.array([x.due for x in b], dtype=np.int64)
@@ -221,75 +220,7 @@ def _burst_columns(front_end, tti_s: float) -> dict:
                 lateness_ttis=np.maximum(start - deadline, 0), queue_ttis=start - due)
 
 
-def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = False,
-                  check_memory: bool = True) -> CellResult:
-    """Simulate one cell of K UEs on one DMA base station, TTI by TTI (module docstring).
-
-    Parameters
-    ----------
-    cell : CellConfig
-    seed : int or numpy.random.SeedSequence
-        UE u draws from :func:`nfsim.sim.streams.ue_streams` ``(seed, u)``.
-    record : str or path, optional
-        A Rerun recording of the cell (every UE, the front end's occupancy; :mod:`nfsim.recording`).
-    keep_grids : bool
-        Keep every slot's grid points (recording keeps them).
-    check_memory : bool
-        As :func:`nfsim.simulate`.
-
-    Returns
-    -------
-    CellResult
-        Alone, a cell of one UE gives that UE's ``RunResult`` exactly (``runs[0]``).
-    """
-    from .engine import _derive, _run_cell, _seed_value, make_trajectory
-
-    start_wall = time.perf_counter()
-    if not isinstance(cell, CellConfig):
-        raise NfsimTypeError(f"'cell' must be a CellConfig (got {type(cell).__name__})")
-    configs = cell.configs
-    base = cell.link
-    streams = [ue_streams(seed, u) for u in range(len(configs))]
-    tracks = [make_trajectory(cfg, s["trajectory"]) for cfg, s in zip(configs, streams)]
-    # each UE until its own track ends (or the link's duration); the cell until the last one does
-    durations = [t.duration if base.duration is None else min(t.duration, base.duration) for t in tracks]
-    n_floats = [math.floor(d / base.tti + 1e-9) + 1.0 if math.isfinite(d / base.tti) else math.inf for d in durations]
-    keep_grids = keep_grids or record is not None
-    estimates = any(get_scheme(c.scheme).estimates for c in configs)
-    check_run_size(base, n_tti=max(n_floats), n_users=len(configs), estimates=estimates, keep_grids=keep_grids,
-                   memory=check_memory)
-    lengths = [int(n) for n in n_floats]
-    for u, (n, d) in enumerate(zip(lengths, durations)):
-        if n < base.initial_gap_ttis + 2:
-            raise NfsimValueError(f"'duration' must span at least {base.initial_gap_ttis + 2} TTIs of {base.tti:g} s "
-                                  f"(got {d!r}: the track of UE {u})")
-    n_tti = max(lengths)
-    members, derived = [], []
-    for u, (cfg, s, track) in enumerate(zip(configs, streams, tracks)):
-        spec = get_scheme(cfg.scheme)
-        d = None
-        if spec.derivation is not None and spec.derivation.needed(cfg.params):
-            # derived from its source scheme run alone on the same UE's track and streams
-            cfg, d = _derive(cfg, spec, ue_seed(seed, u), track, durations[u])
-        members.append((cfg, track, s))
-        derived.append(d)
-    env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids)
-    seed_value = _seed_value(seed)
-    runs = tuple(build_result(cfg, seed_value, track, ue, tracker, bs.front_end, grids, n_events=env.n_events,
-                              start_wall=start_wall, derived=d)
-                 for (cfg, track, _), (ue, tracker, grids), d in zip(members, served, derived))
-    bursts = _burst_columns(bs.front_end, base.tti)
-    users, summary = _cell_tables(cell, runs, bursts, n_tti, env.n_events)
-    summary["wall_time_s"] = time.perf_counter() - start_wall
-    result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
-    if record is not None:
-        from ..recording import RerunRecorder
-
-        RerunRecorder(record).record_cell(result)
-    return result
-
-
-def _cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int) -> tuple[pd.DataFrame, dict]:
+def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int) -> tuple[pd.DataFrame, dict]:
     """The per-UE rows and the cell's summary (module docstring: overhead and spectral efficiency)."""
     base = cell.link
     tti_s = base.tti

@@ -18,9 +18,9 @@ import tomllib
 import pandas as pd
 
 from ..algorithms.tracking import get_scheme, scheme_names, schemes
-from .cell import CellConfig, simulate_cell
+from .cell import CellConfig
 from .config import TRAJECTORIES, LinkConfig
-from .engine import simulate
+from .engine import simulate, simulate_cell
 from .schedulers import scheduler_names
 
 __all__ = ["add_sim_commands", "compare_schemes", "compare_schedulers", "format_summary", "COMPARE_COLUMNS",

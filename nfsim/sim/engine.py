@@ -32,14 +32,15 @@ import simpy
 from .._validate import NfsimTypeError, NfsimValueError
 from ..algorithms.tracking import get_scheme
 from .base_station import BaseStation, Estimator
+from .cell import CellConfig, CellResult, burst_columns, cell_tables
 from .config import LinkConfig
 from .mobility import Trajectory, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
 from .size import check_run_size
-from .streams import run_streams
+from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
 
-__all__ = ["simulate", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment"]
+__all__ = ["simulate", "simulate_cell", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment"]
 
 
 class CountingEnvironment(simpy.Environment):
@@ -158,12 +159,6 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
     return env, bs, served
 
 
-def _is_cell(config) -> bool:
-    from .cell import CellConfig
-
-    return isinstance(config, CellConfig)
-
-
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
              record=None, recorder=None, keep_grids: bool = True, check_memory: bool = True) -> RunResult:
     """Simulate one TDD link with beam tracking, TTI by TTI, event-driven (chapter Secs. 4.3-5).
@@ -210,9 +205,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     start_wall = time.perf_counter()
     if config is None:
         config = LinkConfig()
-    elif _is_cell(config):  # several UEs on one base station (nfsim.sim.cell)
-        from .cell import simulate_cell
-
+    elif isinstance(config, CellConfig):  # several UEs on one base station (nfsim.sim.cell)
         if trajectory is not None or recorder is not None:
             raise NfsimTypeError("'trajectory' and 'recorder' apply to one link, not to a CellConfig (got one)")
         return simulate_cell(config, seed, record=record, keep_grids=keep_grids, check_memory=check_memory)
@@ -254,3 +247,69 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     if recorder is not None:
         recorder.record(run)
     return run
+
+
+def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = False,
+                  check_memory: bool = True) -> CellResult:
+    """Simulate one cell of K UEs on one DMA base station, TTI by TTI (module docstring).
+
+    Parameters
+    ----------
+    cell : CellConfig
+    seed : int or numpy.random.SeedSequence
+        UE u draws from :func:`nfsim.sim.streams.ue_streams` ``(seed, u)``.
+    record : str or path, optional
+        A Rerun recording of the cell (every UE, the front end's occupancy; :mod:`nfsim.recording`).
+    keep_grids : bool
+        Keep every slot's grid points (recording keeps them).
+    check_memory : bool
+        As :func:`nfsim.simulate`.
+
+    Returns
+    -------
+    CellResult
+        Alone, a cell of one UE gives that UE's ``RunResult`` exactly (``runs[0]``).
+    """
+    start_wall = time.perf_counter()
+    if not isinstance(cell, CellConfig):
+        raise NfsimTypeError(f"'cell' must be a CellConfig (got {type(cell).__name__})")
+    configs = cell.configs
+    base = cell.link
+    streams = [ue_streams(seed, u) for u in range(len(configs))]
+    tracks = [make_trajectory(cfg, s["trajectory"]) for cfg, s in zip(configs, streams)]
+    # each UE until its own track ends (or the link's duration); the cell until the last one does
+    durations = [t.duration if base.duration is None else min(t.duration, base.duration) for t in tracks]
+    n_floats = [math.floor(d / base.tti + 1e-9) + 1.0 if math.isfinite(d / base.tti) else math.inf for d in durations]
+    keep_grids = keep_grids or record is not None
+    estimates = any(get_scheme(c.scheme).estimates for c in configs)
+    check_run_size(base, n_tti=max(n_floats), n_users=len(configs), estimates=estimates, keep_grids=keep_grids,
+                   memory=check_memory)
+    lengths = [int(n) for n in n_floats]
+    for u, (n, d) in enumerate(zip(lengths, durations)):
+        if n < base.initial_gap_ttis + 2:
+            raise NfsimValueError(f"'duration' must span at least {base.initial_gap_ttis + 2} TTIs of {base.tti:g} s "
+                                  f"(got {d!r}: the track of UE {u})")
+    n_tti = max(lengths)
+    members, derived = [], []
+    for u, (cfg, s, track) in enumerate(zip(configs, streams, tracks)):
+        spec = get_scheme(cfg.scheme)
+        d = None
+        if spec.derivation is not None and spec.derivation.needed(cfg.params):
+            # derived from its source scheme run alone on the same UE's track and streams
+            cfg, d = _derive(cfg, spec, ue_seed(seed, u), track, durations[u])
+        members.append((cfg, track, s))
+        derived.append(d)
+    env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids)
+    seed_value = _seed_value(seed)
+    runs = tuple(build_result(cfg, seed_value, track, ue, tracker, bs.front_end, grids, n_events=env.n_events,
+                              start_wall=start_wall, derived=d)
+                 for (cfg, track, _), (ue, tracker, grids), d in zip(members, served, derived))
+    bursts = burst_columns(bs.front_end, base.tti)
+    users, summary = cell_tables(cell, runs, bursts, n_tti, env.n_events)
+    summary["wall_time_s"] = time.perf_counter() - start_wall
+    result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
+    if record is not None:
+        from ..recording import RerunRecorder
+
+        RerunRecorder(record).record_cell(result)
+    return result

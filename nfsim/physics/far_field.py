@@ -1,0 +1,158 @@
+"""Far-field (plane-wave) beams of the DMA, beside the chapter's focused ones (the 5G NR baseline, issue 14).
+
+The DMA is planar: its elements sit at [x_e, 0, z_e] (x along the strips' row, z up the strips,
+:mod:`nfsim.physics.dma`), and the UE plane z = 0 lies below it. A plane wave leaving the array
+centre c = [0, 0, z_c] (z_c = z0 + (N_e - 1) d_e / 2) towards the unit direction
+u = [u_x, u_y, u_z] (u_y > 0) has, at element e, the phase of the far-field distance expansion
+|p - e| ~ |p - c| - u . (e - c): the **far-field steering vector**
+
+    [a_ff(u_x, u_z)]_e = exp(+j 2 pi (u_x x_e + u_z (z_e - z_c)) / lambda)
+
+(referenced to the centre, so a_ff = lim_{R -> inf} a(c + R u) exp(+j 2 pi R / lambda)). A direction
+is two direction cosines: u_x (the azimuth, u_x = cos(phi) cos(el)) and u_z = -sin(el) (the
+elevation el below the horizon: every UE-plane point is seen at u_z < 0, u_z -> 0 as r -> inf).
+The DMA realises a plane-wave beam with its Lorentzian-constrained weights exactly as the
+chapter's focused ones (Sec. 3.1): theta = angle(a_ff) + beta rho, so the beam is
+0.5 (a_ff + j e^{-j beta rho}) / sqrt(N) per element and its gain relative to G_opt at a UE is
+|sum w a*(p) a_ff|^2 / (sum w)^2 (w the microstrip taper), the same form as
+:func:`nfsim.physics.relative_gain` with a_ff in place of the focusing vector.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .._validate import NfsimValueError, check_real
+from .dma import DMA, check_dma
+from .phasor import cis2pi
+
+__all__ = ["array_centre_height", "direction_cosines", "far_field_vector", "far_field_gain", "plane_wave_weights",
+           "FarFieldGain"]
+
+
+def array_centre_height(dma: DMA) -> float:
+    """z_c = z0 + (N_e - 1) d_e / 2, the height of the array centre above the UE plane [m]."""
+    check_dma(dma)
+    return float(dma.height + 0.5 * (dma.n_elements - 1) * dma.element_spacing)
+
+
+def direction_cosines(dma: DMA, r, phi) -> tuple[np.ndarray, np.ndarray]:
+    """(u_x, u_z) of the direction from the array centre to the UE-plane point (r cos phi, r sin phi, 0).
+
+    u_x = r cos(phi) / R, u_z = -z_c / R with R = sqrt(r^2 + z_c^2) (module docstring).
+    """
+    r = check_real("r", r, gt=0.0)
+    phi = check_real("phi", phi)
+    zc = array_centre_height(dma)
+    big_r = np.sqrt(r * r + zc * zc)
+    return r * np.cos(phi) / big_r, -zc / big_r
+
+
+def _check_direction(ux, uz):
+    ux = check_real("u_x", ux)
+    uz = check_real("u_z", uz)
+    if np.any(ux * ux + uz * uz >= 1.0):
+        raise NfsimValueError("'u_x' and 'u_z' must be direction cosines with u_x^2 + u_z^2 < 1 (the direction "
+                              "points into y > 0)")
+    return np.broadcast_arrays(ux, uz)
+
+
+def far_field_vector(dma: DMA, ux, uz) -> np.ndarray:
+    """The far-field steering vector a_ff(u_x, u_z) (module docstring), shape ``broadcast(ux, uz).shape + (N,)``."""
+    check_dma(dma)
+    ux, uz = _check_direction(ux, uz)
+    pos = dma.element_positions
+    zc = array_centre_height(dma)
+    phase = (ux[..., None] * pos[:, 0] + uz[..., None] * (pos[:, 2] - zc)) / dma.wavelength
+    return np.exp(2j * np.pi * phase)
+
+
+def plane_wave_weights(dma: DMA, ux, uz) -> np.ndarray:
+    """The Lorentzian analog weights of a plane-wave beam: 0.5 (j + e^{j(angle a_ff + beta rho)}) / sqrt(N_e).
+
+    As :func:`nfsim.physics.analog_weights` with the far-field steering vector (Sec. 3.1).
+    """
+    a = far_field_vector(dma, ux, uz)
+    theta = np.angle(a) + dma.microstrip_wavenumber * dma.feed_distance
+    return 0.5 * (1j + np.exp(1j * theta)) / np.sqrt(dma.n_elements)
+
+
+def far_field_gain(dma: DMA, r, phi, ux, uz) -> np.ndarray:
+    """Relative gain G / G_opt at the UE (r, phi) of the plane-wave beam towards (u_x, u_z), in [0, 1].
+
+    |sum_e w_e a_e*(r, phi) a_ff,e(u_x, u_z)|^2 / (sum_e w_e)^2, element by element (the reference of
+    :class:`FarFieldGain`); positions and directions broadcast.
+    """
+    from .channel import element_distances
+
+    check_dma(dma)
+    r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
+    ux, uz = _check_direction(ux, uz)
+    r, phi, ux, uz = np.broadcast_arrays(r, phi, ux, uz)
+    d = element_distances(dma, r, phi)
+    pos = dma.element_positions
+    zc = array_centre_height(dma)
+    # a* a_ff = exp(+j 2 pi (d + u . (e - c)) / lambda)
+    phase = (d + ux[..., None] * pos[:, 0] + uz[..., None] * (pos[:, 2] - zc)) / dma.wavelength
+    w = dma.amplitude_taper
+    total = np.sum(w * np.exp(2j * np.pi * (phase - np.floor(phase))), axis=-1)
+    return np.minimum(np.abs(total) ** 2 / np.sum(w) ** 2, 1.0)
+
+
+@numba.njit(fastmath=True, cache=True, nogil=True)
+def _ff_gains(r, phi, ux, uz, inv_lam2, inv_lam, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
+    """out[p] = |sum_i w_i e^{j 2 pi (d_i(p) + u_x x_i + u_z z_i) / lambda}|^2 / norm (one beam, many UEs)."""
+    n = bx.shape[0]
+    for p in range(r.shape[0]):
+        ap = r[p] * r[p] * inv_lam2
+        bp = -2.0 * r[p] * math.cos(phi[p])
+        sr = 0.0
+        si = 0.0
+        for i in range(n):
+            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) + ux * xl[i] + uz * zl[i]
+            cyc -= np.floor(cyc + 0.5)
+            re, im = cis2pi(cyc)
+            sr += w[i] * re
+            si += w[i] * im
+        out[p] = min((sr * sr + si * si) / norm, 1.0)
+
+
+class FarFieldGain:
+    """The relative gain of one plane-wave beam at many UE positions: a compiled plan (``far_field_gain``'s fast path).
+
+    Distances in wavelengths as :class:`nfsim.physics.BeamGain` computes them (d / lambda =
+    sqrt(r^2 / lambda^2 - 2 r cos(phi) x / lambda^2 + (x^2 + h^2) / lambda^2)); tested against
+    :func:`far_field_gain` in tests/test_far_field.py.
+    """
+
+    def __init__(self, dma: DMA, ux: float, uz: float) -> None:
+        check_dma(dma)
+        ux, uz = (float(v) for v in _check_direction(ux, uz))
+        self.dma, self.ux, self.uz = dma, ux, uz
+        lam = dma.wavelength
+        pos = dma.element_positions
+        self._inv_lam2 = 1.0 / (lam * lam)
+        self._inv_lam = 1.0 / lam
+        self._bx = np.ascontiguousarray(pos[:, 0] / (lam * lam))
+        self._bc = np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam))
+        self._xl = np.ascontiguousarray(pos[:, 0] / lam)
+        self._zl = np.ascontiguousarray((pos[:, 2] - array_centre_height(dma)) / lam)
+        self._w = np.ascontiguousarray(dma.amplitude_taper)
+        self._norm = float(np.sum(self._w)) ** 2
+
+    def gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Relative gains at float64 arrays r > 0, phi of one shape (unchecked: the simulator's hot path)."""
+        r = np.ascontiguousarray(r, dtype=np.float64).reshape(-1)
+        phi = np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
+        out = np.empty(r.size)
+        _ff_gains(r, phi, self.ux, self.uz, self._inv_lam2, self._inv_lam, self._bx, self._bc, self._xl, self._zl,
+                  self._w, self._norm, out)
+        return out
+
+    def __call__(self, r, phi) -> np.ndarray:
+        """Relative gains at (r, phi) (validated, broadcast together)."""
+        r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
+        return self.gains(r.ravel(), phi.ravel()).reshape(r.shape)

@@ -1,0 +1,99 @@
+"""Far-field (plane-wave) beams of the DMA (nfsim.physics.far_field): brute force, limits and measured values."""
+
+import numpy as np
+import pytest
+
+import nfsim
+from nfsim.physics.far_field import (FarFieldGain, array_centre_height, direction_cosines, far_field_gain,
+                                     far_field_vector, plane_wave_weights)
+
+
+def _brute(dma, r, phi, ux, uz):
+    """Element by element: the exact distances and the plane-wave phases, one loop."""
+    zc = array_centre_height(dma)
+    p = np.array([r * np.cos(phi), r * np.sin(phi), 0.0])
+    total, wsum = 0j, 0.0
+    for e, w in zip(dma.element_positions, dma.amplitude_taper):
+        d = np.linalg.norm(p - e)
+        a = np.exp(-2j * np.pi * d / dma.wavelength)
+        aff = np.exp(2j * np.pi * (ux * e[0] + uz * (e[2] - zc)) / dma.wavelength)
+        total += w * np.conj(a) * aff
+        wsum += w
+    return abs(total) ** 2 / wsum**2
+
+
+@pytest.mark.parametrize("dma", [nfsim.DMA(n_microstrips=4, n_elements=30), nfsim.DMA(n_microstrips=3, n_elements=40,
+                                                                                      attenuation=2.0)])
+def test_the_gain_is_the_element_by_element_correlation(dma):
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        r, phi = rng.uniform(2, 60), rng.uniform(0.4, 2.7)
+        ux, uz = rng.uniform(-0.7, 0.7), rng.uniform(-0.5, 0.0)
+        ref = _brute(dma, r, phi, ux, uz)
+        assert far_field_gain(dma, r, phi, ux, uz) == pytest.approx(ref, abs=1e-10)
+        assert FarFieldGain(dma, ux, uz)(r, phi) == pytest.approx(ref, abs=1e-9)
+
+
+def test_a_focused_beam_becomes_the_plane_wave_as_its_focus_recedes():
+    dma = nfsim.DMA()
+    zc = array_centre_height(dma)
+    ux, uz = 0.3, -0.05
+    uy = np.sqrt(1 - ux * ux - uz * uz)
+    aff = far_field_vector(dma, ux, uz)
+    errors = []
+    for big_r in (1e3, 1e4, 1e5, 1e6):
+        p = np.array([0.0, 0.0, zc]) + big_r * np.array([ux, uy, uz])
+        d = np.linalg.norm(p - dma.element_positions, axis=1)
+        a = np.exp(-2j * np.pi * d / dma.wavelength)
+        errors.append(1 - abs(np.vdot(a, aff)) / dma.n_total)  # |a^H a_ff| / N -> 1
+    assert errors[-1] < 1e-6
+    assert all(b < a for a, b in zip(errors, errors[1:]))  # monotone, ~ aperture^2 / (lambda R)
+    # the phase error falls as 1 / R, the lost amplitude as its square
+    assert errors[0] / errors[2] == pytest.approx(1e4, rel=0.05)
+
+
+def test_plane_wave_weights_realise_the_steering_vector_like_the_focused_ones():
+    dma = nfsim.DMA(n_microstrips=2, n_elements=20)
+    q = plane_wave_weights(dma, 0.2, -0.1)
+    prop = nfsim.microstrip_propagation(dma)
+    beam = prop * q * np.sqrt(1.0 / dma.n_microstrips)  # P_m Q v with P_b = 1
+    expected = 0.5 * np.sqrt(1.0 / dma.n_total) * (far_field_vector(dma, 0.2, -0.1)
+                                                   + 1j * np.exp(-1j * dma.microstrip_wavenumber * dma.feed_distance))
+    assert np.allclose(beam, expected, atol=1e-12)
+
+
+def test_a_plane_wave_at_a_broadside_ue_loses_the_near_field_and_recovers_far_away():
+    # the issue's measurement: 0.07 at r0 = 5 m, 0.09 at 15 m, 0.76 at 45 m, 0.95 at 100 m, 0.99 at 200 m
+    dma = nfsim.DMA()
+    got = {}
+    for r0 in (5.0, 15.0, 45.0, 100.0, 200.0):
+        r = float(dma.r_from_r0(r0))
+        ux, uz = direction_cosines(dma, r, np.pi / 2)
+        got[r0] = float(far_field_gain(dma, r, np.pi / 2, ux, uz))
+    assert got[5.0] == pytest.approx(0.07, abs=0.01) and got[15.0] == pytest.approx(0.09, abs=0.01)
+    assert got[45.0] == pytest.approx(0.76, abs=0.01) and got[100.0] == pytest.approx(0.95, abs=0.01)
+    assert got[200.0] == pytest.approx(0.99, abs=0.01)
+
+
+def test_a_beam_in_the_ue_plane_is_the_focused_beam_at_infinity_and_misses_the_ue_below_it():
+    # a beam focused at 1e7 m in the UE plane is the plane wave towards it (u_z = -z_c / 1e7 ~ 0); measured
+    # here: 0.9 % of G_opt at r0 = 45 m, 5.4 % at 100 m, 9.5 % at 200 m, 61 % at 400 m (the issue's
+    # "< 1 % even at 200 m" holds up to ~50 m only: the elevation offset z_c / R shrinks with range)
+    dma = nfsim.DMA()
+    got = []
+    for r0 in (45.0, 100.0, 200.0, 400.0):
+        r = float(dma.r_from_r0(r0))
+        plane = float(far_field_gain(dma, r, np.pi / 2, 0.0, 0.0))
+        # the focus's own direction (u_z = -1.5e-7): the limit up to the Fresnel term ~ 1 m^2 / (lambda 1e7 m)
+        towards = float(far_field_gain(dma, r, np.pi / 2, *direction_cosines(dma, 1e7, np.pi / 2)))
+        assert towards == pytest.approx(float(nfsim.relative_gain(dma, r, np.pi / 2, 1e7, np.pi / 2)), abs=1e-6)
+        got.append(plane)
+    assert got[0] < 0.01 and got == sorted(got)
+    assert got[-1] == pytest.approx(0.614, abs=0.005)
+
+
+def test_bad_directions_are_refused_in_one_line():
+    with pytest.raises(nfsim.NfsimValueError, match=r"u_x\^2 \+ u_z\^2 < 1"):
+        far_field_vector(nfsim.DMA(), 0.8, -0.7)
+    with pytest.raises(nfsim.NfsimValueError, match=r"'u_x' must be a number, not NaN \(got nan\)"):
+        FarFieldGain(nfsim.DMA(), float("nan"), 0.0)
