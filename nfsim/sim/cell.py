@@ -33,6 +33,16 @@ The model (README "Many users on one base station"):
 - **Duration**: each UE until its own track ends (or the link's ``duration``): it then leaves the
   cell; the cell runs until the last one leaves, and its overhead is over that time.
 
+Results (:class:`CellResult`): ``runs[u]`` is UE u's :class:`~nfsim.sim.results.RunResult` (its
+``pilot`` column marks every UE's bursts, the TTIs without DL for anyone; its own summary's
+``pilot_overhead`` and ``spectral_efficiency`` count only its own bursts, as if alone); ``users``
+has one row per UE (:data:`UE_FIELDS`: ``kappa_ok`` is at most 5 % of its TTIs below kappa,
+lateness and queueing in TTIs over its bursts, ``spectral_efficiency`` the cell's
+w_u (1 - cell overhead) E[log2(1 + SNR)]); ``summary`` the cell (:data:`CELL_FIELDS`: gains pooled
+over every UE's TTIs, ``share_users_ok`` the share of UEs with ``kappa_ok``, ``miss_rate`` the
+deadline misses over all bursts, ``mean_lateness_s`` / ``mean_queue_s`` means over all bursts
+(on-time ones count 0), ``front_end_busy`` the share of TTIs with a burst on air).
+
 Deadlines (:class:`~nfsim.sim.base_station.Burst`): a scheduled burst's deadline is the TTI its
 scheme's coherence interval expires, an outage request's its arrival; a burst that starts after
 its deadline is a **deadline miss** (lateness = start - deadline), its queueing delay start - due.

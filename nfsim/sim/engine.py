@@ -251,7 +251,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
 
 def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = False,
                   check_memory: bool = True) -> CellResult:
-    """Simulate one cell of K UEs on one DMA base station, TTI by TTI (module docstring).
+    """Simulate one cell of K UEs on one DMA base station, TTI by TTI (the model: :mod:`nfsim.sim.cell`).
 
     Parameters
     ----------
