@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from .aggregate import aggregate, derive, summary_table
+from .cluster import ClientTLS, Scheduler
 from .scenario import Scenario
 from .storage import StudyDir, StudyError
 from ..algorithms.tracking import get_scheme
@@ -83,14 +84,11 @@ class _Serial:
 
 
 class _Dask:
-    def __init__(self, workers: int | None, scheduler: str | None) -> None:
+    def __init__(self, workers: int | None, scheduler: Scheduler | None) -> None:
         from dask.distributed import Client, LocalCluster
 
-        if scheduler:
-            try:
-                self.client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as exc:
-                raise StudyError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        if scheduler is not None:
+            self.client = scheduler.connect(timeout="10s")  # StudyError in one line if it cannot
             self.cluster = None
         else:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -138,12 +136,20 @@ def _check_memory(scenario: Scenario, parallel: int) -> None:
 
 
 def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: str | None = None,
-              record_first: int = 0, progress: bool = True, order: str = "forward") -> dict:
+              tls: ClientTLS | None = None, record_first: int = 0, progress: bool = True,
+              order: str = "forward") -> dict:
     """Run (or resume) a study into ``out``; returns counts. ``workers=0`` runs serially in-process.
 
+    ``scheduler`` is the address of a running Dask scheduler (``tls://HOST:PORT``, with the
+    client's files in ``tls``; ``tcp://`` only on loopback, it warns otherwise).
     ``order="reverse"`` submits tasks in reverse (to show results do not depend on order).
     """
-    if not scheduler:  # before anything is written
+    # before anything is written: the address and the TLS files (no network yet), or the local memory
+    target = Scheduler.parse(scheduler, tls) if scheduler is not None else None
+    if tls is not None and target is None:
+        raise StudyError("TLS files are for a running scheduler (--scheduler tls://HOST:PORT); the local cluster "
+                         "of --workers is on loopback and needs none")
+    if target is None:
         _check_memory(scenario, max(1, workers or 1))
     study = StudyDir(out)
     tasks = plan_tasks(scenario)
@@ -177,7 +183,7 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
                 meter.step(f"{task.task_id} FAILED: {_one_line(exc)}")
 
         if todo:
-            backend = _Serial() if (workers == 0 and not scheduler) else _Dask(workers, scheduler)
+            backend = _Serial() if (workers == 0 and target is None) else _Dask(workers, target)
         derived_schemes = [t.scheme for t in tasks if t.stage == 1]
         derived_schemes = list(dict.fromkeys(derived_schemes))
         for stage in (0, 1):
