@@ -292,6 +292,7 @@ class Scheduler:
                     f"{self.port} with {_FILES}")
         if isinstance(exc, (OSError, TimeoutError)) and "Timed out" in str(exc):
             hint = "" if secure else f"; if it runs TLS, use tls://{self.host}:{self.port} and the --tls-* files"
+            detail = "no answer" if "Timed out" in detail else detail  # Dask's own message repeats the address
             return f"cannot reach {where} within {timeout} ({detail}): check the host, the port and the firewall{hint}"
         return f"cannot connect to {where}: {detail}"
 
