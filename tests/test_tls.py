@@ -274,7 +274,8 @@ def test_loopback_rule():
 def test_the_warning_is_a_python_warning_for_api_callers():
     target = Scheduler.parse("tcp://0.0.0.0:9")  # nothing listens there either
     with pytest.warns(InsecureSchedulerWarning, match="plain TCP off loopback"):
-        with pytest.raises(StudyError, match="connection refused"):
+        # Dask retries a refused connection until its timeout: on a loaded machine the 1 s can end first
+        with pytest.raises(StudyError, match="connection refused|no answer"):
             target.connect(timeout="1s")
 
 
