@@ -1,5 +1,5 @@
 """Command line: ``nfsim`` (= ``nfsim compare``) compares the tracking schemes; ``nfsim report`` prints the
-beam analysis of a DMA; ``nfsim simulate`` runs one link."""
+beam analysis of a DMA; ``nfsim simulate`` runs one link; ``nfsim view`` replays a recording."""
 
 from __future__ import annotations
 
@@ -53,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .sim.commands import add_sim_commands
 
     add_sim_commands(sub, _add_dma_args, _dma)
+    from .viewer import add_view_command
+
+    add_view_command(sub)
     return parser
 
 

@@ -36,10 +36,11 @@ ALLOWED = {
     "physics": set(),
     "algorithms": {"physics"},
     "recording": set(),  # a sink for finished runs: reads their tables by column name
+    "viewer": set(),  # `nfsim view`: checks a recording file and runs the Rerun viewer on it
     "sim": {"physics", "algorithms", "recording"},
     "report": {"physics"},
     "study": {"physics", "algorithms", "sim", "recording"},
-    "cli": {"physics", "algorithms", "sim", "recording", "report", "study"},
+    "cli": {"physics", "algorithms", "sim", "recording", "report", "study", "viewer"},
 }
 SHARED = {"_validate", "_simd", "validation"}  # shared modules, open to every layer
 # third-party package -> the layers that may import it
@@ -50,7 +51,7 @@ HEAVY = {
     "dask": {"study"},
     "distributed": {"study"},
     "matplotlib": {"study"},
-    "rerun": {"recording"},
+    "rerun": {"recording", "viewer"},
     "psutil": {"sim", "study"},
 }
 
