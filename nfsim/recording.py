@@ -19,7 +19,9 @@ What a recording holds (timelines ``tti``, a sequence, and ``time``, a duration 
     metrics/snr_db        DL SNR [dB], one per TTI (Scalars)
     metrics/t_c_ms        T_c scheduled after each slot [ms] (Scalars)
     events                estimation slots, UE requests and blockage edges (TextLog)
-plus a saved default blueprint: the 3D scene beside the gain / SNR / T_c time series and the log.
+plus a saved default blueprint: the 3D scene (seen from above and behind the array, the UE, beam
+focus and grid points drawn in screen points so they show at any range) beside the gain / SNR /
+T_c time series (each in a fixed colour), above the event log across the full width.
 
 Rerun is imported only here, and only when a :class:`RerunRecorder` records: saving to a file
 opens no socket. (The ``rerun`` viewer CLI sends analytics unless the environment sets ``CI``.)
@@ -218,7 +220,7 @@ class RerunRecorder:
         s = run.summary
         rec = rr.RecordingStream(self.application_id,
                                  recording_id=f"{s['scheme']}-r0_{s['r0_m']:g}-seed_{s['seed']}")
-        rec.save(self.path, default_blueprint=_blueprint())
+        rec.save(self.path, default_blueprint=_blueprint(run))
         self._rec, self._rr = rec, rr
         try:
             _log_run(run, self)
@@ -264,19 +266,58 @@ class RerunRecorder:
                                columns=self._rr.TextLog.columns(text=list(texts), level=list(levels)))
 
 
-def _blueprint():
+def _eye(run):
+    """A camera above and behind the array, looking over it at the track (the default orbit frames the bounding
+    box from a low corner, where the array, 1 m tall, and a track tens of metres away both end up tiny)."""
     import rerun.blueprint as rrb
 
+    x, y = run.tti.x_m.to_numpy(dtype=float), run.tti.y_m.to_numpy(dtype=float)
+    if not (x.size and np.isfinite(x).all() and np.isfinite(y).all()):
+        return None
+    # the midpoint between the array (at the origin) and the track's centre; the camera backs off by the distance
+    cx, cy = 0.5 * (x.min() + x.max()), 0.5 * (y.min() + y.max())
+    reach = max(float(np.hypot(cx, cy)), float(np.ptp(x)), float(np.ptp(y)), 1.0)
+    target = (0.5 * cx, 0.5 * cy, 0.0)
+    return rrb.EyeControls3D(position=(0.5 * cx, 0.5 * cy - 0.75 * reach, 0.9 * reach), look_target=target,
+                             eye_up=(0.0, 0.0, 1.0))
+
+
+def _blueprint(run=None):
+    """The default layout: the scene and the three time series side by side above a full-width event log."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    # markers in screen points: at the scale of a track (tens of metres) radii of centimetres are sub-pixel
+    marks = {"/world/array": rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.5)),
+             "/world/ue": rr.Points3D.from_fields(radii=rr.Radius.ui_points(6.0)),
+             "/world/beam": rr.Points3D.from_fields(radii=rr.Radius.ui_points(4.5)),
+             "/world/grid": rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.5))}
+    series = {"/metrics/gain": rr.SeriesLines.from_fields(colors=[(31, 119, 180)], names=["gain G/G_opt"]),
+              "/metrics/kappa": rr.SeriesLines.from_fields(colors=[(214, 39, 40)], names=["kappa"]),
+              "/metrics/snr_db": rr.SeriesLines.from_fields(colors=[(44, 160, 44)], names=["SNR [dB]"]),
+              "/metrics/t_c_ms": rr.SeriesLines.from_fields(colors=[(255, 127, 14)], names=["T_c [ms]"])}
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="array, track, UE, beam focus, search grid"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="metrics", contents=["metrics/gain", "metrics/kappa"], name="gain G/G_opt"),
-                rrb.TimeSeriesView(origin="metrics/snr_db", name="DL SNR [dB]"),
-                rrb.TimeSeriesView(origin="metrics/t_c_ms", name="T_c [ms]"),
-                rrb.TextLogView(origin="events", name="events"),
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="scene: array, track, UE (green), beam focus (red), "
+                                  "search grid and circle (yellow)", eye_controls=None if run is None else _eye(run),
+                                  overrides=marks),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="metrics", contents=["metrics/gain", "metrics/kappa"],
+                                       name="gain G/G_opt and kappa",
+                                       overrides={k: series[k] for k in ("/metrics/gain", "/metrics/kappa")}),
+                    rrb.TimeSeriesView(origin="metrics/snr_db", name="DL SNR [dB]",
+                                       overrides={"/metrics/snr_db": series["/metrics/snr_db"]}),
+                    rrb.TimeSeriesView(origin="metrics/t_c_ms", name="T_c scheduled after each slot [ms]",
+                                       overrides={"/metrics/t_c_ms": series["/metrics/t_c_ms"]}),
+                ),
+                column_shares=[1, 1],
             ),
-            column_shares=[3, 2],
+            # full width, without the entity-path column: the messages are long and all come from /events
+            rrb.TextLogView(origin="events", name="events: estimation slots, UE requests, blockages",
+                            columns=rrb.TextLogColumns(text_log_columns=[
+                                rrb.encodings.TextLogColumn("entitypath", visible=False), "loglevel", "body"])),
+            row_shares=[3, 1],
         ),
         collapse_panels=True,
     )

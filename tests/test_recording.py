@@ -145,3 +145,19 @@ def test_a_predictive_run_records_its_predicted_track_ellipses_and_search_region
     centres = np.array([np.asarray(c[0])[:-1, :2].mean(axis=0) for c in circles])
     np.testing.assert_allclose(centres[:, 0], est.centre_r_m * np.cos(est.centre_phi_rad), atol=1e-3)
     assert len(memory.entities["world/predicted_track"]["tti"]) == len(slots)
+
+
+def test_the_blueprint_builds_in_strict_mode(recorded, tmp_path):
+    """Rerun only logs a warning for a blueprint field it cannot convert; strict mode makes that an error."""
+    import rerun as rr
+
+    run, _, _ = recorded
+    strict = rr.strict_mode()
+    rr.set_strict_mode(True)
+    try:
+        RerunRecorder(tmp_path / "strict.rrd").record(run)
+    finally:
+        rr.set_strict_mode(strict)
+    import rerun.chunk as rc
+
+    assert len(rc.RrdReader(tmp_path / "strict.rrd").blueprints()) == 1
