@@ -424,20 +424,42 @@ def _blueprint(run=None):
 
 
 def _cell_blueprint(n_users: int):
+    """A cell's layout: the scene with every UE beside their gains and the front end's occupancy, the logs below."""
+    import rerun as rr
     import rerun.blueprint as rrb
 
+    # as the single run's: markers in screen points, each UE's series in its own colour and named
+    marks = {"/world/array": rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.5))}
+    series = {"/metrics/kappa": rr.SeriesLines.from_fields(colors=[(0, 0, 0)], names=["kappa"]),
+              "/frontend/holder": rr.SeriesLines.from_fields(colors=[(90, 90, 90)], names=["UE on the front end"])}
+    for u in range(n_users):
+        marks[f"/world/ue{u}/ue"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(6.0))
+        marks[f"/world/ue{u}/beam"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(4.0))
+        marks[f"/world/ue{u}/grid"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.2))
+        series[f"/metrics/ue{u}/gain"] = rr.SeriesLines.from_fields(colors=[_PALETTE[u % len(_PALETTE)]],
+                                                                    names=[f"UE {u}"])
     gains = [f"metrics/ue{u}/gain" for u in range(n_users)] + ["metrics/kappa"]
+    hide_path = rrb.TextLogColumns(text_log_columns=[rrb.encodings.TextLogColumn("entitypath", visible=False),
+                                                     "loglevel", "body"])
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name=f"array and {n_users} UEs: tracks, positions, beams, grids"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="metrics", contents=gains, name="gain G/G_opt per UE"),
-                rrb.TimeSeriesView(origin="frontend/holder", name="front end: UE holding it (-1 free)"),
-                rrb.TextLogView(origin="frontend", name="bursts"),
-                rrb.TextLogView(origin="events", name="events"),
-                row_shares=[3, 2, 2, 2],
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name=f"scene: the array and {n_users} UEs (a colour each): "
+                                  "tracks, positions, beam foci, search grids", overrides=marks),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="metrics", contents=gains, name="gain G/G_opt per UE and kappa",
+                                       overrides={k: v for k, v in series.items() if k.startswith("/metrics")}),
+                    rrb.TimeSeriesView(origin="frontend/holder", name="front end: the UE whose burst holds it (-1: free)",
+                                       overrides={"/frontend/holder": series["/frontend/holder"]}),
+                    row_shares=[3, 2],
+                ),
+                column_shares=[1, 1],
             ),
-            column_shares=[3, 2],
+            rrb.Horizontal(
+                rrb.TextLogView(origin="frontend", name="bursts: whose, when, wait, lateness", columns=hide_path),
+                rrb.TextLogView(origin="events", name="events per UE (entity events/ue<u>)"),
+            ),
+            row_shares=[3, 1],
         ),
         collapse_panels=True,
     )

@@ -278,3 +278,19 @@ def test_a_cell_recording_holds_every_ue_and_the_front_end(tmp_path):
 
     entities = {c.entity_path.lstrip("/") for c in rc.RrdReader(path).stream().to_chunks()}
     assert {"frontend/holder", "frontend/bursts", "world/array", "world/ue2/track", "metrics/ue2/gain"} <= entities
+
+
+def test_the_cell_blueprint_builds_in_strict_mode(tmp_path):
+    import rerun as rr
+    import rerun.chunk as rc
+
+    from nfsim.recording import RerunRecorder
+
+    cell = simulate_cell(CellConfig(nfsim.LinkConfig(r0=25.0, duration=0.02), users=8), seed=1, keep_grids=True)
+    strict = rr.strict_mode()
+    rr.set_strict_mode(True)
+    try:
+        RerunRecorder(tmp_path / "cell.rrd").record_cell(cell)
+    finally:
+        rr.set_strict_mode(strict)
+    assert len(rc.RrdReader(tmp_path / "cell.rrd").blueprints()) == 1
