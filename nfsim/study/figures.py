@@ -179,6 +179,7 @@ def _tracking(agg, manifest, plt):
         ax_b.axhline(1.0, color="0.4", lw=0.8, ls="--")
         ax_b.set_ylabel("tracks > 5 % of TTIs below kappa [%]")
         ax_b.set_yscale("symlog", linthresh=1.0)
+        ax_b.set_ylim(bottom=0.0)  # a share: the symlog axis would otherwise reach below 0
         for ax in axes[row]:
             ax.set_xlabel(x if x != "r0" else "r0, distance from the array centre [m]")
             ax.grid(alpha=0.3)
