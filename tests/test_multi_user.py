@@ -294,3 +294,17 @@ def test_the_cell_blueprint_builds_in_strict_mode(tmp_path):
     finally:
         rr.set_strict_mode(strict)
     assert len(rc.RrdReader(tmp_path / "cell.rrd").blueprints()) == 1
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "predictive"])
+def test_a_ue_whose_track_ends_first_leaves_the_cell(scheme):
+    # the faster UE's Bezier track is shorter: it leaves, the other goes on; both keep their own TTIs
+    link = nfsim.LinkConfig(scheme=scheme, r0=8.0)
+    cell = simulate_cell(CellConfig(link, users=[{"speed": 40.0}, {"speed": 10.0}]), seed=2)
+    n0, n1 = (len(run.tti_columns["gain"]) for run in cell.runs)
+    assert n0 < n1 == cell.summary["n_tti"]
+    assert (cell.bursts[cell.bursts.ue == 0].start < n0).all()
+    for run in cell.runs:
+        gain = np.asarray(run.tti_columns["gain"])
+        assert np.isfinite(gain).all() and ((0 <= gain) & (gain <= 1)).all()
+        assert (np.asarray(run.slot_columns["tti"]) < len(gain)).all()
