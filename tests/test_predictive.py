@@ -378,3 +378,20 @@ def test_the_scheme_runs_from_the_command_line(capsys):
     assert main(["simulate", "--scheme", "predictive", "--r0", "10", "--duration", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "predictive" in out and "n_estimations" in out
+
+
+def test_a_prediction_into_the_array_searches_around_the_last_fix():
+    # a filter starved of sweeps (a saturated cell) predicts a UE moving at 20 m/s towards the array to pass
+    # the array after 0.3 s: the plan and the beam hold the last fix instead of a grid of ~1e5 levels
+    policy = _policy(motion_model="cv")
+    tti = policy.tti
+    decision = policy.start(Fix(5.0, math.pi / 2, 0), Fix(5.0 - 20 * 2 * tti, math.pi / 2, 2))
+    state = decision.state
+    far = 2 + int(0.3 / tti)
+    plan = policy.plan(state, far, "scheduled")
+    x, y = (float(v) for v in state.filter.mean[:2])
+    assert plan.r_hat == pytest.approx(math.hypot(x, y)) and plan.phi_hat == pytest.approx(math.atan2(y, x))
+    beam = policy._beam(state.filter, far)
+    assert math.hypot(beam.x0, beam.y0) == pytest.approx(math.hypot(x, y)) and beam.vx == beam.vy == 0.0
+    near = policy.plan(state, 2 + int(0.05 / tti), "scheduled")  # 1 m closer: still the prediction
+    assert near.r_hat == pytest.approx(5.0 - 20 * (2 + int(0.05 / tti)) * tti, abs=0.05)

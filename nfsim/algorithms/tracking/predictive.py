@@ -251,6 +251,12 @@ def _first_due_cv(means, covs, probs, q, tti, evals, evecs, r_lim, step, k_sigma
     return ladder[ladder.shape[0] - 1]
 
 
+# Predicted positions closer than this to the array centre [m] are not searched: Algorithm 1's grid there
+# would need ~1e5 radial levels (a depth of focus of microns). A UE is never that close (a Bezier box keeps
+# min_range = 2 m from the array axis); only a prediction left without sweeps for long gets there.
+_R_FLOOR = 1.0
+
+
 class PredictivePolicy:
     """``predictive``: the trajectory-aware tracker (module docstring)."""
 
@@ -296,6 +302,9 @@ class PredictivePolicy:
         p = self.params
         m = self.filter.predict(fs, now).mean
         x, y, vx, vy = float(m[0]), float(max(m[1], 1e-6)), float(m[2]), float(m[3])
+        if math.hypot(x, y) < _R_FLOOR:  # a prediction into the array (a long-starved filter): hold the last fix
+            x, y = (float(v) for v in fs.mean[:2])
+            vx = vy = 0.0
         every = p.refocus_every
         if every == 0:
             drift = math.hypot(vx, vy) * self.tti  # metres per TTI
@@ -363,6 +372,10 @@ class PredictivePolicy:
         fs = self.filter.predict(state.filter, now)
         x, y, cov = self._position(fs)
         y = max(y, 1e-6)
+        if math.hypot(x, y) < _R_FLOOR:
+            # the prediction ran into the array (a filter starved of sweeps, e.g. in a saturated cell): search
+            # around the last fix instead, as wide as the predicted uncertainty says
+            x, y = (float(v) for v in state.filter.mean[:2])
         r, phi = math.hypot(x, y), math.atan2(y, x)
         sigma = self._sigma_max(cov)
         # plus a decision region and a half (the delta-coherence distance is about a region's half-width): the
