@@ -188,10 +188,14 @@ def test_a_many_user_study_runs_aggregates_and_finds_the_capacity(tmp_path):
         cells = summary[(summary["cell.users"] == row["cell.users"]) & (summary["cell.scheduler"] == row["cell.scheduler"])]
         assert row.share_users_ok == pytest.approx(cells.n_users_ok.sum() / cells.n_users.sum())
     # the cell of 3 at point (3, fifo): its first cell equals simulate_cell on the same seed
-    from nfsim.study.tasks import trajectory_seed
+    from nfsim.study.tasks import cell_seed, trajectory_seed
 
     point = {"cell.users": 3, "cell.scheduler": "fifo"}
-    direct = simulate_cell(scenario.cell_config(point, "adaptive"), seed=trajectory_seed(3, point, 0))
+    direct = simulate_cell(scenario.cell_config(point, "adaptive"), seed=cell_seed(3, point, 0))
+    # common random numbers: the same cells for every scheduler and K (UE 0's track of the K = 1 cell)
+    assert cell_seed(3, point, 0).spawn_key == trajectory_seed(3, {}, 0).spawn_key
+    one = summary[(summary["cell.users"] == 1)]
+    assert one.groupby("cell.scheduler").mean_gain.apply(list).apply(tuple).nunique() == 1
     first = summary[(summary["cell.users"] == 3) & (summary["cell.scheduler"] == "fifo")].iloc[0]
     assert first.pilot_overhead == pytest.approx(direct.summary["pilot_overhead"], rel=1e-12)
     cap = pd.read_csv(tmp_path / "capacity.csv")

@@ -63,9 +63,20 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
     return tasks
 
 
+# keys that do not change what a cell draws: every scheduler and every K of a point sees the same cells
+# (cell j's UE u has the same streams whatever the scheduler and K; common random numbers)
+CELL_CRN_KEYS = ("cell.scheduler", "cell.users")
+
+
 def trajectory_seed(seed: int, point: dict, trajectory: int) -> np.random.SeedSequence:
     """The seed of one trajectory (module docstring)."""
     return np.random.SeedSequence(seed, spawn_key=(point_key(point), trajectory))
+
+
+def cell_seed(seed: int, point: dict, cell: int) -> np.random.SeedSequence:
+    """The seed of cell ``cell`` at ``point`` of a many-user study: :func:`trajectory_seed` of the point
+    without its scheduler and K (:data:`CELL_CRN_KEYS`), so the schedulers and the Ks compare on the same UEs."""
+    return trajectory_seed(seed, {k: v for k, v in point.items() if k not in CELL_CRN_KEYS}, cell)
 
 
 def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, record_dir: str | None = None,
@@ -112,7 +123,7 @@ def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) ->
         record = None
         if record_dir is not None and j < record_first:
             record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-c{j:06d}.rrd")
-        result = simulate_cell(cell, seed=trajectory_seed(scenario.seed, task.point, j), record=record,
+        result = simulate_cell(cell, seed=cell_seed(scenario.seed, task.point, j), record=record,
                                check_memory=False)
         s = dict(result.summary)
         wall = s.pop("wall_time_s", float("nan"))
