@@ -101,9 +101,7 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
     config = scenario.link_config(task.point, task.scheme, derived=fixed)
     rows = []
     for j in task.trajectories:
-        record = None
-        if record_dir is not None and j < record_first:
-            record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-t{j:06d}.rrd")
+        record = _record_path(task, j, record_dir, record_first, "t")
         # the study checked the memory of its workers together before it started
         run = simulate(config, seed=trajectory_seed(scenario.seed, task.point, j), record=record,
                        keep_grids=record is not None, check_memory=False)
@@ -111,18 +109,23 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
     return pd.DataFrame(rows)
 
 
-def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) -> pd.DataFrame:
-    """A many-user task: one row per cell (the cell's summary, its UEs' counts and pooled gains)."""
+def _record_path(task: Task, j: int, record_dir, record_first: int, kind: str):
+    """Where run (kind "t") or cell ("c") j of a task is recorded, or None (only the first ``record_first``)."""
     import os
 
+    if record_dir is None or j >= record_first:
+        return None
+    return os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-{kind}{j:06d}.rrd")
+
+
+def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) -> pd.DataFrame:
+    """A many-user task: one row per cell (the cell's summary, its UEs' counts and pooled gains)."""
     from ..sim import simulate_cell
 
     cell = scenario.cell_config(task.point, task.scheme)
     rows = []
     for j in task.trajectories:
-        record = None
-        if record_dir is not None and j < record_first:
-            record = os.path.join(record_dir, f"p{task.point_index:04d}-{task.scheme}-c{j:06d}.rrd")
+        record = _record_path(task, j, record_dir, record_first, "c")
         result = simulate_cell(cell, seed=cell_seed(scenario.seed, task.point, j), record=record,
                                check_memory=False)
         s = dict(result.summary)
