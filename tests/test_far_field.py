@@ -97,3 +97,44 @@ def test_bad_directions_are_refused_in_one_line():
         far_field_vector(nfsim.DMA(), 0.8, -0.7)
     with pytest.raises(nfsim.NfsimValueError, match=r"'u_x' must be a number, not NaN \(got nan\)"):
         FarFieldGain(nfsim.DMA(), float("nan"), 0.0)
+
+
+def test_a_ue_served_by_a_plane_wave_gets_its_exact_gain_per_tti():
+    # a scheme whose decisions carry PlaneWave beams: the UE's per-TTI gain is far_field_gain at its true
+    # positions (here a UE standing still on the beam's own direction in the far field: the SSB beam's gain)
+    from nfsim.algorithms.tracking import Decision, PlaneWave, SearchPlan
+
+    class Still:
+        estimates = True
+
+        def __init__(self, link, params):
+            self.dma = link.dma
+
+        def start(self, first, second):
+            ux, uz = direction_cosines(self.dma, second.r, second.phi)
+            return Decision(None, 10**9, PlaneWave(float(ux), float(uz)))
+
+        def plan(self, state, now, trigger):  # pragma: no cover - never due
+            return SearchPlan(1.0, 1.0, 0.1, "nonuniform", 0.99)
+
+        def update(self, state, estimate, now):  # pragma: no cover
+            return self.start(None, estimate)
+
+    nfsim.register_scheme("still_plane", Still, description="a plane wave towards the second fix")
+    try:
+        dma = nfsim.DMA()
+        link = nfsim.LinkConfig(scheme="still_plane", trajectory="straight", r0=150.0, speed=1e-3,
+                                track_duration=0.05, outage_gain=0.0)
+        run = nfsim.simulate(link, seed=1)
+        t = run.tti
+        served = t.tti >= link.initial_gap_ttis
+        k = int(link.initial_gap_ttis)
+        ux, uz = direction_cosines(dma, float(t.r_m[k]), float(t.phi_rad[k]))
+        expected = far_field_gain(dma, t.r_m[served].to_numpy(), t.phi_rad[served].to_numpy(), float(ux), float(uz))
+        assert np.allclose(t.gain[served], expected, atol=1e-9)
+        assert t.gain[served].min() > 0.97  # 150 m: the plane wave keeps ~0.97-0.98 of G_opt at broadside
+        assert t.focus_r_m[served].isna().all()
+    finally:
+        nfsim.unregister_scheme("still_plane")
+    with pytest.raises(nfsim.NfsimValueError, match="direction cosines"):
+        PlaneWave(0.9, -0.6)

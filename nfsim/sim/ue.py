@@ -26,8 +26,8 @@ import numpy as np
 import simpy
 
 from .._validate import NfsimTypeError
-from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth
-from ..physics import BeamGain, MovingBeamGain, relative_gain
+from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth, PlaneWave
+from ..physics import BeamGain, FarFieldGain, MovingBeamGain, relative_gain
 
 __all__ = ["UE", "Request"]
 
@@ -120,6 +120,10 @@ class UE:
             return self._plan[1].gains(r, phi)
         if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
             return relative_gain(self.dma, r, phi, r, phi)
+        if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks): one plan per segment
+            if self._plan is None or self._plan[0] != v:
+                self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz))
+            return self._plan[1].gains(r, phi)
         if self._moving is None:
             self._moving = MovingBeamGain(self.dma)
         ttis = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else idx

@@ -16,7 +16,7 @@ from .every_tti import EveryTTIPolicy
 from .genie import GeniePolicy
 from .predictive import PredictiveParams, PredictivePolicy
 from .protocol import (NEVER, TRIGGERS, BeamSchedule, Decision, Estimate, Fix, FixedFocus, FollowTruth, LinearFocus,
-                       Policy, SearchPlan)
+                       PlaneWave, Policy, SearchPlan)
 from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_scheme, scheme_names, schemes,
                        unregister_scheme)
 
@@ -25,7 +25,8 @@ __all__ = [
     "Alg2Params", "Alg2Policy", "TrackerState", "AdaptivePolicy", "EveryTTIPolicy", "FixedParams", "FixedPolicy",
     "benchmark_parameters", "GeniePolicy", "PredictiveParams", "PredictivePolicy", "Fix", "Estimate", "SearchPlan",
     "Decision", "Policy", "BeamSchedule",
-    "FixedFocus", "FollowTruth", "LinearFocus", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation", "NoParams",
+    "FixedFocus", "FollowTruth", "LinearFocus", "PlaneWave", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation",
+    "NoParams",
     "register_scheme", "unregister_scheme", "get_scheme", "scheme_names", "schemes",
 ]
 

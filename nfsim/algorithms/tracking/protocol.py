@@ -30,9 +30,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..._validate import NfsimTypeError, check_int, check_scalar, short_repr
+from ..._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar, short_repr
 
-__all__ = ["Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule", "FixedFocus", "FollowTruth",
+__all__ = ["Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule", "FixedFocus", "FollowTruth", "PlaneWave",
            "LinearFocus", "TRIGGERS", "NEVER"]
 
 TRIGGERS = ("scheduled", "outage")
@@ -122,6 +122,31 @@ class FollowTruth(BeamSchedule):
 
     def focus_at(self, ttis, r, phi):
         return np.asarray(r, dtype=float).copy(), np.asarray(phi, dtype=float).copy()
+
+
+@dataclass(frozen=True)
+class PlaneWave(BeamSchedule):
+    """A far-field (plane-wave) beam towards the direction cosines (u_x, u_z) until the next decision.
+
+    The beams of 5G NR's SSB and CSI-RS codebooks (:mod:`nfsim.physics.far_field`): no focus point,
+    so ``focus_at`` gives NaN (the tables and the recording show none); the UE's gain is the exact
+    :func:`nfsim.physics.far_field_gain`.
+    """
+
+    ux: float
+    uz: float
+
+    def __post_init__(self) -> None:
+        ux = check_scalar("u_x", self.ux)
+        uz = check_scalar("u_z", self.uz)
+        if not ux * ux + uz * uz < 1.0:
+            raise NfsimValueError(f"'u_x' and 'u_z' must be direction cosines with u_x^2 + u_z^2 < 1 (got {ux!r}, {uz!r})")
+        object.__setattr__(self, "ux", ux)
+        object.__setattr__(self, "uz", uz)
+
+    def focus_at(self, ttis, r, phi):
+        n = np.shape(ttis)[0]
+        return np.full(n, np.nan), np.full(n, np.nan)
 
 
 @dataclass(frozen=True)
