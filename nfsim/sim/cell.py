@@ -67,8 +67,9 @@ __all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "LAYOUTS"
 
 LAYOUTS = ("azimuth", "same")
 
-# a user may not change what the one base station fixes for all of them
-_SHARED = ("dma", "tti", "duration")
+# a user may not change what the one base station fixes for all of them (its array, its frame, its
+# front end's switching time, how long the cell runs)
+_SHARED = ("dma", "tti", "duration", "reconfiguration_time")
 
 UE_FIELDS = (
     "ue", "scheme", "r0_m", "phi0_rad", "share", "mean_gain", "p05_gain", "min_gain", "frac_below_kappa", "kappa_ok",
@@ -96,8 +97,8 @@ class CellConfig:
         What every user shares and the defaults of each user's own fields (scheme, r0, speed, ...).
     users : int or sequence of dict
         K users on the link's defaults, or one mapping per user of :class:`LinkConfig` fields that
-        user changes (e.g. ``{"scheme": "predictive", "r0": 15}``); ``dma``, ``tti`` and
-        ``duration`` belong to the base station and cannot differ per user.
+        user changes (e.g. ``{"scheme": "predictive", "r0": 15}``); ``dma``, ``tti``, ``duration``
+        and ``reconfiguration_time`` belong to the base station and cannot differ per user.
     scheduler : str
         The front end's queue discipline (:func:`nfsim.sim.scheduler_names`).
     layout : {"azimuth", "same"}
