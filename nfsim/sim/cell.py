@@ -7,8 +7,9 @@ The model (README "Many users on one base station"):
 - **K UEs**, each with its own track (its own Bezier draw in its own box), its own tracking state
   and scheme (any registered scheme; mixed schemes allowed), its own random streams
   (:func:`nfsim.sim.streams.ue_streams`: UE u's streams depend on (seed, u) only, so UE 0 of a
-  cell of one is today's single link, bit for bit, and the UEs present in two cells of different K
-  draw the same tracks, scatterers and noise).
+  cell of one is today's single link, bit for bit, and a UE present in two cells of different K
+  draws from the same streams: the same track with ``layout = "same"``, the same draws placed in a
+  box that moves with K with ``"azimuth"``).
 - **One analog front end.** The DMA holds one set of Lorentzian weights at a time, so the UL pilot
   bursts (S_r reconfigurations and their pilots) are serialised by the base station's front end
   (:class:`~nfsim.sim.base_station.FrontEnd`); a due burst that finds it busy waits, chosen by a
