@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
+from .channel import element_distances
 from .dma import DMA, check_dma
 from .phasor import cis2pi
 
@@ -86,8 +87,6 @@ def far_field_gain(dma: DMA, r, phi, ux, uz) -> np.ndarray:
     |sum_e w_e a_e*(r, phi) a_ff,e(u_x, u_z)|^2 / (sum_e w_e)^2, element by element (the reference of
     :class:`FarFieldGain`); positions and directions broadcast.
     """
-    from .channel import element_distances
-
     check_dma(dma)
     r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
     ux, uz = _check_direction(ux, uz)
@@ -103,7 +102,7 @@ def far_field_gain(dma: DMA, r, phi, ux, uz) -> np.ndarray:
 
 
 @numba.njit(fastmath=True, cache=True, nogil=True)
-def _ff_gains(r, phi, ux, uz, inv_lam2, inv_lam, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
+def _ff_gains(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
     """out[p] = |sum_i w_i e^{j 2 pi (d_i(p) + u_x x_i + u_z z_i) / lambda}|^2 / norm (one beam, many UEs)."""
     n = bx.shape[0]
     for p in range(r.shape[0]):
@@ -135,7 +134,6 @@ class FarFieldGain:
         lam = dma.wavelength
         pos = dma.element_positions
         self._inv_lam2 = 1.0 / (lam * lam)
-        self._inv_lam = 1.0 / lam
         self._bx = np.ascontiguousarray(pos[:, 0] / (lam * lam))
         self._bc = np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam))
         self._xl = np.ascontiguousarray(pos[:, 0] / lam)
@@ -148,7 +146,7 @@ class FarFieldGain:
         r = np.ascontiguousarray(r, dtype=np.float64).reshape(-1)
         phi = np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
         out = np.empty(r.size)
-        _ff_gains(r, phi, self.ux, self.uz, self._inv_lam2, self._inv_lam, self._bx, self._bc, self._xl, self._zl,
+        _ff_gains(r, phi, self.ux, self.uz, self._inv_lam2, self._bx, self._bc, self._xl, self._zl,
                   self._w, self._norm, out)
         return out
 
