@@ -41,8 +41,8 @@ from .depth import (
     range_correlation_factor,
 )
 from .dma import DMA, check_dma
-from .far_field import (FarFieldGain, array_centre_height, direction_cosines, far_field_gain, far_field_vector,
-                        plane_wave_weights)
+from .far_field import (FarFieldGain, aperture_mask, array_centre_height, direction_cosines, far_field_gain,
+                        far_field_vector, plane_point, plane_wave_weights, PlaneWaveBank)
 from .phasor import phasors
 from .link import dbm_to_watt, path_loss, snr_db
 
@@ -56,5 +56,5 @@ __all__ = sorted([
     "attenuation_onset_elements", "depth_limits", "depth_limits_exact", "focus_limit_range", "mismatch_argument",
     "range_correlation", "range_correlation_factor", "dbm_to_watt", "path_loss", "snr_db", "phasors",
     "FarFieldGain", "array_centre_height", "direction_cosines", "far_field_gain", "far_field_vector",
-    "plane_wave_weights",
+    "plane_wave_weights", "plane_point", "aperture_mask", "PlaneWaveBank",
 ])

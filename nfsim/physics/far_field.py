@@ -30,8 +30,8 @@ from .channel import element_distances
 from .dma import DMA, check_dma
 from .phasor import cis2pi
 
-__all__ = ["array_centre_height", "direction_cosines", "far_field_vector", "far_field_gain", "plane_wave_weights",
-           "FarFieldGain"]
+__all__ = ["array_centre_height", "direction_cosines", "plane_point", "aperture_mask", "far_field_vector",
+           "far_field_gain", "plane_wave_weights", "FarFieldGain", "PlaneWaveBank"]
 
 
 def array_centre_height(dma: DMA) -> float:
@@ -50,6 +50,49 @@ def direction_cosines(dma: DMA, r, phi) -> tuple[np.ndarray, np.ndarray]:
     zc = array_centre_height(dma)
     big_r = np.sqrt(r * r + zc * zc)
     return r * np.cos(phi) / big_r, -zc / big_r
+
+
+def plane_point(dma: DMA, ux, uz) -> tuple[np.ndarray, np.ndarray]:
+    """The UE-plane point (r, phi) that the direction (u_x, u_z) from the array centre meets (u_z < 0).
+
+    The inverse of :func:`direction_cosines`: R = z_c / (-u_z), r = sqrt(R^2 - z_c^2),
+    phi = arccos(u_x R / r). It names where a far-field beam "points" in the UE plane, so an NR
+    beam report has a position (and a position error) like the chapter's estimates.
+    """
+    ux, uz = _check_direction(ux, uz)
+    if np.any(uz >= 0.0):
+        raise NfsimValueError("'u_z' must be < 0: only a direction below the horizon meets the UE plane")
+    zc = array_centre_height(dma)
+    big_r = zc / -uz
+    r = np.sqrt(np.maximum(big_r * big_r - zc * zc, 0.0))
+    phi = np.arccos(np.clip(ux * big_r / np.maximum(r, 1e-300), -1.0, 1.0))
+    return r, phi
+
+
+def aperture_mask(dma: DMA, active: tuple[int, int] | None) -> np.ndarray:
+    """Per-element on/off mask of a centred sub-aperture: ``active = (strips, elements)``, the middle ones of each.
+
+    A Lorentzian weight 0.5 (j + e^{j theta}) is zero at theta = -pi/2, so a DMA can switch
+    elements off and form a wider beam from the middle ``elements`` of its middle ``strips``
+    (the wide SSB beams of :mod:`nfsim.algorithms.tracking.nr`). ``None``: the full aperture.
+    """
+    check_dma(dma)
+    if active is None:
+        return np.ones(dma.n_total, dtype=bool)
+    try:
+        strips, elements = active
+    except (TypeError, ValueError):
+        raise NfsimValueError(f"'active' must be None or a pair (strips, elements) (got {active!r})") from None
+    for name, value, top in (("strips", strips, dma.n_microstrips), ("elements", elements, dma.n_elements)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= top:
+            raise NfsimValueError(f"'active' {name} must be an integer in [1, {top}] (got {value!r})")
+
+    def middle(n, m):
+        on = np.zeros(n, dtype=bool)
+        on[(n - m) // 2:(n - m) // 2 + m] = True
+        return on
+
+    return np.outer(middle(dma.n_microstrips, int(strips)), middle(dma.n_elements, int(elements))).ravel()
 
 
 def _check_direction(ux, uz):
@@ -71,21 +114,24 @@ def far_field_vector(dma: DMA, ux, uz) -> np.ndarray:
     return np.exp(2j * np.pi * phase)
 
 
-def plane_wave_weights(dma: DMA, ux, uz) -> np.ndarray:
+def plane_wave_weights(dma: DMA, ux, uz, active: tuple[int, int] | None = None) -> np.ndarray:
     """The Lorentzian analog weights of a plane-wave beam: 0.5 (j + e^{j(angle a_ff + beta rho)}) / sqrt(N_e).
 
-    As :func:`nfsim.physics.analog_weights` with the far-field steering vector (Sec. 3.1).
+    As :func:`nfsim.physics.analog_weights` with the far-field steering vector (Sec. 3.1). With
+    ``active`` (:func:`aperture_mask`) the other elements get theta = -pi/2, a zero weight.
     """
     a = far_field_vector(dma, ux, uz)
     theta = np.angle(a) + dma.microstrip_wavenumber * dma.feed_distance
+    theta = np.where(aperture_mask(dma, active), theta, -0.5 * np.pi)
     return 0.5 * (1j + np.exp(1j * theta)) / np.sqrt(dma.n_elements)
 
 
-def far_field_gain(dma: DMA, r, phi, ux, uz) -> np.ndarray:
+def far_field_gain(dma: DMA, r, phi, ux, uz, active: tuple[int, int] | None = None) -> np.ndarray:
     """Relative gain G / G_opt at the UE (r, phi) of the plane-wave beam towards (u_x, u_z), in [0, 1].
 
     |sum_e w_e a_e*(r, phi) a_ff,e(u_x, u_z)|^2 / (sum_e w_e)^2, element by element (the reference of
-    :class:`FarFieldGain`); positions and directions broadcast.
+    :class:`FarFieldGain`); positions and directions broadcast. With ``active`` only a centred
+    sub-aperture radiates (:func:`aperture_mask`), still relative to the full array's G_opt.
     """
     check_dma(dma)
     r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
@@ -97,7 +143,8 @@ def far_field_gain(dma: DMA, r, phi, ux, uz) -> np.ndarray:
     # a* a_ff = exp(+j 2 pi (d + u . (e - c)) / lambda)
     phase = (d + ux[..., None] * pos[:, 0] + uz[..., None] * (pos[:, 2] - zc)) / dma.wavelength
     w = dma.amplitude_taper
-    total = np.sum(w * np.exp(2j * np.pi * (phase - np.floor(phase))), axis=-1)
+    on = aperture_mask(dma, active)
+    total = np.sum((w * on) * np.exp(2j * np.pi * (phase - np.floor(phase))), axis=-1)
     return np.minimum(np.abs(total) ** 2 / np.sum(w) ** 2, 1.0)
 
 
@@ -122,15 +169,16 @@ def _ff_gains(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma
 class FarFieldGain:
     """The relative gain of one plane-wave beam at many UE positions: a compiled plan (``far_field_gain``'s fast path).
 
+    ``active``: a sub-aperture (:func:`aperture_mask`), the gain still relative to the full array's G_opt.
     Distances in wavelengths as :class:`nfsim.physics.BeamGain` computes them (d / lambda =
     sqrt(r^2 / lambda^2 - 2 r cos(phi) x / lambda^2 + (x^2 + h^2) / lambda^2)); tested against
     :func:`far_field_gain` in tests/test_far_field.py.
     """
 
-    def __init__(self, dma: DMA, ux: float, uz: float) -> None:
+    def __init__(self, dma: DMA, ux: float, uz: float, active: tuple[int, int] | None = None) -> None:
         check_dma(dma)
         ux, uz = (float(v) for v in _check_direction(ux, uz))
-        self.dma, self.ux, self.uz = dma, ux, uz
+        self.dma, self.ux, self.uz, self.active = dma, ux, uz, active
         lam = dma.wavelength
         pos = dma.element_positions
         self._inv_lam2 = 1.0 / (lam * lam)
@@ -138,8 +186,9 @@ class FarFieldGain:
         self._bc = np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam))
         self._xl = np.ascontiguousarray(pos[:, 0] / lam)
         self._zl = np.ascontiguousarray((pos[:, 2] - array_centre_height(dma)) / lam)
-        self._w = np.ascontiguousarray(dma.amplitude_taper)
-        self._norm = float(np.sum(self._w)) ** 2
+        taper = dma.amplitude_taper
+        self._w = np.ascontiguousarray(taper * aperture_mask(dma, active))  # elements switched off weigh 0
+        self._norm = float(np.sum(taper)) ** 2
 
     def gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Relative gains at float64 arrays r > 0, phi of one shape (unchecked: the simulator's hot path)."""
@@ -154,3 +203,46 @@ class FarFieldGain:
         """Relative gains at (r, phi) (validated, broadcast together)."""
         r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
         return self.gains(r.ravel(), phi.ravel()).reshape(r.shape)
+
+
+@numba.njit(fastmath=True, cache=True, nogil=True)
+def _ff_bank(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
+    """out[b] = |sum_i w_i e^{j 2 pi (d_i + u_x,b x_i + u_z,b z_i) / lambda}|^2 / norm (many beams, one UE)."""
+    n = bx.shape[0]
+    ap = r * r * inv_lam2
+    bp = -2.0 * r * math.cos(phi)
+    dl = np.empty(n)
+    for i in range(n):
+        dl[i] = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0))
+    for b in range(ux.shape[0]):
+        sr = 0.0
+        si = 0.0
+        for i in range(n):
+            cyc = dl[i] + ux[b] * xl[i] + uz[b] * zl[i]
+            cyc -= np.floor(cyc + 0.5)
+            re, im = cis2pi(cyc)
+            sr += w[i] * re
+            si += w[i] * im
+        out[b] = min((sr * sr + si * si) / norm, 1.0)
+
+
+class PlaneWaveBank:
+    """The relative gains of many plane-wave beams (one sub-aperture) at one UE position: an SSB or CSI-RS sweep.
+
+    The fast path of :func:`far_field_gain` over a codebook (one compiled call per sweep, the UE's
+    element distances computed once); tested against it in tests/test_far_field.py.
+    """
+
+    def __init__(self, dma: DMA, active: tuple[int, int] | None = None) -> None:
+        check_dma(dma)
+        plan = FarFieldGain(dma, 0.0, -0.5, active)  # its per-element arrays (the direction is not used)
+        self.dma, self.active, self._plan = dma, active, plan
+
+    def gains(self, r: float, phi: float, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
+        """Relative gains at the UE (r, phi) of the beams towards (ux[b], uz[b]) (float64 arrays, unchecked)."""
+        p = self._plan
+        ux = np.ascontiguousarray(ux, dtype=np.float64)
+        uz = np.ascontiguousarray(uz, dtype=np.float64)
+        out = np.empty(ux.size)
+        _ff_bank(float(r), float(phi), ux, uz, p._inv_lam2, p._bx, p._bc, p._xl, p._zl, p._w, p._norm, out)
+        return out
