@@ -25,8 +25,8 @@ import numpy as np
 import simpy
 
 from ..algorithms import GridPlan, SweepPlan, sweep
-from ..algorithms.tracking import Estimate, Fix, FixedFocus
-from ..physics import BurstChannel, dbm_to_watt
+from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
+from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
 from .schedulers import get_scheduler
 from .slot_log import SlotLog
 
@@ -50,6 +50,8 @@ class SlotOutcome:
     radius: float
     grid_points: np.ndarray
     scatterer: tuple[float, float]
+    beam: int = -1  # a beam sweep's reported beam (BeamSweep), -1 for a UL search
+    rsrp: object = None  # its measured RSRPs (linear, relative to the noise per RE)
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,58 @@ class Estimator:
                                     noise_dbm=config.noise_dbm) if config.combiner in (None, "centred") else None
         self.burst = BurstChannel(config.dma)
         self._plans: dict = {}
+        self._snr_base = None
+        self._banks: dict = {}  # sub-aperture -> PlaneWaveBank (NR's sweeps)
+        self._focused = None
+
+    @property
+    def snr_base_db(self) -> np.ndarray:
+        """Per TTI, the UE's DL SNR with the optimal beam: snr_db(r0_k) + 10 log10 G_opt (as in the run's tables)."""
+        if self._snr_base is None:
+            cfg = self.config
+            r0 = cfg.dma.r0_from_r(self.ue.r)
+            self._snr_base = (snr_db(cfg.dma, r0, tx_power_dbm=cfg.dl_power_dbm, noise_dbm=cfg.noise_dbm)
+                              + 10 * np.log10(optimal_gain(cfg.dma)))
+        return self._snr_base
+
+    def beam_sweep(self, plan: BeamSweep, k: int, los: bool) -> SlotOutcome:
+        """A DL beam sweep (5G NR's SSB or CSI-RS, :class:`BeamSweep`) measured by the UE standing at its TTI-k position.
+
+        Each beam's RSRP is |sqrt(SNR_b) + n|^2 with n ~ CN(0, 1 / REs): the beam's DL SNR (the exact
+        gain of the beam at the UE, the blockage loss while the LoS is blocked, the link budget of
+        the run's tables) coherently averaged over its resource elements; the LoS path only (the
+        chapter's scatterer belongs to its UL burst). The outcome's position is the UE-plane point
+        of the best beam's direction.
+        """
+        cfg, dma = self.config, self.config.dma
+        r_t, phi_t = float(self.ue.r[k]), float(self.ue.phi[k])
+        n = plan.n_beams
+        if n == 0:  # a recovery: no measurement, beam 0 of the plan, the recovery's air time
+            best, rsrp, air = 0, None, plan.extra_time
+        else:
+            if plan.focused:  # one compiled call: the UE's position against every focus
+                rp, pp = plane_point(dma, plan.ux, plan.uz)
+                if self._focused is None:
+                    self._focused = MovingBeamGain(dma)
+                g = self._focused.gains(np.full(n, r_t), np.full(n, phi_t), rp, pp)
+            else:
+                bank = self._banks.get(plan.active)
+                if bank is None:
+                    bank = self._banks[plan.active] = PlaneWaveBank(dma, plan.active)
+                g = bank.gains(r_t, phi_t, plan.ux, plan.uz)
+            if not los:
+                g = g * 10.0 ** (-cfg.blockage_loss_db / 10.0)
+            snr = 10.0 ** (self.snr_base_db[k] / 10.0) * g
+            noise = self.rng_noise.standard_normal((2, n)) * math.sqrt(0.5 / plan.resource_elements)
+            rsrp = (np.sqrt(snr) + noise[0]) ** 2 + noise[1] ** 2
+            best = int(np.argmax(rsrp))
+            air = n * plan.beam_time + plan.extra_time
+        r_all, phi_all = plane_point(dma, plan.ux, plan.uz)
+        points = np.stack([r_all, phi_all], axis=1)
+        if self.grids is not None:
+            self.grids.append(points)
+        return SlotOutcome(float(r_all[best]), float(phi_all[best]), n, n, 0, float(air), float("nan"), points,
+                           (float("nan"), float("nan")), best, rsrp)
 
     def _grid(self, plan, radius):
         key = (plan.grid, plan.delta, plan.dr, plan.dphi)
@@ -112,7 +166,9 @@ class Estimator:
                 return math.hypot(x, y), math.atan2(y, x)
 
     def __call__(self, plan, k: int, los: bool) -> tuple[SlotOutcome, object]:
-        """The slot's outcome and the grid it swept."""
+        """The slot's outcome and the grid it swept (None for a :class:`BeamSweep`)."""
+        if isinstance(plan, BeamSweep):
+            return self.beam_sweep(plan, k, los), None
         cfg = self.config
         radius = plan.radius
         grid = self._grid(plan, radius)
@@ -224,15 +280,23 @@ class Tracker:
         self.placed = 0  # the TTI its request was placed: the decision that scheduled it, or an outage's arrival
         self.deadline = 0  # the TTI the current beam's coherence interval expires (Burst)
         self.waiting = False
+        self.pending = None  # a beam-failure recovery waiting for the current sweep to finish
         self.process: simpy.Process | None = None
         self.slot_log = SlotLog()
         ue.tracker = self
 
     def receive(self, request) -> None:
-        """A UE request reaches the BS: it cuts the wait for the next slot short, unless that slot is due anyway."""
+        """A UE request reaches the BS: it cuts the wait for the next slot short, unless that slot is due anyway.
+
+        A beam-failure recovery (NR) is never dropped: one that finds the BS mid-sweep, awaiting a
+        report or about to sweep is taken as soon as that sweep's beam serves.
+        """
         if self.waiting and self.ue.env.now < self.next_slot:
             request.served = True
             self.process.interrupt("outage")
+        elif request.reason == "beam_failure":
+            request.served = True
+            self.pending = request
 
     def log(self, k, trigger, out, decision, plan, due=None) -> None:
         """One slot-table row: the outcome, the plan, and the decision's report and interval.
@@ -287,10 +351,14 @@ class BaseStation:
         interval = decision.interval_ttis
         t.placed = k1
         while True:
-            t.next_slot = last + max(interval, busy)
+            # never in the past: a decision applied after a report delay may have an interval shorter than it
+            t.next_slot = max(last + max(interval, busy), int(env.now))
             t.deadline = last + interval
             t.waiting = True
             try:
+                if t.pending is not None:  # a recovery declared during the last sweep: now
+                    t.pending = None
+                    raise simpy.Interrupt("outage")
                 yield env.timeout(t.next_slot - env.now)
                 trigger = "scheduled"
             except simpy.Interrupt:
@@ -310,12 +378,18 @@ class BaseStation:
             t.next_slot = k
             plan = policy.plan(state, k, trigger)
             out, grid = t.estimator(plan, k, ue.los)
-            busy = cfg.burst_ttis(out.n_levels, out.pilots_used)
+            busy = cfg.air_ttis(out.air_time)
             yield from self.front_end.hold(t, k, busy, out.air_time)
-            decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, grid), int(env.now))
+            decision = policy.update(state, Estimate(out.r_hat, out.phi_hat, k, trigger, grid, out.beam, out.rsrp),
+                                     int(env.now))
             state, interval, last = decision.state, decision.interval_ttis, k
             t.next_slot = k + max(interval, busy)
             t.placed = int(env.now)  # the next burst's request is known from now on (fifo's arrival)
             self.front_end.release(t, k + busy)
+            if decision.delay_ttis:  # a report delay (NR): the old beam serves until the new one is known
+                yield env.timeout(decision.delay_ttis)
+                if env.now >= ue.n_tti:
+                    t.log(k, trigger, out, decision, plan, due)
+                    return
             ue.serve(int(env.now), decision.beam)
             t.log(k, trigger, out, decision, plan, due)

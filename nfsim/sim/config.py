@@ -278,8 +278,11 @@ class LinkConfig:
 
     def burst_ttis(self, n_levels: int, pilots_used: int) -> int:
         """TTIs occupied by a burst: ceil((S_r reconfigurations + pilots) air time / tti), at least one."""
-        air = n_levels * self.reconfiguration_time + pilots_used * self.pilot_symbol_time
-        return max(1, math.ceil(air / self.tti - 1e-9))
+        return self.air_ttis(n_levels * self.reconfiguration_time + pilots_used * self.pilot_symbol_time)
+
+    def air_ttis(self, air_time: float) -> int:
+        """TTIs a burst of ``air_time`` seconds occupies: ceil(air_time / tti), at least one."""
+        return max(1, math.ceil(air_time / self.tti - 1e-9))
 
 
 _LINK_FIELDS = frozenset(f.name for f in fields(LinkConfig))

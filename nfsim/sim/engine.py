@@ -150,7 +150,10 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
         tracker = bs.add(ue, policy, estimator, config)
-        if policy.estimates:  # a UE served by a tracker that never estimates has nothing to request
+        detection = getattr(policy, "failure_detection", None)
+        if detection is not None:  # NR: beam-failure detection on the UE's SNR instead of the gain watcher
+            env.process(ue.detect_beam_failure(detection, estimator.snr_base_db, config.blockage_loss_db))
+        elif policy.estimates:  # a UE served by a tracker that never estimates has nothing to request
             env.process(ue.watch())
         if blockages:
             env.process(ue.blockages(blockages))

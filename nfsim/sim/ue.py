@@ -41,7 +41,7 @@ class Request:
 
     detect_tti: int
     arrive_tti: int
-    reason: str  # "gain" (below the outage threshold) or "blockage" (LoS blocked)
+    reason: str  # "gain" (below the outage threshold), "blockage" (LoS blocked) or "beam_failure" (NR's BFD)
     served: bool = False
 
 
@@ -122,7 +122,7 @@ class UE:
             return relative_gain(self.dma, r, phi, r, phi)
         if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks): one plan per segment
             if self._plan is None or self._plan[0] != v:
-                self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz))
+                self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz, beam.active))
             return self._plan[1].gains(r, phi)
         if self._moving is None:
             self._moving = MovingBeamGain(self.dma)
@@ -207,6 +207,40 @@ class UE:
             self.set_los(False)
             yield env.timeout(end - env.now)
             self.set_los(True)
+
+    def detect_beam_failure(self, spec, snr_base_db: np.ndarray, blockage_loss_db: float):
+        """Process: NR beam-failure detection (TS 38.213 Sec. 6, TS 38.321 Sec. 5.17) instead of :meth:`watch`.
+
+        Every ``spec.period_ttis`` TTIs, from half a period on (a Q_out,LR indication), the serving beam's DL SNR
+        (``snr_base_db`` plus the beam's exact relative gain and, LoS blocked, the blockage loss) is
+        compared with ``spec.q_out_snr_db``: below is a beam-failure instance, BFI_COUNTER + 1 and the
+        detection timer restarts. An indication more than ``spec.timer_periods`` periods after the
+        last instance finds the timer expired: BFI_COUNTER = 0 first. At ``spec.max_count`` the UE
+        declares beam failure: a request (reason "beam_failure") reaches the BS in the same TTI, the
+        counter restarts. A failure declared while the BS sweeps or awaits a report is recovered
+        as soon as that sweep's beam serves (:meth:`Tracker.receive`).
+        """
+        env = self.env
+        period = spec.period_ttis
+        timer = spec.timer_periods * period
+        blocked = 10.0 ** (-blockage_loss_db / 10.0)
+        counter, last = 0, None
+        # half a period after the RS occasions (the BS's periodic sweeps): the indication follows the
+        # UE's measurement, and a sweep and an indication never share a TTI
+        k = max(1, period // 2)
+        while k < self.n_tti:
+            yield env.timeout(k - env.now)
+            if last is not None and k - last > timer:
+                counter = 0
+            g = float(self.gains(k, k + 1)[0]) * (1.0 if self.los else blocked)
+            if snr_base_db[k] + 10.0 * np.log10(max(g, 1e-30)) < spec.q_out_snr_db:
+                counter, last = counter + 1, k
+                if counter >= spec.max_count:
+                    counter, last = 0, None
+                    request = Request(k, k, "beam_failure")
+                    self.requests.append(request)
+                    self.tracker.receive(request)
+            k += period
 
     def watch(self):
         """Process: the UE watches its DL gain and LoS and requests an estimation when it is in outage.

@@ -32,10 +32,11 @@ import numpy as np
 
 from ..._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar, short_repr
 
-__all__ = ["Fix", "Estimate", "SearchPlan", "Decision", "Policy", "BeamSchedule", "FixedFocus", "FollowTruth", "PlaneWave",
-           "LinearFocus", "TRIGGERS", "NEVER"]
+__all__ = ["Fix", "Estimate", "SearchPlan", "BeamSweep", "BeamFailureDetection", "Decision", "Policy", "BeamSchedule",
+           "FixedFocus", "FollowTruth", "PlaneWave", "LinearFocus", "TRIGGERS", "NEVER", "SWEEP_KINDS"]
 
 TRIGGERS = ("scheduled", "outage")
+SWEEP_KINDS = ("ssb", "csi_rs", "recovery")
 NEVER = 2**62  # an interval that never comes due (e.g. T_c infinite)
 
 
@@ -62,6 +63,8 @@ class Estimate:
     tti: int
     trigger: str
     grid: object = None
+    beam: int = -1
+    rsrp: object = None
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,82 @@ class SearchPlan:
     dr: float | None = None
     dphi: float | None = None
     refine: bool | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class BeamSweep:
+    """A DL beam sweep the UE measures and reports (5G NR's P-1 SSB and P-2 CSI-RS), instead of a UL search.
+
+    The BS transmits beam b = 0..n-1 (one analog reconfiguration and ``beam_time`` seconds of air
+    each); the UE measures each beam's RSRP, coherently averaged over ``resource_elements`` REs at
+    the link's DL SNR, and the estimate is the best beam (``Estimate.beam``, ``Estimate.rsrp``;
+    ``Estimate.r, phi``: the UE-plane point it points at). Beams are directions (u_x, u_z)
+    (``ux``, ``uz``, arrays of one length): plane waves from the ``active`` middle elements of
+    each strip (None: all), or, with ``focused``, beams focused on the UE-plane point of each
+    direction (the near-field refinement of ``nr_near``). ``kind`` "recovery" measures nothing: a
+    beam-failure recovery of ``extra_time`` seconds (contention-free RACH) onto beam 0 of the plan.
+    """
+
+    kind: str
+    ux: np.ndarray
+    uz: np.ndarray
+    beam_time: float = 0.0
+    resource_elements: int = 1
+    active: int | None = None
+    focused: bool = False
+    extra_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SWEEP_KINDS:
+            raise NfsimValueError(f"'kind' must be one of {', '.join(SWEEP_KINDS)} (got {short_repr(self.kind)})")
+        ux = np.atleast_1d(np.asarray(self.ux, dtype=float))
+        uz = np.atleast_1d(np.asarray(self.uz, dtype=float))
+        if ux.ndim != 1 or ux.shape != uz.shape or ux.size == 0:
+            raise NfsimValueError(f"'ux' and 'uz' must be 1-D arrays of one length >= 1 (got shapes {ux.shape}, {uz.shape})")
+        if not (np.all(np.isfinite(ux)) and np.all(np.isfinite(uz)) and np.all(uz < 0) and np.all(ux * ux + uz * uz < 1)):
+            raise NfsimValueError("'ux', 'uz' must be direction cosines below the horizon (u_z < 0, u_x^2 + u_z^2 < 1)")
+        object.__setattr__(self, "ux", ux)
+        object.__setattr__(self, "uz", uz)
+        object.__setattr__(self, "beam_time", check_scalar("beam_time", self.beam_time, ge=0.0))
+        object.__setattr__(self, "extra_time", check_scalar("extra_time", self.extra_time, ge=0.0))
+        object.__setattr__(self, "resource_elements", check_int("resource_elements", self.resource_elements, ge=1))
+
+    @property
+    def n_beams(self) -> int:
+        """Beams measured (none for a recovery)."""
+        return 0 if self.kind == "recovery" else int(self.ux.size)
+
+    # what the slot table shows of a plan (as for a SearchPlan): no circle, the sweep's kind as its grid
+    @property
+    def grid(self) -> str:
+        return self.kind
+
+    r_hat = phi_hat = radius = float("nan")
+
+
+@dataclass(frozen=True)
+class BeamFailureDetection:
+    """The UE's beam-failure detection (TS 38.213 Sec. 6, TS 38.321 Sec. 5.17), for a policy that wants it.
+
+    Every ``period_ttis`` TTIs (the Q_out,LR indication period) the UE compares its serving beam's
+    DL SNR with ``q_out_snr_db``; below it is one beam-failure instance (BFI): BFI_COUNTER + 1 and
+    the ``beamFailureDetectionTimer`` of ``timer_periods`` periods (re)starts. When the timer
+    expires (no BFI for more than ``timer_periods`` periods) BFI_COUNTER returns to 0; when it
+    reaches ``max_count`` (``beamFailureInstanceMaxCount``) the UE starts recovery: its request
+    reaches the BS in the same TTI (trigger "outage"). A policy with this replaces the chapter's
+    gain watcher (``outage_gain``): an NR UE knows its SNR, not its relative gain.
+    """
+
+    period_ttis: int
+    q_out_snr_db: float
+    max_count: int
+    timer_periods: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "period_ttis", check_int("period_ttis", self.period_ttis, ge=1))
+        object.__setattr__(self, "q_out_snr_db", check_scalar("q_out_snr_db", self.q_out_snr_db))
+        object.__setattr__(self, "max_count", check_int("max_count", self.max_count, ge=1))
+        object.__setattr__(self, "timer_periods", check_int("timer_periods", self.timer_periods, ge=1))
 
 
 class BeamSchedule:
@@ -130,13 +209,18 @@ class PlaneWave(BeamSchedule):
 
     The beams of 5G NR's SSB and CSI-RS codebooks (:mod:`nfsim.physics.far_field`): no focus point,
     so ``focus_at`` gives NaN (the tables and the recording show none); the UE's gain is the exact
-    :func:`nfsim.physics.far_field_gain`.
+    :func:`nfsim.physics.far_field_gain`. ``active`` = (strips, elements): a centred sub-aperture
+    (:func:`nfsim.physics.aperture_mask`; the wide SSB beams), None the full array.
     """
 
     ux: float
     uz: float
+    active: tuple | None = None
 
     def __post_init__(self) -> None:
+        if self.active is not None:
+            object.__setattr__(self, "active", (check_int("active strips", self.active[0], ge=1),
+                                                check_int("active elements", self.active[1], ge=1)))
         ux = check_scalar("u_x", self.ux)
         uz = check_scalar("u_z", self.uz)
         if not ux * ux + uz * uz < 1.0:
@@ -195,17 +279,21 @@ class Decision:
     state : the policy's own state (opaque to the simulator); interval_ttis : TTIs from the
     estimate's slot to the next scheduled slot (>= 1; :data:`NEVER` for none); beam : the DL beam's
     schedule from the TTI the decision is applied on; report : the per-slot values the scheme
-    reports, by slot-table column (e.g. ``t_c_s``, ``u_hat_mps``; absent columns are NaN).
+    reports, by slot-table column (e.g. ``t_c_s``, ``u_hat_mps``; absent columns are NaN);
+    delay_ttis : TTIs after the burst ends before the beam serves (an NR UE's report delay; 0 for
+    the chapter's schemes, whose BS knows its estimate when the burst ends).
     """
 
     state: object
     interval_ttis: int
     beam: BeamSchedule
     report: dict = field(default_factory=dict)
+    delay_ttis: int = 0
 
     def __post_init__(self) -> None:
         # a policy's decision is checked once here, so a bad one fails at its source, in one line
         object.__setattr__(self, "interval_ttis", check_int("interval_ttis", self.interval_ttis, ge=1, le=NEVER))
+        object.__setattr__(self, "delay_ttis", check_int("delay_ttis", self.delay_ttis, ge=0, le=NEVER))
         if not isinstance(self.beam, BeamSchedule):
             raise NfsimTypeError(f"'beam' must be a BeamSchedule (got {short_repr(self.beam)})")
         if not isinstance(self.report, dict):
