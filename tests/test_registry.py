@@ -100,7 +100,7 @@ def test_the_toy_refuses_its_bad_parameters_by_name(toy):
         nfsim.LinkConfig(scheme="toy", scheme_options={"toy": {"stpe": 3}})
     with pytest.raises(ValueError, match="'scheme_options.toy.kappa' is a LinkConfig field"):
         nfsim.LinkConfig(scheme="toy", scheme_options={"toy": {"kappa": 0.3}})
-    with pytest.raises(ValueError, match="'scheme' must be one of adaptive, fixed, every_tti, genie, predictive, toy"):
+    with pytest.raises(ValueError, match="'scheme' must be one of adaptive, fixed, every_tti, genie, predictive, nr, nr_near, toy"):
         nfsim.LinkConfig(scheme="toi")
 
 

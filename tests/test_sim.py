@@ -302,7 +302,7 @@ def test_adaptive_keeps_kappa_on_30_bezier_trajectories():
     "kwargs, message",
     [
         (dict(kappa=1.5), "'kappa' must be in the open interval (0, 1) (got 1.5)"),
-        (dict(scheme="greedy"), "'scheme' must be one of adaptive, fixed, every_tti, genie, predictive (got 'greedy')"),
+        (dict(scheme="greedy"), "'scheme' must be one of adaptive, fixed, every_tti, genie, predictive, nr, nr_near (got 'greedy')"),
         (dict(tti=0.0), "'tti' must be > 0 (got 0.0)"),
         (dict(pilots=0), "'pilots' must be >= 1 (got 0)"),
         (dict(r0=0.5), "'r0' must be > 1.4975 (got 0.5)"),

@@ -15,8 +15,9 @@ from .fixed import FixedParams, FixedPolicy, benchmark_parameters
 from .every_tti import EveryTTIPolicy
 from .genie import GeniePolicy
 from .predictive import PredictiveParams, PredictivePolicy
-from .protocol import (NEVER, TRIGGERS, BeamSchedule, Decision, Estimate, Fix, FixedFocus, FollowTruth, LinearFocus,
-                       PlaneWave, Policy, SearchPlan)
+from .nr import NRParams, NRPolicy, ssb_codebook
+from .protocol import (NEVER, SWEEP_KINDS, TRIGGERS, BeamFailureDetection, BeamSchedule, BeamSweep, Decision, Estimate,
+                       Fix, FixedFocus, FollowTruth, LinearFocus, PlaneWave, Policy, SearchPlan)
 from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_scheme, scheme_names, schemes,
                        unregister_scheme)
 
@@ -25,7 +26,8 @@ __all__ = [
     "Alg2Params", "Alg2Policy", "TrackerState", "AdaptivePolicy", "EveryTTIPolicy", "FixedParams", "FixedPolicy",
     "benchmark_parameters", "GeniePolicy", "PredictiveParams", "PredictivePolicy", "Fix", "Estimate", "SearchPlan",
     "Decision", "Policy", "BeamSchedule",
-    "FixedFocus", "FollowTruth", "LinearFocus", "PlaneWave", "NEVER", "TRIGGERS", "SchemeSpec", "Derivation",
+    "FixedFocus", "FollowTruth", "LinearFocus", "PlaneWave", "NEVER", "TRIGGERS", "BeamSweep", "BeamFailureDetection",
+    "SWEEP_KINDS", "NRParams", "NRPolicy", "ssb_codebook", "SchemeSpec", "Derivation",
     "NoParams",
     "register_scheme", "unregister_scheme", "get_scheme", "scheme_names", "schemes",
 ]

@@ -1,0 +1,443 @@
+"""The schemes ``nr`` and ``nr_near``: 5G NR beam management (P-1 SSB sweep, P-2 CSI-RS refinement, beam-failure recovery).
+
+What a 5G NR base station does today, in the simulator's frame, power, noise and tracks, so that
+every study can put it beside Algorithm 2 (issue 14, the chapter's question (i)):
+
+- **P-1, SSB beam sweep** (TS 38.213 Sec. 4.1; TS 38.331 ``ssb-PeriodicityServingCell``): every
+  ``ssb_periodicity_ms`` the BS transmits ``ssb_beams`` (L) SSBs, 4 OFDM symbols each at the SSB
+  subcarrier spacing, one analog reconfiguration of the DMA per beam, on a codebook of
+  plane-wave beams (:func:`ssb_codebook`): a 2-D grid uniform in the direction cosines (u_x, u_z)
+  over the field of view the UE plane presents (azimuth +-``coverage_half_azimuth_rad``, ranges
+  ``coverage_min_range_m`` to ``coverage_max_range_m``). The UE measures each SSB's RSRP (its
+  SSS, 127 REs, coherently averaged, at the link's DL SNR) and reports the best index after
+  ``report_delay_ms``; the BS then serves data on that SSB beam, or, if it is the SSB already
+  being refined, keeps the refined beam (it lies inside that SSB's cell).
+- **P-2, CSI-RS refinement** (TS 38.214 Sec. 5.1.6.1.2, a resource set with ``repetition`` off):
+  every ``csi_rs_periodicity_slots`` slots (TS 38.331 ``CSI-ResourcePeriodicityAndOffset``) a grid
+  of ``csi_rs_resources`` 1-symbol CSI-RS beams on a grid tiling the best SSB beam's cell; the
+  UE reports the best after the report delay and the BS serves it. ``nr``: far-field (plane-wave)
+  beams; ``nr_near``: beams *focused* on the UE-plane point of each of those directions, i.e. a
+  polar (angle and range) refinement: what an NR vendor would add for the near field.
+- **Beam-failure detection and recovery** (TS 38.213 Sec. 6, TS 38.321 Sec. 5.17):
+  :class:`~nfsim.algorithms.tracking.protocol.BeamFailureDetection` on the serving beam (its
+  periodic CSI-RS is the BFD-RS, so the indication period is max(2 ms, its period)); after
+  ``beam_failure_instance_max_count`` instances within ``beam_failure_detection_timer`` periods the
+  UE recovers by contention-free RACH on the best SSB of its latest measurement, taking
+  ``recovery_time_ms`` (no DL data meanwhile: counted as overhead).
+
+Why the SSB beams are wide. On the chapter's 10 x 200 array a full-aperture plane wave is 2/N_m =
+0.2 wide in u_x but 2/N_e = 0.01 in u_z, while the UE plane spans u_z from -0.6 (2 m) to -0.003
+(500 m): 64 full-aperture beams leave nulls of -24 to -45 dB between them whatever the split
+(computed by :func:`ssb_codebook` with ``ssb_active_elements = N_e``). Real SSB codebooks are
+wider than data beams; a DMA widens a beam by switching elements off (a Lorentzian weight is
+zero at theta = -pi/2, :func:`nfsim.physics.aperture_mask`). By default (``ssb_active_elements =
+0``) each SSB beam uses the middle n elements of the middle m strips with its first nulls one
+step away (n = lambda / (d_e Delta u_z), m = lambda / (d_m Delta u_x), at most N_e and N_m).
+The grid is the most square split of L (8 x 8): the split with the best far-field worst case
+(64 x 1, full-length single strips; -23.4 dB against -25.9 dB) resolves elevation finely but its
+1 m strips are themselves in their near field at short range, and the near-field refinement
+then starts from the wrong range (measured, 3 seeds of 0.5 s: ``nr_near`` mean gain 0.006 at
+r0 = 5 m with 64 x 1, 0.69 with 8 x 8; ``nr`` 0.74 against 0.71 at 200 m).
+Data and CSI-RS beams always use the full aperture.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
+from ...physics import DMA, array_centre_height, direction_cosines, plane_point
+from .protocol import NEVER, BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
+from .registry import register_scheme
+
+__all__ = ["NRParams", "NRPolicy", "Codebook", "ssb_codebook", "refinement_directions", "quantisation_gain",
+           "refinement_split", "SSB_PERIODICITIES_MS", "SSB_BEAMS", "SSB_SUBCARRIER_SPACINGS_KHZ", "CSI_RS_PERIODICITIES_SLOTS",
+           "BFI_MAX_COUNTS", "BFD_TIMERS"]
+
+# the allowed values of each 3GPP field (the clause is in the NRParams docstring)
+SSB_PERIODICITIES_MS = (5, 10, 20, 40, 80, 160)
+SSB_BEAMS = (4, 8, 64)
+SSB_SUBCARRIER_SPACINGS_KHZ = (120, 240)
+CSI_RS_PERIODICITIES_SLOTS = (4, 5, 8, 10, 16, 20, 32, 40, 64, 80, 160, 320, 640)
+BFI_MAX_COUNTS = (1, 2, 3, 4, 5, 6, 8, 10)
+BFD_TIMERS = (1, 2, 3, 4, 5, 6, 8, 10)
+SSB_SYMBOLS = 4  # PSS, PBCH, SSS, PBCH (TS 38.211 Sec. 7.4.3.1)
+_EDGE = 0.999  # the largest |(u_x, u_z)| a refinement direction may have
+SSS_RESOURCE_ELEMENTS = 127  # the SSS sequence length (TS 38.211 Sec. 7.4.2.3): what SS-RSRP averages over
+
+
+def _allowed(name: str, value, allowed: tuple) -> int:
+    """One 3GPP-enumerated field: refused in one line naming it, the allowed values and the value given."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or value not in allowed:
+        raise NfsimValueError(f"'{name}' must be one of {', '.join(str(v) for v in allowed)} (got {value!r})")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class NRParams:
+    """The parameters of ``nr`` and ``nr_near`` (module docstring), named after their 3GPP fields.
+
+    ssb_periodicity_ms : {5, 10, 20, 40, 80, 160}
+        ``ssb-PeriodicityServingCell`` (TS 38.331 ServingCellConfigCommon); 20 ms, the value a UE
+        assumes at initial access (TS 38.213 Sec. 4.1).
+    ssb_beams : {4, 8, 64}
+        L_max, SSBs per half frame (TS 38.213 Sec. 4.1); 64, the FR2 maximum (30 GHz is FR2).
+    subcarrier_spacing_khz : {120, 240}
+        The SSB subcarrier spacing in FR2 (TS 38.213 Sec. 4.1 cases D and E); 120 kHz. Sets the OFDM
+        symbol (1 ms / (14 * 2^mu)) and the slot (1 ms / 2^mu).
+    ssb_rows, ssb_active_elements : int
+        The codebook's elevation rows (a divisor of L; 0: the most square grid, rows >= columns:
+        8 x 8 for L = 64) and the elements per strip each SSB beam uses (0: sized to the row step, module
+        docstring; N_e: full-length strips). The strips each beam uses are sized to the column
+        step likewise (all N_m when the step is narrower than the array's beam).
+    coverage_min_range_m, coverage_max_range_m, coverage_half_azimuth_rad : float
+        The UE-plane region the SSB codebook covers (2 m, 500 m, pi/3: the azimuths of
+        :class:`nfsim.sim.cell.CellConfig`'s 120-degree layout and beyond the study's 400 m).
+    csi_rs_resources, csi_rs_rows : int
+        The P-2 CSI-RS beams tiling the best SSB beam's cell (32; at most 64, ``nrofResources`` of
+        an NZP-CSI-RS-ResourceSet; 0 disables P-2) and their rows (a divisor; 0: the split with the
+        smallest worst-case quantisation loss, :func:`quantisation_gain`).
+    csi_rs_periodicity_slots : {4, 5, 8, 10, 16, 20, 32, 40, 64, 80, 160, 320, 640}
+        ``CSI-ResourcePeriodicityAndOffset`` (TS 38.331); 40 slots (5 ms at 120 kHz).
+    csi_rs_resource_elements : int
+        REs a CSI-RS beam's RSRP averages over (48: one port at density 1 over 48 RBs).
+    report_delay_ms : float
+        From the end of a sweep to the BS serving the reported beam (L1-RSRP report on PUCCH and
+        the beam switch; 2 ms: "a few ms").
+    beam_failure_instance_max_count : {1, 2, 3, 4, 5, 6, 8, 10}
+        ``beamFailureInstanceMaxCount`` (TS 38.331 RadioLinkMonitoringConfig, TS 38.321 Sec. 5.17); 3.
+    beam_failure_detection_timer : {1, 2, 3, 4, 5, 6, 8, 10}
+        ``beamFailureDetectionTimer`` in Q_out,LR indication periods (pbfd1..pbfd10); 4.
+    q_out_snr_db : float
+        The SNR standing for Q_out,LR (TS 38.133 defines it as a 10 % hypothetical PDCCH BLER, not
+        as an SNR): -8 dB, about where PDCCH at aggregation level 8 reaches 10 % BLER.
+    recovery_time_ms : float
+        Beam-failure recovery by contention-free RACH (preamble on the candidate SSB's occasion, the
+        response within ``ra-ResponseWindow``): 5 ms.
+    """
+
+    ssb_periodicity_ms: int = 20
+    ssb_beams: int = 64
+    subcarrier_spacing_khz: int = 120
+    ssb_rows: int = 0
+    ssb_active_elements: int = 0
+    coverage_min_range_m: float = 2.0
+    coverage_max_range_m: float = 500.0
+    coverage_half_azimuth_rad: float = math.pi / 3
+    csi_rs_resources: int = 32
+    csi_rs_rows: int = 0
+    csi_rs_periodicity_slots: int = 40
+    csi_rs_resource_elements: int = 48
+    report_delay_ms: float = 2.0
+    beam_failure_instance_max_count: int = 3
+    beam_failure_detection_timer: int = 4
+    q_out_snr_db: float = -8.0
+    recovery_time_ms: float = 5.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "ssb_periodicity_ms", _allowed("ssb_periodicity_ms", self.ssb_periodicity_ms, SSB_PERIODICITIES_MS))
+        set_(self, "ssb_beams", _allowed("ssb_beams", self.ssb_beams, SSB_BEAMS))
+        set_(self, "subcarrier_spacing_khz",
+             _allowed("subcarrier_spacing_khz", self.subcarrier_spacing_khz, SSB_SUBCARRIER_SPACINGS_KHZ))
+        set_(self, "csi_rs_periodicity_slots",
+             _allowed("csi_rs_periodicity_slots", self.csi_rs_periodicity_slots, CSI_RS_PERIODICITIES_SLOTS))
+        set_(self, "beam_failure_instance_max_count",
+             _allowed("beam_failure_instance_max_count", self.beam_failure_instance_max_count, BFI_MAX_COUNTS))
+        set_(self, "beam_failure_detection_timer",
+             _allowed("beam_failure_detection_timer", self.beam_failure_detection_timer, BFD_TIMERS))
+        rows = check_int("ssb_rows", self.ssb_rows, ge=0, le=self.ssb_beams)
+        if rows and self.ssb_beams % rows:
+            raise NfsimValueError(f"'ssb_rows' must divide ssb_beams = {self.ssb_beams} (or be 0: automatic) (got {rows})")
+        set_(self, "ssb_rows", rows)
+        set_(self, "ssb_active_elements", check_int("ssb_active_elements", self.ssb_active_elements, ge=0))
+        lo = check_scalar("coverage_min_range_m", self.coverage_min_range_m, gt=0.0)
+        hi = check_scalar("coverage_max_range_m", self.coverage_max_range_m, gt=0.0, le=1e6)
+        if not hi > lo:
+            raise NfsimValueError(f"'coverage_max_range_m' must be > coverage_min_range_m = {lo!r} (got {hi!r})")
+        set_(self, "coverage_min_range_m", lo)
+        set_(self, "coverage_max_range_m", hi)
+        set_(self, "coverage_half_azimuth_rad",
+             check_scalar("coverage_half_azimuth_rad", self.coverage_half_azimuth_rad, gt=0.0, lt=0.5 * math.pi))
+        set_(self, "csi_rs_resources", check_int("csi_rs_resources", self.csi_rs_resources, ge=0, le=64))
+        rows = check_int("csi_rs_rows", self.csi_rs_rows, ge=0, le=64)
+        if rows and (self.csi_rs_resources % rows or rows > self.csi_rs_resources):
+            raise NfsimValueError(f"'csi_rs_rows' must divide csi_rs_resources = {self.csi_rs_resources} (or be 0: "
+                                  f"automatic) (got {rows})")
+        set_(self, "csi_rs_rows", rows)
+        set_(self, "csi_rs_resource_elements", check_int("csi_rs_resource_elements", self.csi_rs_resource_elements,
+                                                         ge=1, le=10**5))
+        for name in ("report_delay_ms", "recovery_time_ms"):
+            set_(self, name, check_scalar(name, getattr(self, name), ge=0.0, le=1e4))
+        set_(self, "q_out_snr_db", check_scalar("q_out_snr_db", self.q_out_snr_db, ge=-100.0, le=100.0))
+
+    @property
+    def symbol_time(self) -> float:
+        """One OFDM symbol at the SSB subcarrier spacing [s] (normal CP, the slot's average)."""
+        return self.slot_time / 14.0
+
+    @property
+    def slot_time(self) -> float:
+        """One slot at the SSB subcarrier spacing [s]: 1 ms / 2^mu with 15 kHz * 2^mu the spacing."""
+        return 1e-3 * 15.0 / self.subcarrier_spacing_khz
+
+
+@dataclass(frozen=True)
+class Codebook:
+    """The SSB codebook: beam directions (``ux``, ``uz``, row-major: beam = row * cols + col), the grid's
+    steps ``dx``, ``dz``, its ``rows`` x ``cols``, the sub-aperture each beam uses (``active`` = (strips, elements))
+    and ``worst_gain``, the smallest gain relative to G_opt that a UE in the field of view sees from
+    its own cell's beam (far-field array factors at a cell corner)."""
+
+    ux: np.ndarray
+    uz: np.ndarray
+    rows: int
+    cols: int
+    dx: float
+    dz: float
+    active: tuple
+    worst_gain: float
+
+
+def _line_gain(spacing_wl: float, du: float, weights: np.ndarray, norm: float) -> float:
+    """|sum_n w_n e^{j 2 pi n s du}|^2 / norm^2: a uniform line's far-field power at offset du (s in wavelengths)."""
+    n = np.arange(weights.size) - 0.5 * (weights.size - 1)
+    return float(abs(np.sum(weights * np.exp(2j * np.pi * spacing_wl * du * n))) ** 2 / norm ** 2)
+
+
+def _field_of_view(dma: DMA, p: NRParams) -> tuple[float, float, float]:
+    """(x_max, uz_lo, uz_hi): |u_x| <= x_max and uz_lo <= u_z <= uz_hi over the covered UE-plane region."""
+    zc = array_centre_height(dma)
+    far = p.coverage_max_range_m
+    x_max = math.sin(p.coverage_half_azimuth_rad) * far / math.hypot(far, zc)
+    uz_lo = float(direction_cosines(dma, p.coverage_min_range_m, 0.5 * math.pi)[1])
+    uz_hi = float(direction_cosines(dma, far, 0.5 * math.pi)[1])
+    return x_max, uz_lo, uz_hi
+
+
+def _sub_aperture(count: int, spacing: float, step: float, wavelength: float) -> int:
+    """Elements of a line whose first null lies one codebook step away: n d step = lambda (at most ``count``)."""
+    return int(min(count, max(1, round(wavelength / (spacing * step)))))
+
+
+def _split_gain(dma: DMA, rows: int, cols: int, x_max: float, uz_extent: float, elements: int) -> tuple[float, tuple]:
+    """Worst-case SSB gain (relative to G_opt) of a rows x cols split, and the (strips, elements) each beam uses."""
+    dx, dz = 2 * x_max / cols, uz_extent / rows
+    ne, nm = dma.n_elements, dma.n_microstrips
+    strips = _sub_aperture(nm, dma.microstrip_spacing, dx, dma.wavelength)
+    if elements == 0:
+        elements = _sub_aperture(ne, dma.element_spacing, dz, dma.wavelength)
+    elements = min(elements, ne)
+    taper = dma.amplitude_taper[:ne]  # one strip's taper (every strip's is the same)
+    on_z = np.zeros(ne)
+    on_z[(ne - elements) // 2:(ne - elements) // 2 + elements] = 1.0
+    gx = _line_gain(dma.microstrip_spacing / dma.wavelength, 0.5 * dx, np.ones(strips), nm)
+    gz = _line_gain(dma.element_spacing / dma.wavelength, 0.5 * dz, taper * on_z, float(np.sum(taper)))
+    return gx * gz, (strips, elements)
+
+
+def ssb_codebook(dma: DMA, params: NRParams | None = None) -> Codebook:
+    """The P-1 SSB codebook of the DMA (module docstring): L directions uniform in (u_x, u_z) over the field of view.
+
+    Columns tile u_x in [-x_max, x_max], rows tile u_z over the covered ranges; each beam sits at
+    its cell's centre. The worst-case gain is the product of the strips' and the elements' far-field
+    array factors half a step off in each direction cosine (the separable far-field pattern of the
+    planar array, the limit R -> inf of the exact gain; tests/test_nr.py checks it against
+    :func:`nfsim.physics.far_field_gain` at a cell corner).
+    """
+    p = NRParams() if params is None else params
+    x_max, uz_lo, uz_hi = _field_of_view(dma, p)
+    extent = uz_hi - uz_lo
+    # default: the most square grid, rows >= cols (8 x 8, 4 x 2, 2 x 2)
+    rows = p.ssb_rows or min(r for r in range(1, p.ssb_beams + 1) if p.ssb_beams % r == 0 and r * r >= p.ssb_beams)
+    gain, active = _split_gain(dma, rows, p.ssb_beams // rows, x_max, extent, p.ssb_active_elements)
+    if p.ssb_active_elements > dma.n_elements:
+        raise NfsimValueError(f"'ssb_active_elements' must be <= n_elements = {dma.n_elements} "
+                              f"(got {p.ssb_active_elements})")
+    cols = p.ssb_beams // rows
+    dx, dz = 2 * x_max / cols, extent / rows
+    row, col = np.divmod(np.arange(p.ssb_beams), cols)
+    ux = -x_max + (col + 0.5) * dx
+    uz = uz_lo + (row + 0.5) * dz
+    norm = np.hypot(ux, uz)
+    ux, uz = ux * np.minimum(1.0, _EDGE / norm), uz * np.minimum(1.0, _EDGE / norm)  # see refinement_directions
+    return Codebook(ux, uz, rows, cols, dx, dz, active, float(gain))
+
+
+def refinement_directions(codebook: Codebook, beam: int, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """The P-2 CSI-RS directions: a rows x cols grid tiling SSB beam ``beam``'s cell (each at its sub-cell's centre)."""
+    i, j = np.divmod(np.arange(rows * cols), cols)
+    ux = codebook.ux[beam] + ((j + 0.5) / cols - 0.5) * codebook.dx
+    uz = codebook.uz[beam] + ((i + 0.5) / rows - 0.5) * codebook.dz
+    # a corner cell of the (u_x, u_z) box can reach past the unit circle (no direction there: a UE at
+    # wide azimuth and short range is outside the covered azimuths anyway): pull those onto it
+    norm = np.hypot(ux, uz)
+    scale = np.where(norm < _EDGE, 1.0, _EDGE / np.maximum(norm, _EDGE))
+    return ux * scale, uz * scale
+
+
+def _refined_gain(dma: DMA, codebook: Codebook, rows: int, cols: int) -> float:
+    taper = dma.amplitude_taper[:dma.n_elements]
+    gx = _line_gain(dma.microstrip_spacing / dma.wavelength, 0.5 * codebook.dx / cols, np.ones(dma.n_microstrips),
+                    dma.n_microstrips)
+    gz = _line_gain(dma.element_spacing / dma.wavelength, 0.5 * codebook.dz / rows, taper, float(np.sum(taper)))
+    return gx * gz
+
+
+def refinement_split(dma: DMA, params: NRParams | None = None, codebook: Codebook | None = None) -> tuple[int, int]:
+    """(rows, cols) of the P-2 grid: ``csi_rs_rows`` or, if 0, the split of ``csi_rs_resources`` with the best
+    worst-case gain (:func:`quantisation_gain`); (1, 1) without P-2."""
+    p = NRParams() if params is None else params
+    n = p.csi_rs_resources
+    if n == 0:
+        return 1, 1
+    cb = ssb_codebook(dma, p) if codebook is None else codebook
+    splits = [p.csi_rs_rows] if p.csi_rs_rows else [r for r in range(1, n + 1) if n % r == 0]
+    rows = max(splits, key=lambda r: _refined_gain(dma, cb, r, n // r))
+    return rows, n // rows
+
+
+def quantisation_gain(dma: DMA, params: NRParams | None = None) -> float:
+    """The worst-case far-field gain after P-2 (relative to G_opt): full-aperture beams half a CSI-RS step off.
+
+    A UE inside its SSB cell is at most dx / (2 cols) and dz / (2 rows) from a CSI-RS direction;
+    the far-field array factors there bound what ``nr`` keeps of the genie's gain at r0 >> r_RD
+    (before noise and motion). Without P-2 (``csi_rs_resources = 0``) it is the SSB step's bound
+    for a full-aperture data beam.
+    """
+    p = NRParams() if params is None else params
+    cb = ssb_codebook(dma, p)
+    rows, cols = refinement_split(dma, p, cb)
+    return _refined_gain(dma, cb, rows, cols)
+
+
+@dataclass(frozen=True)
+class NRState:
+    """The NR BS's view: the next SSB occasion (TTI), the latest SSB report (best beam, RSRPs) and the serving direction."""
+
+    next_ssb: int
+    ssb_best: int
+    ssb_rsrp: object
+    ux: float
+    uz: float
+
+
+class NRPolicy:
+    """``nr`` / ``nr_near``: P-1, P-2 and beam-failure recovery on the policy protocol (module docstring).
+
+    Time: SSB occasions at TTIs 0, P, 2P, ... (P = ssb_periodicity / tti, rounded), CSI-RS occasions
+    every csi_rs_periodicity_slots slots likewise; a sweep that finds the front end busy (or a
+    report still pending) goes at the first occasion after. Before the first SSB report the BS
+    serves a plane wave towards the second exactly known position (initial access done), as the
+    chapter's schemes start from two exact positions.
+    """
+
+    estimates = True
+
+    def __init__(self, dma: DMA, tti: float, params: NRParams, *, near: bool, reconfiguration_time: float) -> None:
+        self.dma, self.tti, self.params, self.near = dma, float(tti), params, bool(near)
+        self.name = "nr_near" if near else "nr"
+        self.codebook = ssb_codebook(dma, params)
+        p = params
+        self.ssb_ttis = max(1, round(p.ssb_periodicity_ms * 1e-3 / tti))
+        self.csi_rows, self.csi_cols = refinement_split(dma, params, self.codebook)
+        self.csi_ttis = max(1, round(p.csi_rs_periodicity_slots * p.slot_time / tti)) if p.csi_rs_resources else 0
+        self.report_ttis = math.ceil(p.report_delay_ms * 1e-3 / tti - 1e-9)
+        self.recovery_ttis = max(1, math.ceil(p.recovery_time_ms * 1e-3 / tti - 1e-9))
+        self.ssb_beam_time = SSB_SYMBOLS * p.symbol_time + reconfiguration_time
+        self.csi_beam_time = p.symbol_time + reconfiguration_time
+        # Q_out,LR indications every max(2 ms, BFD-RS period): the serving beam's CSI-RS, or the SSB without P-2
+        rs_period = p.csi_rs_periodicity_slots * p.slot_time if p.csi_rs_resources else p.ssb_periodicity_ms * 1e-3
+        self.failure_detection = BeamFailureDetection(
+            max(1, math.ceil(max(2e-3, rs_period) / tti - 1e-9)), p.q_out_snr_db,
+            p.beam_failure_instance_max_count, p.beam_failure_detection_timer)
+
+    # -- schedule ---------------------------------------------------------------------------------
+    @staticmethod
+    def _next(after: int, period: int) -> int:
+        """The first occasion (a multiple of period) at or after TTI ``after``."""
+        return -(-after // period) * period
+
+    def _decision(self, state: NRState, k: int, served_from: int, delay: int, beam, report: dict) -> Decision:
+        """The next sweep: the first SSB or CSI-RS occasion after the new beam serves."""
+        due = state.next_ssb
+        if self.csi_ttis and state.ssb_best >= 0:
+            due = min(due, self._next(served_from + 1, self.csi_ttis))
+        due = max(due, served_from + 1)
+        return Decision(state, due - k, beam, report, delay_ttis=delay)
+
+    def _beam(self, ux: float, uz: float):
+        if self.near:
+            r, phi = plane_point(self.dma, ux, uz)
+            return FixedFocus(float(r), float(phi))
+        return PlaneWave(float(ux), float(uz))
+
+    def _kind(self, state: NRState, now: int, trigger: str) -> str:
+        if trigger == "outage":
+            return "recovery"
+        return "ssb" if now >= state.next_ssb or state.ssb_best < 0 or not self.csi_ttis else "csi_rs"
+
+    # -- the policy protocol ------------------------------------------------------------------------
+    def start(self, first, second) -> Decision:
+        ux, uz = direction_cosines(self.dma, second.r, second.phi)
+        state = NRState(self._next(second.tti + 1, self.ssb_ttis), -1, None, float(ux), float(uz))
+        return Decision(state, state.next_ssb - second.tti, PlaneWave(float(ux), float(uz)))
+
+    def plan(self, state: NRState, now: int, trigger: str) -> BeamSweep:
+        kind = self._kind(state, now, trigger)
+        cb, p = self.codebook, self.params
+        if kind == "recovery":
+            best = state.ssb_best
+            ux, uz = (cb.ux[best], cb.uz[best]) if best >= 0 else (state.ux, state.uz)
+            return BeamSweep("recovery", [ux], [uz], extra_time=p.recovery_time_ms * 1e-3)
+        if kind == "ssb":
+            return BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time, resource_elements=SSS_RESOURCE_ELEMENTS,
+                             active=cb.active)
+        ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
+        return BeamSweep("csi_rs", ux, uz, beam_time=self.csi_beam_time, resource_elements=p.csi_rs_resource_elements,
+                         focused=self.near)
+
+    def update(self, state: NRState, estimate, now: int) -> Decision:
+        kind = self._kind(state, estimate.tti, estimate.trigger)
+        cb, p = self.codebook, self.params
+        k = estimate.tti
+        if kind == "recovery":  # the candidate serves from the first TTI after the recovery's air time
+            if state.ssb_best >= 0:  # the best SSB of the latest measurement, its wide beam
+                new = NRState(state.next_ssb, state.ssb_best, state.ssb_rsrp, float(cb.ux[state.ssb_best]),
+                              float(cb.uz[state.ssb_best]))
+                beam = PlaneWave(new.ux, new.uz, cb.active)
+            else:  # no SSB measured yet: the initial direction again
+                new, beam = state, PlaneWave(state.ux, state.uz)
+            return self._decision(new, k, now + 1, 1, beam, {"nr_beam": float(state.ssb_best)})
+        served_from = now + self.report_ttis
+        if kind == "ssb":
+            b = int(estimate.beam)
+            if b == state.ssb_best and self.csi_ttis:  # the same SSB: the refined beam (inside its cell) stays
+                new = NRState(self._next(k + 1, self.ssb_ttis), b, estimate.rsrp, state.ux, state.uz)
+                beam = self._beam(state.ux, state.uz)
+            else:  # a new SSB: data on that SSB beam (the wide beam the UE measured) until P-2 refines it
+                new = NRState(self._next(k + 1, self.ssb_ttis), b, estimate.rsrp, float(cb.ux[b]), float(cb.uz[b]))
+                beam = PlaneWave(new.ux, new.uz, cb.active)
+            return self._decision(new, k, served_from, self.report_ttis, beam, {"nr_beam": float(b)})
+        ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
+        b = int(estimate.beam)
+        new = NRState(state.next_ssb, state.ssb_best, state.ssb_rsrp, float(ux[b]), float(uz[b]))
+        return self._decision(new, k, served_from, self.report_ttis, self._beam(new.ux, new.uz),
+                              {"nr_beam": float(state.ssb_best * 100 + b)})
+
+
+def _nr(link, params: NRParams) -> NRPolicy:
+    return NRPolicy(link.dma, link.tti, params, near=False, reconfiguration_time=link.reconfiguration_time)
+
+
+def _nr_near(link, params: NRParams) -> NRPolicy:
+    return NRPolicy(link.dma, link.tti, params, near=True, reconfiguration_time=link.reconfiguration_time)
+
+
+register_scheme("nr", _nr, params=NRParams, style=("tab:brown", "-"),
+                description="5G NR beam management: SSB sweep (P-1), far-field CSI-RS refinement (P-2), beam-failure recovery")
+register_scheme("nr_near", _nr_near, params=NRParams, style=("tab:pink", "--"),
+                description="5G NR with a near-field P-2: CSI-RS beams focused in angle and range around the best SSB")

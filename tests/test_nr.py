@@ -1,0 +1,237 @@
+"""5G NR beam management (issue 14): the schemes nr and nr_near, their codebooks, their 3GPP parameter sets,
+beam-failure detection and recovery, and the far-field limit against the genie."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import nfsim
+from nfsim.algorithms.tracking import nr as nrmod
+from nfsim.algorithms.tracking.nr import NRParams, quantisation_gain, refinement_directions, refinement_split, ssb_codebook
+from nfsim.physics import (DMA, FarFieldGain, PlaneWaveBank, aperture_mask, direction_cosines, far_field_gain,
+                           plane_point, plane_wave_weights)
+
+
+# -- 3GPP parameter sets ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("name, allowed, bad", [
+    ("ssb_periodicity_ms", nrmod.SSB_PERIODICITIES_MS, 15),
+    ("ssb_beams", nrmod.SSB_BEAMS, 16),
+    ("subcarrier_spacing_khz", nrmod.SSB_SUBCARRIER_SPACINGS_KHZ, 30),
+    ("csi_rs_periodicity_slots", nrmod.CSI_RS_PERIODICITIES_SLOTS, 7),
+    ("beam_failure_instance_max_count", nrmod.BFI_MAX_COUNTS, 7),
+    ("beam_failure_detection_timer", nrmod.BFD_TIMERS, 9),
+])
+def test_every_3gpp_field_outside_its_set_is_refused_naming_it_the_set_and_the_value(name, allowed, bad):
+    for value in allowed:  # every allowed value is accepted
+        assert getattr(NRParams(**{name: value}), name) == value
+    message = f"'{name}' must be one of {', '.join(str(v) for v in allowed)} (got {bad!r})"
+    with pytest.raises(ValueError) as info:
+        NRParams(**{name: bad})
+    assert str(info.value) == message
+    for scheme in ("nr", "nr_near"):  # the same line through a LinkConfig (scenario files, the CLI)
+        with pytest.raises(ValueError) as info:
+            nfsim.LinkConfig(scheme=scheme, scheme_options={scheme: {name: bad}})
+        assert str(info.value) == message
+    with pytest.raises(ValueError, match=f"'{name}' must be one of"):
+        NRParams(**{name: True})  # a bool is not a count
+
+
+def test_the_other_nr_parameters_are_validated_by_name():
+    with pytest.raises(ValueError, match=r"'ssb_rows' must divide ssb_beams = 64 \(or be 0: automatic\) \(got 3\)"):
+        NRParams(ssb_rows=3)
+    with pytest.raises(ValueError, match=r"'csi_rs_resources' must be <= 64"):
+        NRParams(csi_rs_resources=65)
+    with pytest.raises(ValueError, match=r"'report_delay_ms' must be >= 0"):
+        NRParams(report_delay_ms=-1.0)
+    with pytest.raises(ValueError, match="'coverage_max_range_m' must be > coverage_min_range_m"):
+        NRParams(coverage_min_range_m=50.0, coverage_max_range_m=10.0)
+    with pytest.raises(ValueError, match=r"'q_out_snr_db' must be a number, not NaN \(got nan\)"):
+        NRParams(q_out_snr_db=float("nan"))
+
+
+# -- far-field physics beside the focused beams -------------------------------------------------------------
+def test_plane_point_inverts_direction_cosines():
+    dma = DMA()
+    r = np.array([2.5, 5.0, 45.0, 400.0])
+    phi = np.array([0.6, 1.2, 1.9, 2.4])
+    rr, pp = plane_point(dma, *direction_cosines(dma, r, phi))
+    np.testing.assert_allclose(rr, r, rtol=1e-12)
+    np.testing.assert_allclose(pp, phi, rtol=1e-12)
+
+
+def test_a_sub_aperture_switches_the_other_elements_off_and_its_gain_is_the_brute_force_sum():
+    dma = DMA(n_microstrips=6, n_elements=40, attenuation=0.5)
+    mask = aperture_mask(dma, (3, 11))
+    assert mask.sum() == 33
+    grid = mask.reshape(6, 40)
+    rows = np.flatnonzero(grid.any(axis=1))
+    cols = np.flatnonzero(grid.any(axis=0))
+    assert rows.tolist() == [1, 2, 3] and cols.tolist() == list(range(14, 25))  # centred
+    w = plane_wave_weights(dma, 0.1, -0.2, active=(3, 11))
+    assert np.all(np.abs(w[~mask]) < 1e-15)  # theta = -pi/2: a zero Lorentzian weight
+    # the gain: element by element, the masked taper against the UE's exact spherical phases
+    r, phi = 7.0, 1.3
+    pos = dma.element_positions
+    p = np.array([r * math.cos(phi), r * math.sin(phi), 0.0])
+    d = np.linalg.norm(pos - p, axis=1)
+    zc = dma.height + 0.5 * (dma.n_elements - 1) * dma.element_spacing
+    taper = np.exp(-dma.attenuation * dma.feed_distance)
+    total = sum(taper[e] * mask[e] * np.exp(2j * np.pi * (d[e] + 0.1 * pos[e, 0] - 0.2 * (pos[e, 2] - zc))
+                                            / dma.wavelength) for e in range(dma.n_total))
+    brute = abs(total) ** 2 / taper.sum() ** 2
+    assert far_field_gain(dma, r, phi, 0.1, -0.2, active=(3, 11)) == pytest.approx(brute, rel=1e-10)
+    assert FarFieldGain(dma, 0.1, -0.2, (3, 11)).gains(np.array([r]), np.array([phi]))[0] == pytest.approx(brute, rel=1e-9)
+
+
+@pytest.mark.parametrize("active", [None, (9, 27)])
+def test_the_plane_wave_bank_is_far_field_gain_over_a_codebook(active):
+    dma = DMA(attenuation=0.3)
+    rng = np.random.default_rng(5)
+    ux = rng.uniform(-0.8, 0.8, 40)
+    uz = rng.uniform(-0.55, -0.01, 40)
+    for r, phi in [(3.0, 1.1), (45.0, 1.7), (300.0, 2.0)]:
+        fast = PlaneWaveBank(dma, active).gains(r, phi, ux, uz)
+        np.testing.assert_allclose(fast, far_field_gain(dma, r, phi, ux, uz, active=active), rtol=1e-8, atol=1e-12)
+
+
+# -- codebooks ----------------------------------------------------------------------------------------------------
+def test_the_ssb_codebook_tiles_the_field_of_view_and_its_worst_gain_is_the_exact_far_field_corner_gain():
+    # a high array puts every UE-plane point at R >> the aperture^2 / lambda: the far-field limit, any u_z
+    dma = DMA(n_microstrips=6, n_elements=60, height=2e5)
+    p = NRParams(coverage_min_range_m=3.5e5, coverage_max_range_m=9.5e5)  # u_z from -0.5 to -0.2
+    cb = ssb_codebook(dma, p)
+    assert (cb.rows, cb.cols) == (8, 8) and cb.ux.size == 64
+    ux, uz = cb.ux.reshape(8, 8), cb.uz.reshape(8, 8)  # row-major: beam = row * cols + col
+    np.testing.assert_allclose(np.diff(ux, axis=1), cb.dx, rtol=1e-9)
+    np.testing.assert_allclose(np.diff(uz, axis=0), cb.dz, rtol=1e-9)
+    assert np.ptp(ux, axis=0).max() < 1e-12 and np.ptp(uz, axis=1).max() < 1e-12
+    for beam in (9, 27, 36):  # interior cells
+        ux, uz = cb.ux[beam] + 0.5 * cb.dx, cb.uz[beam] + 0.5 * cb.dz
+        r, phi = plane_point(dma, ux, uz)
+        exact = far_field_gain(dma, r, phi, cb.ux[beam], cb.uz[beam], active=cb.active)
+        assert exact == pytest.approx(cb.worst_gain, rel=1e-4)
+    # full-aperture SSB beams on the chapter's array leave far deeper gaps (module docstring)
+    chapter = DMA()
+    assert ssb_codebook(chapter).worst_gain > 1.5 * ssb_codebook(chapter, NRParams(ssb_active_elements=200)).worst_gain
+
+
+def test_the_quantisation_gain_is_the_exact_far_field_gain_half_a_csi_rs_step_off():
+    dma = DMA(n_microstrips=6, n_elements=60, height=2e5)
+    p = NRParams(coverage_min_range_m=3.5e5, coverage_max_range_m=9.5e5)
+    cb = ssb_codebook(dma, p)
+    rows, cols = refinement_split(dma, p, cb)
+    assert rows * cols == p.csi_rs_resources
+    ux, uz = refinement_directions(cb, 27, rows, cols)
+    assert ux.min() > cb.ux[27] - cb.dx / 2 and ux.max() < cb.ux[27] + cb.dx / 2  # inside the SSB cell
+    corner = (ux[0] + 0.5 * cb.dx / cols, uz[0] + 0.5 * cb.dz / rows)
+    r, phi = plane_point(dma, *corner)
+    assert far_field_gain(dma, r, phi, ux[0], uz[0]) == pytest.approx(quantisation_gain(dma, p), rel=1e-4)
+
+
+# -- the schemes in the simulator ---------------------------------------------------------------------------------
+def _still(dma, r, phi, duration=0.3, **fields):
+    """A UE standing (almost) still at (r, phi) in the UE plane."""
+    return nfsim.LinkConfig(dma=dma, r0=float(math.hypot(r, dma.centre_offset)), phi0=float(phi), trajectory="straight",
+                            speed=1e-9, track_duration=duration, duration=duration, **fields)
+
+
+def test_a_ue_still_on_a_codebook_direction_in_the_far_field_gets_the_ssb_beams_exact_gain():
+    dma = DMA()
+    p = NRParams(csi_rs_resources=0)  # P-1 only
+    cb = ssb_codebook(dma, p)
+    beam = 7 * cb.cols + 4  # top row (the longest ranges), right of broadside
+    r, phi = (float(v) for v in plane_point(dma, cb.ux[beam], cb.uz[beam]))
+    assert r > 10 * 2 * (dma.element_spacing * cb.active[1]) ** 2 / dma.wavelength  # far field of the SSB beam
+    run = nfsim.simulate(_still(dma, r, phi, scheme="nr", scheme_options={"nr": {"csi_rs_resources": 0}}), seed=3)
+    ssb = run.slots[run.slots.grid_kind == "ssb"]
+    assert len(ssb) == 14 and (ssb.nr_beam == beam).all()  # SSBs at TTIs 40, 80, ..., 560
+    served = run.tti[run.tti.tti >= ssb.applied_tti.iloc[0]]
+    expected = far_field_gain(dma, served.r_m.to_numpy(), served.phi_rad.to_numpy(), cb.ux[beam], cb.uz[beam],
+                              active=cb.active)
+    np.testing.assert_allclose(served.gain.to_numpy(), expected, rtol=1e-9)
+    # the report delay: the first SSB (TTI 40, 5 TTIs of air) serves 2 ms = 4 TTIs after its burst ends
+    first = ssb.iloc[0]
+    assert first.tti == 40 and first.applied_tti == 40 + 5 - 1 + 4
+
+
+def test_at_r0_far_beyond_r_rd_nr_keeps_the_genies_gain_within_the_computed_quantisation_loss():
+    dma = DMA(n_microstrips=6, n_elements=24)  # aperture 0.12 m: r_RD = 2.9 m
+    p = NRParams(csi_rs_resources=8)  # a coarse P-2 grid, so that the bound has something to bound
+    cb = ssb_codebook(dma, p)
+    beam = 7 * cb.cols + 3
+    # a UE well inside its SSB cell (no selection ambiguity), off every CSI-RS direction
+    ux, uz = cb.ux[beam] + 0.13 * cb.dx, cb.uz[beam] + 0.21 * cb.dz
+    r, phi = (float(v) for v in plane_point(dma, ux, uz))
+    assert r > 10 * dma.rayleigh_distance
+    nr = nfsim.simulate(_still(dma, r, phi, scheme="nr", scheme_options={"nr": {"csi_rs_resources": 8}}), seed=4)
+    genie = nfsim.simulate(_still(dma, r, phi, scheme="genie"), seed=4)
+    first = nr.slots[nr.slots.grid_kind == "csi_rs"].applied_tti.iloc[0]
+    g_nr = nr.tti.gain.to_numpy()[first:]
+    g_genie = genie.tti.gain.to_numpy()[first:]
+    bound = quantisation_gain(dma, p)
+    assert bound < 0.9  # the test means something: the grid is coarse enough to lose
+    assert np.all(g_nr >= bound * g_genie)
+    # and it is the best of its CSI-RS grid (the UE's measurement picked right at this SNR)
+    rows, cols = refinement_split(dma, p, cb)
+    qx, qz = refinement_directions(cb, beam, rows, cols)
+    best = far_field_gain(dma, r, phi, qx, qz).max()
+    assert g_nr[-1] == pytest.approx(best, rel=1e-6)
+
+
+def test_a_planted_blockage_is_detected_after_exactly_the_configured_count_and_recovered_after_the_configured_time():
+    # BFD period max(2 ms, CSI-RS 5 ms) = 10 TTIs; indications half a period after the sweeps: TTIs 5, 15, ...
+    base = dict(scheme="nr", r0=45.0, duration=0.25, blockage_loss_db=100.0)
+    for count, timer in [(3, 4), (2, 1), (5, 8), (1, 1)]:
+        opts = {"nr": {"beam_failure_instance_max_count": count, "beam_failure_detection_timer": timer,
+                       "recovery_time_ms": 4.0}}
+        # blocked from TTI 103 on: instances at 105, 115, ... -> failure at 105 + 10 (count - 1)
+        run = nfsim.simulate(nfsim.LinkConfig(blockages=((0.0515, 0.1),), scheme_options=opts, **base), seed=2)
+        assert not run.tti.los.iloc[103] and run.tti.los.iloc[102]
+        failures = run.requests[run.requests.reason == "beam_failure"]
+        assert failures.detect_tti.iloc[0] == 105 + 10 * (count - 1)
+        assert np.all(np.diff(failures.detect_tti.to_numpy()) >= 10 * count)  # the counter restarts
+        recoveries = run.slots[run.slots.grid_kind == "recovery"]
+        first = recoveries.iloc[0]
+        before = run.slots[run.slots.tti < first.tti].iloc[-1]
+        # the recovery starts at the detection, or when the sweep then under way has its beam serving ...
+        assert first.tti == max(failures.detect_tti.iloc[0], before.applied_tti)
+        assert first.trigger == "outage"
+        # ... and its candidate serves 4 ms = 8 TTIs later
+        assert first.applied_tti == first.tti + 8
+        assert first.air_time_s == pytest.approx(4e-3)
+
+
+def test_the_detection_timer_forgets_instances_that_are_too_far_apart():
+    # four one-instance blockages between the sweeps (instances at TTIs 115, 125, 175, 185), max count
+    # 3: 50 TTIs = 5 periods pass between the second and the third. A timer of 6 periods keeps counting
+    # (failure at 175); one of 4 expires (restart at 175: 1, 2, no failure).
+    tti = 0.5e-3
+    blockages = tuple((k * tti, 5 * tti) for k in (113, 123, 173, 183))
+    base = dict(scheme="nr", r0=45.0, duration=0.15, blockage_loss_db=100.0, blockages=blockages)
+    runs = {timer: nfsim.simulate(nfsim.LinkConfig(scheme_options={"nr": {"beam_failure_detection_timer": timer}},
+                                                   **base), seed=1) for timer in (4, 5, 6)}
+    assert runs[6].requests.detect_tti.tolist() == [175]
+    assert runs[5].requests.detect_tti.tolist() == [175]  # expired only after more than 5 periods
+    assert runs[4].requests.detect_tti.tolist() == []
+
+
+def test_nr_counts_its_ssb_and_csi_rs_air_time_as_overhead():
+    run = nfsim.simulate(nfsim.LinkConfig(scheme="nr", r0=45.0, duration=0.5), seed=0)
+    p = NRParams()
+    ssb = (run.slots.grid_kind == "ssb").sum()
+    csi = (run.slots.grid_kind == "csi_rs").sum()
+    air = ssb * 64 * (4 * p.symbol_time + 1e-6) + csi * 32 * (p.symbol_time + 1e-6)
+    assert run.summary["pilot_overhead"] == pytest.approx(air / run.summary["duration_s"], rel=1e-12)
+    assert ssb == 24 and run.summary["pilot_symbols"] == 0  # SSBs at TTIs 40, 80, ..., 960; no UL pilots
+
+
+def test_the_near_field_refinement_focuses_and_recovers_the_short_range_gain():
+    g = {}
+    for scheme in ("nr", "nr_near"):
+        runs = [nfsim.simulate(nfsim.LinkConfig(scheme=scheme, r0=5.0, duration=0.3), seed=s) for s in range(3)]
+        g[scheme] = np.mean([run.summary["mean_gain"] for run in runs])
+    assert g["nr"] < 0.2  # plane waves at 5 m: the near field (exactly pointed: 0.07)
+    assert g["nr_near"] > 3 * g["nr"]
