@@ -4,8 +4,10 @@ beam-failure detection and recovery, and the far-field limit against the genie."
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import nfsim
@@ -235,3 +237,25 @@ def test_the_near_field_refinement_focuses_and_recovers_the_short_range_gain():
         g[scheme] = np.mean([run.summary["mean_gain"] for run in runs])
     assert g["nr"] < 0.2  # plane waves at 5 m: the near field (exactly pointed: 0.07)
     assert g["nr_near"] > 3 * g["nr"]
+
+
+def test_the_nr_baseline_study_runs_and_draws_its_figure(tmp_path):
+    from nfsim.study import load_scenario, run_study
+    from nfsim.study.figures import draw_figures
+
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "nr_baseline.toml").read_text()
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "nr_baseline.toml")
+    assert set(scenario.schemes) == {"nr", "nr_near", "adaptive", "every_tti", "genie"}
+    assert scenario.trajectories == 200 and "r0" in scenario.swept and "speed" in scenario.swept
+    small = text.replace("r0 = [3.0, 4.0, 5.0, 7.0, 10.0, 15.0, 25.0, 45.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0]",
+                         "r0 = [5.0, 100.0]").replace("speed = [3.0, 10.0, 30.0]", "speed = [10.0]")
+    small = small.replace('schemes = ["nr", "nr_near", "adaptive", "every_tti", "genie"]', 'schemes = ["nr", "nr_near", "genie"]')
+    assert small != text
+    path = tmp_path / "nr.toml"
+    path.write_text(small.replace("duration = 0.5", "duration = 0.2"))
+    out = tmp_path / "out"
+    run_study(load_scenario(path).with_overrides(trajectories=2), out, workers=0, progress=False)
+    agg = pd.read_csv(out / "aggregate.csv")
+    assert set(agg.scheme) == {"nr", "nr_near", "genie"} and agg.mean_gain.between(0, 1).all()
+    assert (agg[agg.scheme == "nr"].mean_pilot_overhead > 0.1).all()  # SSB and CSI-RS air time
+    assert [p.name for p in draw_figures(out)] == ["nr_vs_r0.png"]

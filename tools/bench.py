@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import nfsim  # noqa: E402
 
 TARGETS = {"cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
-           "predictive_vs_adaptive": 1.0}
+           "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0}
 
 
 def best(fn, repeats=5):
@@ -209,6 +209,23 @@ def bench_predictive(results, quick):
     results["predictive_s_per_simulated_s"] = out
 
 
+def bench_nr(results, quick):
+    """Wall time per simulated second of the 5G NR schemes against every_tti (issue 14: no more), whole Bezier
+    tracks of 4 seeds (1 quick) at 5 and 45 m, best of 3."""
+    if "nr" not in nfsim.scheme_names():  # the code before issue 14
+        return
+    seeds = range(1 if quick else 4)
+    out = {}
+    for r0 in (5.0, 45.0):
+        for scheme in ("every_tti", "nr", "nr_near"):
+            config = nfsim.LinkConfig(scheme=scheme, r0=r0, duration=0.25 if quick else None)
+            duration = sum(nfsim.simulate(config, seed=s).summary["duration_s"] for s in seeds)
+            out[f"{scheme}_r0_{int(r0)}m"] = best(lambda: [nfsim.simulate(config, seed=s) for s in seeds], 3) / duration
+        for scheme in ("nr", "nr_near"):
+            out[f"ratio_{scheme}_r0_{int(r0)}m"] = out[f"{scheme}_r0_{int(r0)}m"] / out[f"every_tti_r0_{int(r0)}m"]
+    results["nr_s_per_simulated_s"] = out
+
+
 def bench_cell(results, quick):
     """A cell's cost per UE and simulated second against its users run alone (issue 13: within 1.3x at K = 64),
     and its peak traced memory per UE (flat in K). r0 = 25 m, Algorithm 2, 1 s of motion, the "same" layout
@@ -320,6 +337,7 @@ def main(argv=None) -> int:
     bench_trajectory(results, args.quick)
     bench_predictive(results, args.quick)
     bench_cell(results, args.quick)
+    bench_nr(results, args.quick)
     bench_machine_scaling(results, args.quick)
     if not args.skip_study:
         bench_study(results, args.quick)
@@ -343,6 +361,9 @@ def main(argv=None) -> int:
     if "cell_s_per_ue_simulated_s" in results:
         checks["cell of 64 within 1.3x of its users alone"] = (
             results["cell_s_per_ue_simulated_s"]["ratio_k64_vs_alone"] <= TARGETS["cell_vs_alone"])
+    if "nr_s_per_simulated_s" in results:
+        checks["nr and nr_near cost no more than every_tti"] = all(
+            v <= TARGETS["nr_vs_every_tti"] for k, v in results["nr_s_per_simulated_s"].items() if k.startswith("ratio"))
     results["targets_met"] = checks
     rows = [
         ("naive reference [ns / element / TTI]", results["naive_ns_per_element_tti"]),
@@ -363,6 +384,8 @@ def main(argv=None) -> int:
         *[(f"{k} [s wall / s simulated]", v) for k, v in results["trajectory_s_per_simulated_s"].items()],
         *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"predictive / adaptive {k[6:]}", v)
           for k, v in results.get("predictive_s_per_simulated_s", {}).items()],
+        *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"{k[6:]} / every_tti", v)
+          for k, v in results.get("nr_s_per_simulated_s", {}).items()],
         *[(f"study {k} [trajectories / s]" if k != "ratio" else "study 2 / 1 workers", v)
           for k, v in results.get("study_trajectories_per_s", {}).items()],
         ("bench wall time [s]", results["bench_wall_s"]),

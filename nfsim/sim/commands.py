@@ -150,7 +150,7 @@ def _compare(args) -> int:
           f"on the default DMA ({config.dma.n_microstrips} x {config.dma.n_elements} elements):")
     with pd.option_context("display.width", 200, "display.max_columns", 20, "display.float_format", "{:.4g}".format):
         print(table[list(COMPARE_COLUMNS)].to_string())
-    print("gain = G/G_opt per TTI; pilot_overhead = share of air time spent on UL pilot bursts; "
+    print("gain = G/G_opt per TTI; pilot_overhead = share of air time spent on UL pilot bursts (nr, nr_near: DL SSB and CSI-RS sweeps and recoveries); "
           "spectral_efficiency = (1 - overhead) E[log2(1 + SNR_DL)] [bit/s/Hz].")
     print(f"({time.perf_counter() - start:.1f} s; `nfsim simulate --help` for one run, `nfsim report` for the beam analysis)")
     return 0

@@ -42,7 +42,10 @@ pilot_overhead
     (S_r reconfiguration_time + pilots_used pilot_symbol_time) divided by the run's duration
     n_tti * tti, plus one reconfiguration_time for each refocus of a beam that moves between
     estimations (none for the chapter's schemes). The rest carries DL data (the TDD split between
-    UL data and DL is not modelled).
+    UL data and DL is not modelled). For a DL beam sweep (5G NR's SSB and CSI-RS, a
+    :class:`nfsim.algorithms.tracking.BeamSweep`) it is the sweep's air time (its beams'
+    symbols and reconfigurations) and a beam-failure recovery's whole duration (no DL data
+    meanwhile); its slots count no UL pilots (pilots_used 0; S_r and points are the beams measured).
 DL SNR
     SNR_DL,k = P_b PL(r0_k) (G_opt / P_b) g_k / sigma^2, i.e.
     ``snr_db(dma, r0_k, tx_power_dbm=dl_power_dbm, noise_dbm) + 10 log10(G_opt(1 W)) + 10 log10(g_k)``,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import re
+import socket
 import ssl
 import warnings
 from dataclasses import dataclass, field
@@ -268,7 +269,11 @@ class Scheduler:
         text = " ".join(f"{type(e).__name__}: {e}" for e in chain)
         detail = _detail(chain)
         where = f"the Dask scheduler at {self.address}"
-        if any(isinstance(e, ConnectionRefusedError) for e in chain) or "Connection refused" in text:
+        refused = any(isinstance(e, ConnectionRefusedError) for e in chain) or "Connection refused" in text
+        if not refused and "Timed out" in text:
+            # on a loaded machine Dask's retries can run out before a refusal surfaces: ask the port once
+            refused = _refuses(self.host, self.port)
+        if refused:
             return (f"cannot reach {where} within {timeout} (connection refused: nothing listens on that port): "
                     "start the scheduler, or check the host and the port")
         secure = self.scheme in SECURE_SCHEMES
@@ -295,6 +300,17 @@ class Scheduler:
             detail = "no answer" if "Timed out" in detail else detail  # Dask's own message repeats the address
             return f"cannot reach {where} within {timeout} ({detail}): check the host, the port and the firewall{hint}"
         return f"cannot connect to {where}: {detail}"
+
+
+def _refuses(host: str, port: int) -> bool:
+    """True if a plain TCP connection to host:port is refused (nothing listens there)."""
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=2.0):
+            return False
+    except ConnectionRefusedError:
+        return True
+    except (OSError, ValueError):
+        return False
 
 
 def _chain(exc: BaseException) -> list[BaseException]:

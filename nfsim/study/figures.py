@@ -239,6 +239,51 @@ def _multi_user(agg, manifest, plt):
     return {"multi_user_vs_k.png": fig}
 
 
+def _nr(agg, manifest, plt):
+    """5G NR against the near-field trackers (issue 14): versus r0 (log), the mean (solid) and 5th-percentile
+    (dashed) per-TTI gain, the overhead and the spectral efficiency per scheme, one column per speed (or one
+    column if the speed is not swept). Dotted verticals: the default DMA's Fresnel distance r_FD, its
+    Fresnel-approximation distance r_0,appr and its Rayleigh distance r_RD."""
+    from ..physics import DMA
+
+    schemes = [s for s in manifest["schemes"] if s in set(agg.scheme)]
+    speeds = sorted(agg.speed.unique()) if "speed" in agg.columns else [None]
+    fig, axes = plt.subplots(3, len(speeds), figsize=(5.2 * len(speeds), 10.5), squeeze=False, sharex=True)
+    dma = DMA()
+    marks = (("r_FD", dma.fresnel_distance), ("r_0,appr", dma.approx_distance), ("r_RD", dma.rayleigh_distance))
+    for col, speed in enumerate(speeds):
+        data = agg if speed is None else agg[agg.speed == speed]
+        ax_g, ax_o, ax_e = axes[:, col]
+        for scheme in schemes:
+            sub = data[data.scheme == scheme].sort_values("r0")
+            if sub.empty:
+                continue
+            color, _ = _style(scheme)
+            ax_g.plot(sub.r0, sub.mean_gain, color=color, ls="-", marker="o", ms=3, label=scheme)
+            ax_g.plot(sub.r0, sub.gain_p05, color=color, ls="--", marker=".", ms=3)
+            ax_o.plot(sub.r0, 100 * sub.mean_pilot_overhead, color=color, marker="o", ms=3)
+            ax_e.plot(sub.r0, sub.mean_spectral_efficiency, color=color, marker="o", ms=3)
+        ax_g.set_title("all tracks" if speed is None else f"speed {speed:g} m/s")
+        ax_g.set_ylim(0, 1.02)
+        ax_g.set_ylabel("gain G / G_opt: mean (-), 5th pct (--)")
+        ax_o.set_ylabel("overhead [% of air time]")
+        ax_o.set_yscale("symlog", linthresh=0.1)
+        ax_o.set_ylim(bottom=0.0)
+        ax_e.set_ylabel("spectral efficiency [bit/s/Hz]")
+        ax_e.set_xlabel("r0, distance from the array centre [m]")
+        for ax in (ax_g, ax_o, ax_e):
+            ax.set_xscale("log")
+            ax.grid(alpha=0.3)
+            for name, value in marks:
+                ax.axvline(value, color="0.5", lw=0.8, ls=":")
+        for name, value in marks:
+            ax_g.text(value, 0.02, f" {name}", rotation=90, fontsize=7, color="0.4", va="bottom")
+    axes[0, 0].legend(fontsize=8, loc="center right")
+    fig.suptitle(f"{manifest['name']}: gain, overhead and spectral efficiency versus r0")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    return {"nr_vs_r0.png": fig}
+
+
 def _legend(ax, ax2):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -252,10 +297,11 @@ def draw_figures(folder) -> list[Path]:
     manifest, agg = _load(folder)
     kind = manifest.get("figure", "none")
     plt = _plt()
-    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking, "multi_user": _multi_user}
+    makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking, "multi_user": _multi_user,
+              "nr": _nr}
     if kind not in makers:
         raise StudyError(f"the study in {folder} names no figure (study.figure = {kind!r})")
-    need = {"kappa": "kappa", "r0": "r0", "tracking": "r0"}.get(kind)
+    need = {"kappa": "kappa", "r0": "r0", "tracking": "r0", "nr": "r0"}.get(kind)
     if need and need not in agg.columns:
         raise StudyError(f"figure {kind!r} needs '{need}' in the study's sweep (swept: {manifest['swept']})")
     paths = []

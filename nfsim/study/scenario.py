@@ -55,7 +55,7 @@ from .._validate import NfsimTypeError, NfsimValueError, short_repr
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
-FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "none")
+FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "none")
 CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span")
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
