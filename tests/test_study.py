@@ -248,3 +248,32 @@ def test_record_first_writes_rerun_files_and_leaves_results_unchanged(tmp_path, 
     # the first trajectory of every point and scheme
     assert files == [f"p{p:04d}-{s}-t000000.rrd" for p in (0, 1) for s in ("adaptive", "fixed")]
     assert (tmp_path / "rec" / "summary.csv").read_bytes() == (serial / "summary.csv").read_bytes()
+
+
+GROW = SMALL.replace('schemes = ["adaptive", "fixed"]', 'schemes = ["adaptive", "genie"]').replace("batch = 1", "batch = 2")
+
+
+def test_a_study_grows_to_more_trajectories_reusing_its_tasks_bit_for_bit(tmp_path):
+    small = load_scenario(_scenario(tmp_path, n=2, text=GROW))
+    grown, fresh = tmp_path / "grown", tmp_path / "fresh"
+    run_study(small, grown, workers=0, progress=False)
+    first = {p.name: p.read_bytes() for p in (grown / "parts").iterdir()}
+    counts = run_study(small.with_overrides(trajectories=4), grown, workers=0, progress=False)
+    assert counts["reused"] == len(first) and counts["ran"] == len(first)  # two batches of 2 per point and scheme
+    assert all((grown / "parts" / name).read_bytes() == data for name, data in first.items())
+    run_study(small.with_overrides(trajectories=4), fresh, workers=0, progress=False)
+    assert (grown / "aggregate.csv").read_text() == (fresh / "aggregate.csv").read_text()
+    assert pd.read_csv(grown / "aggregate.csv").n_trajectories.eq(4).all()
+    with pytest.raises(Exception, match=r"started with --trajectories 4 \(got 2; a study may not shrink\)"):
+        run_study(small, grown, workers=0, progress=False)
+    with pytest.raises(Exception, match=r"a study may grow only from a multiple of its batch"):
+        odd = tmp_path / "odd"
+        run_study(small.with_overrides(trajectories=3), odd, workers=0, progress=False)
+        run_study(small.with_overrides(trajectories=4), odd, workers=0, progress=False)
+
+
+def test_a_study_with_a_pooled_benchmark_does_not_grow(tmp_path):
+    path = _scenario(tmp_path, n=2)  # adaptive and fixed: fixed derived per point from the adaptive runs
+    run_study(load_scenario(path), tmp_path / "out", workers=0, progress=False)
+    with pytest.raises(Exception, match=r"only if no benchmark is derived from pooled runs"):
+        run_study(load_scenario(path).with_overrides(trajectories=3), tmp_path / "out", workers=0, progress=False)

@@ -160,7 +160,9 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
                     schemes=list(scenario.schemes), swept=list(scenario.swept), figure=scenario.figure,
                     base={k: scenario.base_value(k) for k in scenario.swept},
                     description=scenario.description, n_tasks=len(tasks))
-    study.open(manifest)
+    # a benchmark derived from a point's or the study's pooled runs depends on how many there are
+    pooled = scenario.derive != "given" and any(get_scheme(s).derivation is not None for s in scenario.schemes)
+    study.open(manifest, growable=not pooled)
     backend = None
     failures: list[tuple[Task, BaseException]] = []
     try:

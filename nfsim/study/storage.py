@@ -44,8 +44,14 @@ class StudyDir:
         self._lock_fd: int | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
-    def open(self, manifest: dict) -> None:
-        """Create the folder, take the lock, check or write the manifest."""
+    def open(self, manifest: dict, *, growable: bool = False) -> None:
+        """Create the folder, take the lock, check or write the manifest.
+
+        ``growable``: no task's results depend on how many trajectories the study has (no benchmark
+        derived from a point's or the study's pooled runs), so a folder started with N trajectories,
+        N a multiple of the batch, may be resumed with more: its tasks are the first tasks of the
+        larger study, bit for bit (a trajectory's seed is its index's).
+        """
         try:
             self.parts.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -65,12 +71,19 @@ class StudyDir:
                     f"{self.path} holds results of a different study (fingerprint {old.get('fingerprint')} != "
                     f"{manifest['fingerprint']}): use another --out folder or delete it"
                 )
-            if old is not None and old.get("trajectories") != manifest["trajectories"]:
-                self.close()
-                raise StudyError(
-                    f"{self.path} was started with --trajectories {old.get('trajectories')} "
-                    f"(got {manifest['trajectories']}): use the same value or another --out folder"
-                )
+            before, now = (old or {}).get("trajectories"), manifest["trajectories"]
+            if old is not None and before != now:
+                grows = (growable and isinstance(before, int) and now > before
+                         and before % manifest["batch"] == 0 and old.get("batch") == manifest["batch"])
+                if not grows:
+                    self.close()
+                    why = ("a study may not shrink" if isinstance(before, int) and now < before else
+                           "a study may grow only from a multiple of its batch, and only if no benchmark is derived "
+                           "from pooled runs")
+                    raise StudyError(
+                        f"{self.path} was started with --trajectories {before} (got {now}; {why}): use the same "
+                        "value or another --out folder"
+                    )
         self.write_text("study.json", json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
 
     def _lock(self) -> None:
