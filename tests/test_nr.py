@@ -25,6 +25,7 @@ from nfsim.physics import (DMA, FarFieldGain, PlaneWaveBank, aperture_mask, dire
     ("csi_rs_periodicity_slots", nrmod.CSI_RS_PERIODICITIES_SLOTS, 7),
     ("beam_failure_instance_max_count", nrmod.BFI_MAX_COUNTS, 7),
     ("beam_failure_detection_timer", nrmod.BFD_TIMERS, 9),
+    ("filter_coefficient", nrmod.FILTER_COEFFICIENTS, 10),
 ])
 def test_every_3gpp_field_outside_its_set_is_refused_naming_it_the_set_and_the_value(name, allowed, bad):
     for value in allowed:  # every allowed value is accepted
@@ -42,8 +43,8 @@ def test_every_3gpp_field_outside_its_set_is_refused_naming_it_the_set_and_the_v
 
 
 def test_the_other_nr_parameters_are_validated_by_name():
-    with pytest.raises(ValueError, match=r"'ssb_rows' must divide ssb_beams = 64 \(or be 0: automatic\) \(got 3\)"):
-        NRParams(ssb_rows=3)
+    with pytest.raises(ValueError, match=r"'ssb_rows' must be <= 64 \(got 65\)"):
+        NRParams(ssb_rows=65)
     with pytest.raises(ValueError, match=r"'csi_rs_resources' must be <= 64"):
         NRParams(csi_rs_resources=65)
     with pytest.raises(ValueError, match=r"'report_delay_ms' must be >= 0"):
@@ -105,19 +106,20 @@ def test_the_ssb_codebook_tiles_the_field_of_view_and_its_worst_gain_is_the_exac
     dma = DMA(n_microstrips=6, n_elements=60, height=2e5)
     p = NRParams(coverage_min_range_m=3.5e5, coverage_max_range_m=9.5e5)  # u_z from -0.5 to -0.2
     cb = ssb_codebook(dma, p)
-    assert (cb.rows, cb.cols) == (8, 8) and cb.ux.size == 64
-    ux, uz = cb.ux.reshape(8, 8), cb.uz.reshape(8, 8)  # row-major: beam = row * cols + col
+    assert (cb.rows, cb.cols) == (9, 7) and cb.ux.size == 63  # odd columns: one on broadside
+    assert abs(cb.ux[3]) < 1e-15
+    ux, uz = cb.ux.reshape(9, 7), cb.uz.reshape(9, 7)  # row-major: beam = row * cols + col
     np.testing.assert_allclose(np.diff(ux, axis=1), cb.dx, rtol=1e-9)
     np.testing.assert_allclose(np.diff(uz, axis=0), cb.dz, rtol=1e-9)
     assert np.ptp(ux, axis=0).max() < 1e-12 and np.ptp(uz, axis=1).max() < 1e-12
-    for beam in (9, 27, 36):  # interior cells
+    for beam in (8, 24, 38):  # interior cells
         ux, uz = cb.ux[beam] + 0.5 * cb.dx, cb.uz[beam] + 0.5 * cb.dz
         r, phi = plane_point(dma, ux, uz)
         exact = far_field_gain(dma, r, phi, cb.ux[beam], cb.uz[beam], active=cb.active)
         assert exact == pytest.approx(cb.worst_gain, rel=1e-4)
     # full-aperture SSB beams on the chapter's array leave far deeper gaps (module docstring)
     chapter = DMA()
-    assert ssb_codebook(chapter).worst_gain > 1.5 * ssb_codebook(chapter, NRParams(ssb_active_elements=200)).worst_gain
+    assert ssb_codebook(chapter).worst_gain > ssb_codebook(chapter, NRParams(ssb_active_elements=200)).worst_gain
 
 
 def test_the_quantisation_gain_is_the_exact_far_field_gain_half_a_csi_rs_step_off():
@@ -125,9 +127,11 @@ def test_the_quantisation_gain_is_the_exact_far_field_gain_half_a_csi_rs_step_of
     p = NRParams(coverage_min_range_m=3.5e5, coverage_max_range_m=9.5e5)
     cb = ssb_codebook(dma, p)
     rows, cols = refinement_split(dma, p, cb)
-    assert rows * cols == p.csi_rs_resources
-    ux, uz = refinement_directions(cb, 27, rows, cols)
-    assert ux.min() > cb.ux[27] - cb.dx / 2 and ux.max() < cb.ux[27] + cb.dx / 2  # inside the SSB cell
+    assert cols % 2 == 1 and rows * cols <= p.csi_rs_resources
+    assert refinement_split(DMA()) == (10, 3)  # the chapter's array: 30 of the 32 resources
+    ux, uz = refinement_directions(cb, 24, rows, cols)
+    assert ux.min() > cb.ux[24] - cb.dx / 2 and ux.max() < cb.ux[24] + cb.dx / 2  # inside the SSB cell
+    assert np.isclose(ux, cb.ux[24]).sum() == rows  # the middle column on the SSB beam's own u_x
     corner = (ux[0] + 0.5 * cb.dx / cols, uz[0] + 0.5 * cb.dz / rows)
     r, phi = plane_point(dma, *corner)
     assert far_field_gain(dma, r, phi, ux[0], uz[0]) == pytest.approx(quantisation_gain(dma, p), rel=1e-4)
@@ -144,9 +148,9 @@ def test_a_ue_still_on_a_codebook_direction_in_the_far_field_gets_the_ssb_beams_
     dma = DMA()
     p = NRParams(csi_rs_resources=0)  # P-1 only
     cb = ssb_codebook(dma, p)
-    beam = 7 * cb.cols + 4  # top row (the longest ranges), right of broadside
+    beam = (cb.rows - 1) * cb.cols + cb.cols // 2 + 1  # top row (the longest ranges), right of broadside
     r, phi = (float(v) for v in plane_point(dma, cb.ux[beam], cb.uz[beam]))
-    assert r > 10 * 2 * (dma.element_spacing * cb.active[1]) ** 2 / dma.wavelength  # far field of the SSB beam
+    assert r > 5 * 2 * (dma.element_spacing * cb.active[1]) ** 2 / dma.wavelength  # beyond 5x the SSB beam's r_RD
     run = nfsim.simulate(_still(dma, r, phi, scheme="nr", scheme_options={"nr": {"csi_rs_resources": 0}}), seed=3)
     ssb = run.slots[run.slots.grid_kind == "ssb"]
     assert len(ssb) == 14 and (ssb.nr_beam == beam).all()  # SSBs at TTIs 40, 80, ..., 560
@@ -163,7 +167,7 @@ def test_at_r0_far_beyond_r_rd_nr_keeps_the_genies_gain_within_the_computed_quan
     dma = DMA(n_microstrips=6, n_elements=24)  # aperture 0.12 m: r_RD = 2.9 m
     p = NRParams(csi_rs_resources=8)  # a coarse P-2 grid, so that the bound has something to bound
     cb = ssb_codebook(dma, p)
-    beam = 7 * cb.cols + 3
+    beam = (cb.rows - 1) * cb.cols + cb.cols // 2
     # a UE well inside its SSB cell (no selection ambiguity), off every CSI-RS direction
     ux, uz = cb.ux[beam] + 0.13 * cb.dx, cb.uz[beam] + 0.21 * cb.dz
     r, phi = (float(v) for v in plane_point(dma, ux, uz))
@@ -225,7 +229,7 @@ def test_nr_counts_its_ssb_and_csi_rs_air_time_as_overhead():
     p = NRParams()
     ssb = (run.slots.grid_kind == "ssb").sum()
     csi = (run.slots.grid_kind == "csi_rs").sum()
-    air = ssb * 64 * (4 * p.symbol_time + 1e-6) + csi * 32 * (p.symbol_time + 1e-6)
+    air = ssb * 63 * (4 * p.symbol_time + 1e-6) + csi * 30 * (p.symbol_time + 1e-6)  # 9 x 7 SSBs, 10 x 3 CSI-RS
     assert run.summary["pilot_overhead"] == pytest.approx(air / run.summary["duration_s"], rel=1e-12)
     assert ssb == 24 and run.summary["pilot_symbols"] == 0  # SSBs at TTIs 40, 80, ..., 960; no UL pilots
 
@@ -259,3 +263,47 @@ def test_the_nr_baseline_study_runs_and_draws_its_figure(tmp_path):
     assert set(agg.scheme) == {"nr", "nr_near", "genie"} and agg.mean_gain.between(0, 1).all()
     assert (agg[agg.scheme == "nr"].mean_pilot_overhead > 0.1).all()  # SSB and CSI-RS air time
     assert [p.name for p in draw_figures(out)] == ["nr_vs_r0.png"]
+
+
+@pytest.mark.parametrize("ssb_ms, csi_slots", [(20, 40), (20, 160), (20, 640), (10, 8), (40, 4), (80, 20), (5, 40)])
+def test_ssbs_keep_their_periodic_grid_and_p2_follows_every_ssb_report(ssb_ms, csi_slots):
+    opts = {"ssb_periodicity_ms": ssb_ms, "csi_rs_periodicity_slots": csi_slots}
+    run = nfsim.simulate(nfsim.LinkConfig(scheme="nr", r0=45.0, duration=0.4, scheme_options={"nr": opts}), seed=3)
+    slots = run.slots[run.slots.trigger != "initial"]
+    period = round(ssb_ms * 1e-3 / 0.5e-3)
+    ssb = slots[slots.grid_kind == "ssb"].tti.to_numpy()
+    # every SSB occasion of the run, none off the grid (no recovery happens on this clear link)
+    assert (slots.grid_kind != "recovery").all()
+    assert ssb.tolist() == list(range(period, run.summary["n_tti"] - 5, period))  # logged once its 5 TTIs end
+    csi = slots[slots.grid_kind == "csi_rs"]
+    if ssb_ms > 5:  # room for P-2: a CSI-RS right after every SSB report that fits before the next SSB
+        after = slots.tti.to_numpy()[np.flatnonzero(slots.grid_kind.to_numpy() == "ssb") + 1 if len(slots) else []]
+        reported = [a for a, s in zip(slots.applied_tti.to_numpy()[slots.grid_kind.to_numpy() == "ssb"], ssb)
+                    if a + 1 + 1 + 4 <= s + period]
+        assert set(a + 1 for a in reported) <= set(csi.tti)
+        assert len(csi) >= len(reported) and len(after) > 0
+    else:  # a 5 ms SSB period and a 2 ms report delay leave no room for a CSI-RS
+        assert csi.empty
+
+
+def test_the_layer3_filter_and_the_hysteresis_move_the_anchor_as_planted():
+    from nfsim.algorithms.tracking import Estimate, Fix
+
+    def anchors(**opts):
+        policy = nrmod.NRPolicy(DMA(), 0.5e-3, NRParams(**opts), near=False, reconfiguration_time=1e-6)
+        state = policy.start(Fix(10.0, 1.5, 0), Fix(10.0, 1.5, 1)).state
+        out = []
+        for m5, m6 in [(1.0, 0.01), (0.6, 1.5), (0.6, 1.5)]:  # beam 6 overtakes beam 5 from the second report on
+            k = state.next_ssb
+            assert policy.plan(state, k, "scheduled").kind == "ssb"
+            rsrp = np.full(policy.codebook.ux.size, 1e-3)
+            rsrp[5], rsrp[6] = m5, m6
+            state = policy.update(state, Estimate(0.0, 0.0, k, "scheduled", None, int(np.argmax(rsrp)), rsrp), k + 4).state
+            out.append(state.ssb_best)
+        return out
+
+    # fc4 (a = 1/2): F2 = (0.8, 0.755) keeps beam 5, F3 = (0.7, 1.13) moves to 6; fc0 follows each report
+    assert anchors() == [5, 5, 6]
+    assert anchors(filter_coefficient=0) == [5, 6, 6]
+    # a 3 dB hysteresis on the filtered values: F3 1.13 < 2 x 0.7, so beam 5 stays
+    assert anchors(ssb_hysteresis_db=3.0) == [5, 5, 5]

@@ -392,4 +392,6 @@ class BaseStation:
                     t.log(k, trigger, out, decision, plan, due)
                     return
             ue.serve(int(env.now), decision.beam)
+            if trigger == "outage":
+                ue.recovering = False  # an NR beam-failure recovery (if one was under way) has completed
             t.log(k, trigger, out, decision, plan, due)

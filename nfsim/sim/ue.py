@@ -80,6 +80,7 @@ class UE:
         self._gain_seg = np.full(self.n_tti, -1, dtype=np.int64)
         self.requests: list[Request] = []
         self.tracker = None  # the BS's tracker serving this UE (set by the BaseStation)
+        self.recovering = False  # NR: a beam failure was declared and its recovery has not completed
         self._plan = None
         self._moving = None
 
@@ -211,32 +212,37 @@ class UE:
     def detect_beam_failure(self, spec, snr_base_db: np.ndarray, blockage_loss_db: float):
         """Process: NR beam-failure detection (TS 38.213 Sec. 6, TS 38.321 Sec. 5.17) instead of :meth:`watch`.
 
-        Every ``spec.period_ttis`` TTIs, from half a period on (a Q_out,LR indication), the serving beam's DL SNR
-        (``snr_base_db`` plus the beam's exact relative gain and, LoS blocked, the blockage loss) is
-        compared with ``spec.q_out_snr_db``: below is a beam-failure instance, BFI_COUNTER + 1 and the
-        detection timer restarts. An indication more than ``spec.timer_periods`` periods after the
-        last instance finds the timer expired: BFI_COUNTER = 0 first. At ``spec.max_count`` the UE
-        declares beam failure: a request (reason "beam_failure") reaches the BS in the same TTI, the
-        counter restarts. A failure declared while the BS sweeps or awaits a report is recovered
-        as soon as that sweep's beam serves (:meth:`Tracker.receive`).
+        At TTIs P/2, 3P/2, ... (P = ``spec.period_ttis``: the Q_out,LR indications) the serving beam's DL
+        SNR (``snr_base_db`` plus the beam's exact relative gain and, LoS blocked, the blockage loss)
+        is compared with ``spec.q_out_snr_db``: below is a beam-failure instance, BFI_COUNTER + 1 and
+        the detection timer restarts. An indication more than ``spec.timer_periods`` periods after
+        the last instance finds the timer expired: BFI_COUNTER = 0 first. At ``spec.max_count`` the
+        UE declares beam failure: a request (reason "beam_failure") reaches the BS in the same TTI,
+        and no instance counts until the recovery's beam serves (``recovering``), when the counter
+        restarts from 0. A failure declared while the BS sweeps or awaits a report is recovered as
+        soon as that sweep's beam serves (:meth:`Tracker.receive`).
         """
         env = self.env
         period = spec.period_ttis
         timer = spec.timer_periods * period
         blocked = 10.0 ** (-blockage_loss_db / 10.0)
         counter, last = 0, None
-        # half a period after the RS occasions (the BS's periodic sweeps): the indication follows the
-        # UE's measurement, and a sweep and an indication never share a TTI
+        # half a period after the periodic RS occasions (the BS's sweeps at multiples of P): the
+        # indication follows the UE's measurement of its BFD-RS
         k = max(1, period // 2)
         while k < self.n_tti:
             yield env.timeout(k - env.now)
+            if self.recovering:  # a recovery is under way: no instance counts until it completes
+                k += period
+                continue
             if last is not None and k - last > timer:
                 counter = 0
             g = float(self.gains(k, k + 1)[0]) * (1.0 if self.los else blocked)
             if snr_base_db[k] + 10.0 * np.log10(max(g, 1e-30)) < spec.q_out_snr_db:
                 counter, last = counter + 1, k
-                if counter >= spec.max_count:
+                if counter >= spec.max_count:  # counting resumes from 0 once the recovery completes
                     counter, last = 0, None
+                    self.recovering = True
                     request = Request(k, k, "beam_failure")
                     self.requests.append(request)
                     self.tracker.receive(request)

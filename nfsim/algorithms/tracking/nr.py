@@ -27,35 +27,38 @@ every study can put it beside Algorithm 2 (issue 14, the chapter's question (i))
 
 Why the SSB beams are wide. On the chapter's 10 x 200 array a full-aperture plane wave is 2/N_m =
 0.2 wide in u_x but 2/N_e = 0.01 in u_z, while the UE plane spans u_z from -0.6 (2 m) to -0.003
-(500 m): 64 full-aperture beams leave nulls of -24 to -45 dB between them whatever the split
-(computed by :func:`ssb_codebook` with ``ssb_active_elements = N_e``). Real SSB codebooks are
+(500 m): 64 beams from full-length strips leave their worst points 23 to 45 dB below G_opt
+whatever the split (computed by :func:`ssb_codebook` with ``ssb_active_elements = N_e``). Real SSB codebooks are
 wider than data beams; a DMA widens a beam by switching elements off (a Lorentzian weight is
 zero at theta = -pi/2, :func:`nfsim.physics.aperture_mask`). By default (``ssb_active_elements =
 0``) each SSB beam uses the middle n elements of the middle m strips with its first nulls one
 step away (n = lambda / (d_e Delta u_z), m = lambda / (d_m Delta u_x), at most N_e and N_m).
-The grid is the most square split of L (8 x 8): the split with the best far-field worst case
-(64 x 1, full-length single strips; -23.4 dB against -25.9 dB) resolves elevation finely but its
-1 m strips are themselves in their near field at short range, and the near-field refinement
-then starts from the wrong range (measured, 3 seeds of 0.5 s: ``nr_near`` mean gain 0.006 at
-r0 = 5 m with 64 x 1, 0.69 with 8 x 8; ``nr`` 0.74 against 0.71 at 200 m).
+The grid has an odd number of columns, so that one is centred on broadside (where the studies'
+tracks run), and is otherwise the most square grid of at most L beams: 9 x 7 = 63 for L = 64
+(``ssb-PositionsInBurst`` sends 63). With 8 x 8 broadside is a column border: the report flips
+between two beams and P-2 sits half a step off (measured, 3 seeds of 0.5 s at 200 m: ``nr``
+mean gain 0.73 with 8 x 8, 0.77 with 9 x 7). The split with the best far-field worst case (64 x
+1, full-length single strips) resolves elevation finely but its 1 m strips are themselves in
+their near field at short range, and the near-field refinement then starts from the wrong range
+(``nr_near`` mean gain 0.006 at r0 = 5 m with 64 x 1, 0.69 with 8 x 8).
 Data and CSI-RS beams always use the full aperture.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import DMA, array_centre_height, direction_cosines, plane_point
-from .protocol import NEVER, BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
+from .protocol import BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
 from .registry import register_scheme
 
 __all__ = ["NRParams", "NRPolicy", "Codebook", "ssb_codebook", "refinement_directions", "quantisation_gain",
            "refinement_split", "SSB_PERIODICITIES_MS", "SSB_BEAMS", "SSB_SUBCARRIER_SPACINGS_KHZ", "CSI_RS_PERIODICITIES_SLOTS",
-           "BFI_MAX_COUNTS", "BFD_TIMERS"]
+           "BFI_MAX_COUNTS", "BFD_TIMERS", "FILTER_COEFFICIENTS"]
 
 # the allowed values of each 3GPP field (the clause is in the NRParams docstring)
 SSB_PERIODICITIES_MS = (5, 10, 20, 40, 80, 160)
@@ -64,6 +67,7 @@ SSB_SUBCARRIER_SPACINGS_KHZ = (120, 240)
 CSI_RS_PERIODICITIES_SLOTS = (4, 5, 8, 10, 16, 20, 32, 40, 64, 80, 160, 320, 640)
 BFI_MAX_COUNTS = (1, 2, 3, 4, 5, 6, 8, 10)
 BFD_TIMERS = (1, 2, 3, 4, 5, 6, 8, 10)
+FILTER_COEFFICIENTS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13, 15, 17, 19)
 SSB_SYMBOLS = 4  # PSS, PBCH, SSS, PBCH (TS 38.211 Sec. 7.4.3.1)
 _EDGE = 0.999  # the largest |(u_x, u_z)| a refinement direction may have
 SSS_RESOURCE_ELEMENTS = 127  # the SSS sequence length (TS 38.211 Sec. 7.4.2.3): what SS-RSRP averages over
@@ -84,22 +88,24 @@ class NRParams:
         ``ssb-PeriodicityServingCell`` (TS 38.331 ServingCellConfigCommon); 20 ms, the value a UE
         assumes at initial access (TS 38.213 Sec. 4.1).
     ssb_beams : {4, 8, 64}
-        L_max, SSBs per half frame (TS 38.213 Sec. 4.1); 64, the FR2 maximum (30 GHz is FR2).
+        L_max, SSBs per half frame (TS 38.213 Sec. 4.1); 64, the FR2 maximum (30 GHz is FR2; 4 and
+        8 are the FR1 values, kept for smaller codebooks). The codebook sends rows x columns <= L
+        of them (``ssb-PositionsInBurst``, TS 38.331): 63 = 9 x 7 for L = 64.
     subcarrier_spacing_khz : {120, 240}
         The SSB subcarrier spacing in FR2 (TS 38.213 Sec. 4.1 cases D and E); 120 kHz. Sets the OFDM
         symbol (1 ms / (14 * 2^mu)) and the slot (1 ms / 2^mu).
     ssb_rows, ssb_active_elements : int
-        The codebook's elevation rows (a divisor of L; 0: the most square grid, rows >= columns:
-        8 x 8 for L = 64) and the elements per strip each SSB beam uses (0: sized to the row step, module
+        The codebook's elevation rows (columns: L // rows; 0: the most square grid with an odd
+        number of columns, so that one column is centred on broadside: 9 x 7 for L = 64) and the elements per strip each SSB beam uses (0: sized to the row step, module
         docstring; N_e: full-length strips). The strips each beam uses are sized to the column
         step likewise (all N_m when the step is narrower than the array's beam).
     coverage_min_range_m, coverage_max_range_m, coverage_half_azimuth_rad : float
         The UE-plane region the SSB codebook covers (2 m, 500 m, pi/3: the azimuths of
         :class:`nfsim.sim.cell.CellConfig`'s 120-degree layout and beyond the study's 400 m).
     csi_rs_resources, csi_rs_rows : int
-        The P-2 CSI-RS beams tiling the best SSB beam's cell (32; at most 64, ``nrofResources`` of
-        an NZP-CSI-RS-ResourceSet; 0 disables P-2) and their rows (a divisor; 0: the split with the
-        smallest worst-case quantisation loss, :func:`quantisation_gain`).
+        The P-2 CSI-RS beams tiling the best SSB beam's cell (at most 32; at most 64,
+        ``nrofResources`` of an NZP-CSI-RS-ResourceSet; 0 disables P-2) and their rows (columns:
+        resources // rows; 0: :func:`refinement_split`, 10 x 3 = 30 here).
     csi_rs_periodicity_slots : {4, 5, 8, 10, 16, 20, 32, 40, 64, 80, 160, 320, 640}
         ``CSI-ResourcePeriodicityAndOffset`` (TS 38.331); 40 slots (5 ms at 120 kHz).
     csi_rs_resource_elements : int
@@ -107,6 +113,19 @@ class NRParams:
     report_delay_ms : float
         From the end of a sweep to the BS serving the reported beam (L1-RSRP report on PUCCH and
         the beam switch; 2 ms: "a few ms").
+    ssb_hysteresis_db : float
+        The BS moves P-2 to another SSB only if its filtered RSRP exceeds the refined SSB's by this
+        much (a vendor choice, not a 3GPP field; 0 dB: the filtered best). Measured on seeds 0-3
+        (disjoint from the studies' tracks), 0.5 s at 10 m/s: with the layer-3 filter a hysteresis
+        adds nothing at 400 m (nr mean gain 0.803 with 0, 1 or 3 dB) and costs nr_near at 5 m
+        (0.64 with 0 dB, 0.63 with 1 dB, 0.59 with 3 dB); the filter itself is what keeps the
+        anchor at 400 m, where an SSB's SNR per RE is about -10 dB (0.65 and 4.5 recoveries per
+        0.5 s unfiltered, 0.80 and none with fc4).
+    filter_coefficient : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13, 15, 17, 19}
+        Layer-3 filtering of the SS-RSRP reports, F_n = (1 - a) F_{n-1} + a M_n with a = 2^(-k/4)
+        (TS 38.331 ``FilterCoefficient`` fc0..fc19, TS 38.331 Sec. 5.5.3.2); fc4 (a = 1/2), the
+        default of ``quantityConfig``; fc0 uses each report alone. The anchor and the recovery
+        candidate are chosen on the filtered values.
     beam_failure_instance_max_count : {1, 2, 3, 4, 5, 6, 8, 10}
         ``beamFailureInstanceMaxCount`` (TS 38.331 RadioLinkMonitoringConfig, TS 38.321 Sec. 5.17); 3.
     beam_failure_detection_timer : {1, 2, 3, 4, 5, 6, 8, 10}
@@ -132,6 +151,8 @@ class NRParams:
     csi_rs_periodicity_slots: int = 40
     csi_rs_resource_elements: int = 48
     report_delay_ms: float = 2.0
+    ssb_hysteresis_db: float = 0.0
+    filter_coefficient: int = 4
     beam_failure_instance_max_count: int = 3
     beam_failure_detection_timer: int = 4
     q_out_snr_db: float = -8.0
@@ -149,10 +170,8 @@ class NRParams:
              _allowed("beam_failure_instance_max_count", self.beam_failure_instance_max_count, BFI_MAX_COUNTS))
         set_(self, "beam_failure_detection_timer",
              _allowed("beam_failure_detection_timer", self.beam_failure_detection_timer, BFD_TIMERS))
-        rows = check_int("ssb_rows", self.ssb_rows, ge=0, le=self.ssb_beams)
-        if rows and self.ssb_beams % rows:
-            raise NfsimValueError(f"'ssb_rows' must divide ssb_beams = {self.ssb_beams} (or be 0: automatic) (got {rows})")
-        set_(self, "ssb_rows", rows)
+        set_(self, "filter_coefficient", _allowed("filter_coefficient", self.filter_coefficient, FILTER_COEFFICIENTS))
+        set_(self, "ssb_rows", check_int("ssb_rows", self.ssb_rows, ge=0, le=self.ssb_beams))
         set_(self, "ssb_active_elements", check_int("ssb_active_elements", self.ssb_active_elements, ge=0))
         lo = check_scalar("coverage_min_range_m", self.coverage_min_range_m, gt=0.0)
         hi = check_scalar("coverage_max_range_m", self.coverage_max_range_m, gt=0.0, le=1e6)
@@ -163,13 +182,10 @@ class NRParams:
         set_(self, "coverage_half_azimuth_rad",
              check_scalar("coverage_half_azimuth_rad", self.coverage_half_azimuth_rad, gt=0.0, lt=0.5 * math.pi))
         set_(self, "csi_rs_resources", check_int("csi_rs_resources", self.csi_rs_resources, ge=0, le=64))
-        rows = check_int("csi_rs_rows", self.csi_rs_rows, ge=0, le=64)
-        if rows and (self.csi_rs_resources % rows or rows > self.csi_rs_resources):
-            raise NfsimValueError(f"'csi_rs_rows' must divide csi_rs_resources = {self.csi_rs_resources} (or be 0: "
-                                  f"automatic) (got {rows})")
-        set_(self, "csi_rs_rows", rows)
+        set_(self, "csi_rs_rows", check_int("csi_rs_rows", self.csi_rs_rows, ge=0, le=max(1, self.csi_rs_resources)))
         set_(self, "csi_rs_resource_elements", check_int("csi_rs_resource_elements", self.csi_rs_resource_elements,
                                                          ge=1, le=10**5))
+        set_(self, "ssb_hysteresis_db", check_scalar("ssb_hysteresis_db", self.ssb_hysteresis_db, ge=0.0, le=60.0))
         for name in ("report_delay_ms", "recovery_time_ms"):
             set_(self, name, check_scalar(name, getattr(self, name), ge=0.0, le=1e4))
         set_(self, "q_out_snr_db", check_scalar("q_out_snr_db", self.q_out_snr_db, ge=-100.0, le=100.0))
@@ -187,7 +203,7 @@ class NRParams:
 
 @dataclass(frozen=True)
 class Codebook:
-    """The SSB codebook: beam directions (``ux``, ``uz``, row-major: beam = row * cols + col), the grid's
+    """The SSB codebook: beam directions (``ux``, ``uz``, row-major: beam = row * cols + col; rows x cols <= L), the grid's
     steps ``dx``, ``dz``, its ``rows`` x ``cols``, the sub-aperture each beam uses (``active`` = (strips, elements))
     and ``worst_gain``, the smallest gain relative to G_opt that a UE in the field of view sees from
     its own cell's beam (far-field array factors at a cell corner)."""
@@ -251,15 +267,17 @@ def ssb_codebook(dma: DMA, params: NRParams | None = None) -> Codebook:
     p = NRParams() if params is None else params
     x_max, uz_lo, uz_hi = _field_of_view(dma, p)
     extent = uz_hi - uz_lo
-    # default: the most square grid, rows >= cols (8 x 8, 4 x 2, 2 x 2)
-    rows = p.ssb_rows or min(r for r in range(1, p.ssb_beams + 1) if p.ssb_beams % r == 0 and r * r >= p.ssb_beams)
-    gain, active = _split_gain(dma, rows, p.ssb_beams // rows, x_max, extent, p.ssb_active_elements)
+    if p.ssb_rows:
+        rows, cols = p.ssb_rows, p.ssb_beams // p.ssb_rows
+    else:  # an odd number of columns, so that one is centred on broadside; the most square such grid
+        cols = max(c for c in range(1, p.ssb_beams + 1, 2) if c * c <= p.ssb_beams)
+        rows = p.ssb_beams // cols
+    gain, active = _split_gain(dma, rows, cols, x_max, extent, p.ssb_active_elements)
     if p.ssb_active_elements > dma.n_elements:
         raise NfsimValueError(f"'ssb_active_elements' must be <= n_elements = {dma.n_elements} "
                               f"(got {p.ssb_active_elements})")
-    cols = p.ssb_beams // rows
     dx, dz = 2 * x_max / cols, extent / rows
-    row, col = np.divmod(np.arange(p.ssb_beams), cols)
+    row, col = np.divmod(np.arange(rows * cols), cols)
     ux = -x_max + (col + 0.5) * dx
     uz = uz_lo + (row + 0.5) * dz
     norm = np.hypot(ux, uz)
@@ -288,16 +306,19 @@ def _refined_gain(dma: DMA, codebook: Codebook, rows: int, cols: int) -> float:
 
 
 def refinement_split(dma: DMA, params: NRParams | None = None, codebook: Codebook | None = None) -> tuple[int, int]:
-    """(rows, cols) of the P-2 grid: ``csi_rs_rows`` or, if 0, the split of ``csi_rs_resources`` with the best
-    worst-case gain (:func:`quantisation_gain`); (1, 1) without P-2."""
+    """(rows, cols) of the P-2 grid, rows x cols <= ``csi_rs_resources``: ``csi_rs_rows`` rows (cols = n // rows)
+    or, if 0, an odd number of columns (one centred on the SSB beam, as the SSB codebook centres one on
+    broadside) with the best worst-case gain (:func:`quantisation_gain`): 10 x 3 = 30 of 32 here; (1, 1)
+    without P-2."""
     p = NRParams() if params is None else params
     n = p.csi_rs_resources
     if n == 0:
         return 1, 1
     cb = ssb_codebook(dma, p) if codebook is None else codebook
-    splits = [p.csi_rs_rows] if p.csi_rs_rows else [r for r in range(1, n + 1) if n % r == 0]
-    rows = max(splits, key=lambda r: _refined_gain(dma, cb, r, n // r))
-    return rows, n // rows
+    if p.csi_rs_rows:
+        return p.csi_rs_rows, n // p.csi_rs_rows
+    cols = max(range(1, n + 1, 2), key=lambda c: _refined_gain(dma, cb, n // c, c))
+    return n // cols, cols
 
 
 def quantisation_gain(dma: DMA, params: NRParams | None = None) -> float:
@@ -316,23 +337,35 @@ def quantisation_gain(dma: DMA, params: NRParams | None = None) -> float:
 
 @dataclass(frozen=True)
 class NRState:
-    """The NR BS's view: the next SSB occasion (TTI), the latest SSB report (best beam, RSRPs) and the serving direction."""
+    """The NR BS's view: the next SSB occasion (TTI), the latest SSB report (best beam, RSRPs), the serving
+    direction, whether it is a P-2 choice (``refined``) and whether a CSI-RS is triggered next (``trigger_csi``)."""
 
     next_ssb: int
     ssb_best: int
     ssb_rsrp: object
     ux: float
     uz: float
+    refined: bool = False
+    trigger_csi: bool = False
 
 
 class NRPolicy:
     """``nr`` / ``nr_near``: P-1, P-2 and beam-failure recovery on the policy protocol (module docstring).
 
-    Time: SSB occasions at TTIs 0, P, 2P, ... (P = ssb_periodicity / tti, rounded), CSI-RS occasions
-    every csi_rs_periodicity_slots slots likewise; a sweep that finds the front end busy (or a
-    report still pending) goes at the first occasion after. Before the first SSB report the BS
-    serves a plane wave towards the second exactly known position (initial access done), as the
-    chapter's schemes start from two exact positions.
+    Time, in TTIs: SSB occasions at P, 2P, ... (P = ssb_periodicity / tti, rounded) and periodic
+    CSI-RS occasions every csi_rs_periodicity_slots slots likewise. Every SSB report and every
+    recovery triggers a CSI-RS right after it (the P-1 -> P-2 sequence: an aperiodic CSI-RS), so
+    P-2 follows P-1 whatever the two periods. A UE has one sweep or report under way at a time
+    (the tracker is sequential), and the SSBs keep their grid: a CSI-RS is skipped when it and its
+    report would not end before the next SSB occasion (with a 5 ms SSB period and a 2 ms report
+    delay no CSI-RS fits: P-1 only), and an SSB occasion missed while a recovery runs passes to
+    the next one. The data beam is the latest
+    P-2 choice: an SSB report moves where P-2 searches next, and the BS serves the reported SSB's
+    own (wide) beam only while it has no P-2 choice (before the first, after a recovery, or with
+    P-2 off). The report delay counts from the TTI in which the sweep ends (rounded up to whole
+    TTIs); meanwhile the previous beam serves (not overhead: data flows). Before the first SSB
+    report the BS serves a plane wave towards the second exactly known position (initial access
+    done), as the chapter's schemes start from two exact positions.
     """
 
     estimates = True
@@ -346,27 +379,35 @@ class NRPolicy:
         self.csi_rows, self.csi_cols = refinement_split(dma, params, self.codebook)
         self.csi_ttis = max(1, round(p.csi_rs_periodicity_slots * p.slot_time / tti)) if p.csi_rs_resources else 0
         self.report_ttis = math.ceil(p.report_delay_ms * 1e-3 / tti - 1e-9)
-        self.recovery_ttis = max(1, math.ceil(p.recovery_time_ms * 1e-3 / tti - 1e-9))
+        self.hysteresis = 10.0 ** (p.ssb_hysteresis_db / 10.0)
+        self.filter_a = 2.0 ** (-p.filter_coefficient / 4.0)
         self.ssb_beam_time = SSB_SYMBOLS * p.symbol_time + reconfiguration_time
         self.csi_beam_time = p.symbol_time + reconfiguration_time
+        # TTIs a CSI-RS sweep occupies (as the simulator rounds a burst's air time)
+        self.csi_busy = max(1, math.ceil(self.csi_rows * self.csi_cols * self.csi_beam_time / tti - 1e-9))
         # Q_out,LR indications every max(2 ms, BFD-RS period): the serving beam's CSI-RS, or the SSB without P-2
         rs_period = p.csi_rs_periodicity_slots * p.slot_time if p.csi_rs_resources else p.ssb_periodicity_ms * 1e-3
         self.failure_detection = BeamFailureDetection(
-            max(1, math.ceil(max(2e-3, rs_period) / tti - 1e-9)), p.q_out_snr_db,
+            max(1, round(max(2e-3, rs_period) / tti)), p.q_out_snr_db,
             p.beam_failure_instance_max_count, p.beam_failure_detection_timer)
 
     # -- schedule ---------------------------------------------------------------------------------
     @staticmethod
     def _next(after: int, period: int) -> int:
-        """The first occasion (a multiple of period) at or after TTI ``after``."""
-        return -(-after // period) * period
+        """The first occasion (a positive multiple of period) at or after TTI ``after``."""
+        return max(1, -(-after // period)) * period
 
     def _decision(self, state: NRState, k: int, served_from: int, delay: int, beam, report: dict) -> Decision:
-        """The next sweep: the first SSB or CSI-RS occasion after the new beam serves."""
+        """The next sweep, after the new beam serves: a triggered CSI-RS at once, else the first occasion of either kind."""
+        after = served_from + 1
+        if state.next_ssb < after:  # its occasion passed while a sweep or a report was pending: the next one
+            state = replace(state, next_ssb=self._next(after, self.ssb_ttis))
         due = state.next_ssb
         if self.csi_ttis and state.ssb_best >= 0:
-            due = min(due, self._next(served_from + 1, self.csi_ttis))
-        due = max(due, served_from + 1)
+            csi = after if state.trigger_csi else self._next(after, self.csi_ttis)
+            # one sweep or report at a time: a CSI-RS goes only if it and its report end before the next SSB
+            if csi + self.csi_busy + self.report_ttis <= due:
+                due = csi
         return Decision(state, due - k, beam, report, delay_ttis=delay)
 
     def _beam(self, ux: float, uz: float):
@@ -378,7 +419,9 @@ class NRPolicy:
     def _kind(self, state: NRState, now: int, trigger: str) -> str:
         if trigger == "outage":
             return "recovery"
-        return "ssb" if now >= state.next_ssb or state.ssb_best < 0 or not self.csi_ttis else "csi_rs"
+        if state.ssb_best < 0 or not self.csi_ttis or now >= state.next_ssb:  # the SSB's occasion comes first
+            return "ssb"
+        return "csi_rs"
 
     # -- the policy protocol ------------------------------------------------------------------------
     def start(self, first, second) -> Decision:
@@ -402,29 +445,39 @@ class NRPolicy:
 
     def update(self, state: NRState, estimate, now: int) -> Decision:
         kind = self._kind(state, estimate.tti, estimate.trigger)
-        cb, p = self.codebook, self.params
+        cb = self.codebook
         k = estimate.tti
+        p2 = bool(self.csi_ttis)
         if kind == "recovery":  # the candidate serves from the first TTI after the recovery's air time
-            if state.ssb_best >= 0:  # the best SSB of the latest measurement, its wide beam
-                new = NRState(state.next_ssb, state.ssb_best, state.ssb_rsrp, float(cb.ux[state.ssb_best]),
-                              float(cb.uz[state.ssb_best]))
+            if state.ssb_best >= 0:  # the best other SSB of the latest (filtered) measurement, its wide beam
+                others = np.array(state.ssb_rsrp, dtype=float)
+                if others.size > 1:
+                    others[state.ssb_best] = -np.inf  # the candidate list holds the other beams
+                b = int(np.argmax(others))
+                new = replace(state, ssb_best=b, ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False, trigger_csi=p2)
                 beam = PlaneWave(new.ux, new.uz, cb.active)
             else:  # no SSB measured yet: the initial direction again
                 new, beam = state, PlaneWave(state.ux, state.uz)
-            return self._decision(new, k, now + 1, 1, beam, {"nr_beam": float(state.ssb_best)})
+            return self._decision(new, k, now + 1, 1, beam, {"nr_beam": float(new.ssb_best)})
         served_from = now + self.report_ttis
+        b = int(estimate.beam)
         if kind == "ssb":
-            b = int(estimate.beam)
-            if b == state.ssb_best and self.csi_ttis:  # the same SSB: the refined beam (inside its cell) stays
-                new = NRState(self._next(k + 1, self.ssb_ttis), b, estimate.rsrp, state.ux, state.uz)
+            rsrp = np.asarray(estimate.rsrp)
+            if state.ssb_rsrp is not None:  # layer-3 filtering: F_n = (1 - a) F_{n-1} + a M_n
+                rsrp = (1.0 - self.filter_a) * state.ssb_rsrp + self.filter_a * rsrp
+            b = int(np.argmax(rsrp))
+            if state.ssb_best >= 0 and rsrp[b] < rsrp[state.ssb_best] * self.hysteresis:
+                b = state.ssb_best  # not better by the hysteresis: the anchor stays (no flip on noise)
+            new = replace(state, next_ssb=self._next(k + 1, self.ssb_ttis), ssb_best=b, ssb_rsrp=rsrp,
+                          trigger_csi=p2)
+            if state.refined and p2:  # the data beam stays the latest P-2 choice; P-2 now searches SSB b's cell
                 beam = self._beam(state.ux, state.uz)
-            else:  # a new SSB: data on that SSB beam (the wide beam the UE measured) until P-2 refines it
-                new = NRState(self._next(k + 1, self.ssb_ttis), b, estimate.rsrp, float(cb.ux[b]), float(cb.uz[b]))
+            else:  # no P-2 choice: data on SSB b's own (wide) beam, the one the UE measured
+                new = replace(new, ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False)
                 beam = PlaneWave(new.ux, new.uz, cb.active)
             return self._decision(new, k, served_from, self.report_ttis, beam, {"nr_beam": float(b)})
         ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
-        b = int(estimate.beam)
-        new = NRState(state.next_ssb, state.ssb_best, state.ssb_rsrp, float(ux[b]), float(uz[b]))
+        new = replace(state, ux=float(ux[b]), uz=float(uz[b]), refined=True, trigger_csi=False)
         return self._decision(new, k, served_from, self.report_ttis, self._beam(new.ux, new.uz),
                               {"nr_beam": float(state.ssb_best * 100 + b)})
 
