@@ -230,7 +230,7 @@ class PlaneWaveBank:
     """The relative gains of many plane-wave beams (one sub-aperture) at one UE position: an SSB or CSI-RS sweep.
 
     The fast path of :func:`far_field_gain` over a codebook (one compiled call per sweep, the UE's
-    element distances computed once); tested against it in tests/test_far_field.py.
+    element distances computed once); tested against it in tests/test_nr.py.
     """
 
     def __init__(self, dma: DMA, active: tuple[int, int] | None = None) -> None:

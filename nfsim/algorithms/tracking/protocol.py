@@ -106,7 +106,7 @@ class BeamSweep:
     uz: np.ndarray
     beam_time: float = 0.0
     resource_elements: int = 1
-    active: int | None = None
+    active: tuple | None = None
     focused: bool = False
     extra_time: float = 0.0
 
