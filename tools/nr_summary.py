@@ -6,7 +6,8 @@
 Prints, per speed, the range below which ``nr`` (and ``nr_near``) loses more than 1 dB and 3 dB of
 mean gain against the genie (the largest r0 of the sweep at which the loss exceeds the threshold,
 refined by interpolating the loss linearly in log r0 to the next r0 up, where it no longer does),
-and the mean gain, overhead and spectral efficiency of every scheme at 5, 15 and 45 m, as Markdown.
+the loss per r0 (dB, mean gain against the genie's), and the mean gain, overhead and spectral
+efficiency of every scheme at 5, 15 and 45 m, as Markdown.
 """
 
 from __future__ import annotations
@@ -56,6 +57,13 @@ def main(argv=None) -> int:
     for speed in speeds:
         cells = [crossing(loss_db(agg, s, speed), t) for s in ("nr", "nr_near") for t in (1.0, 3.0)]
         print(f"| {speed:g} | " + " | ".join(cells) + " |")
+    print()
+    # the loss itself per r0 (it need not grow monotonically as r0 shrinks)
+    losses = {(s, v): loss_db(agg, s, v) for v in speeds for s in ("nr", "nr_near", "adaptive")}
+    print("| r0 [m] | " + " | ".join(f"{s}, {v:g} m/s" for s, v in losses) + " |")
+    print("|---|" + "---|" * len(losses))
+    for r0 in sorted(agg.r0.unique()):
+        print(f"| {r0:g} | " + " | ".join(f"{losses[key].get(r0, float('nan')):.2f}" for key in losses) + " |")
     print()
     schemes = [s for s in ("nr", "nr_near", "adaptive", "every_tti", "genie") if s in set(agg.scheme)]
     print("| speed, r0 | " + " | ".join(schemes) + " |")
