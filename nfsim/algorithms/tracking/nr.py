@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
+from ..._validate import NfsimValueError, check_int, check_scalar
 from ...physics import DMA, array_centre_height, direction_cosines, plane_point
 from .protocol import BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
 from .registry import register_scheme
