@@ -10,11 +10,13 @@ every study can put it beside Algorithm 2 (issue 14, the chapter's question (i))
   over the field of view the UE plane presents (azimuth +-``coverage_half_azimuth_rad``, ranges
   ``coverage_min_range_m`` to ``coverage_max_range_m``). The UE measures each SSB's RSRP (its
   SSS, 127 REs, coherently averaged, at the link's DL SNR) and reports the best index after
-  ``report_delay_ms``; the BS then serves data on that SSB beam, or, if it is the SSB already
-  being refined, keeps the refined beam (it lies inside that SSB's cell).
+  ``report_delay_ms``, layer-3 filtered by the BS (``filter_coefficient``); the filtered best
+  becomes the anchor of P-2. The data beam is the latest P-2 choice; the SSB's own (wide) beam
+  serves only while there is none (before the first P-2, after a recovery, with P-2 off).
 - **P-2, CSI-RS refinement** (TS 38.214 Sec. 5.1.6.1.2, a resource set with ``repetition`` off):
-  every ``csi_rs_periodicity_slots`` slots (TS 38.331 ``CSI-ResourcePeriodicityAndOffset``) a grid
-  of ``csi_rs_resources`` 1-symbol CSI-RS beams on a grid tiling the best SSB beam's cell; the
+  right after every SSB report and recovery, and every ``csi_rs_periodicity_slots`` slots (TS
+  38.331 ``CSI-ResourcePeriodicityAndOffset``), up to ``csi_rs_resources`` 1-symbol CSI-RS beams
+  on a grid tiling the anchor SSB's cell (:func:`refinement_split`); the
   UE reports the best after the report delay and the BS serves it. ``nr``: far-field (plane-wave)
   beams; ``nr_near``: beams *focused* on the UE-plane point of each of those directions, i.e. a
   polar (angle and range) refinement: what an NR vendor would add for the near field.
@@ -22,7 +24,7 @@ every study can put it beside Algorithm 2 (issue 14, the chapter's question (i))
   :class:`~nfsim.algorithms.tracking.protocol.BeamFailureDetection` on the serving beam (its
   periodic CSI-RS is the BFD-RS, so the indication period is max(2 ms, its period)); after
   ``beam_failure_instance_max_count`` instances within ``beam_failure_detection_timer`` periods the
-  UE recovers by contention-free RACH on the best SSB of its latest measurement, taking
+  UE recovers by contention-free RACH on the best other SSB of its latest (filtered) measurement, taking
   ``recovery_time_ms`` (no DL data meanwhile: counted as overhead).
 
 Why the SSB beams are wide. On the chapter's 10 x 200 array a full-aperture plane wave is 2/N_m =
