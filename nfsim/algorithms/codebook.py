@@ -544,6 +544,15 @@ class SweepPlan:
         if not np.isfinite(channel.view(np.float64)).all():
             raise NfsimValueError("'channel' must be finite (got NaN or inf entries)")
         check_rng("rng", rng)
+        return self.trusted(grid, channel, rng, refine)
+
+    def trusted(self, grid: PolarGrid, channel: np.ndarray, rng: np.random.Generator,
+                refine: bool = False) -> tuple[float, float, int]:
+        """:meth:`__call__` without its checks, for inputs valid by construction (the simulator's slot:
+        a grid of a :class:`GridPlan` with 1 <= S_r <= N_p, a finite complex128 burst channel (N,))."""
+        dma = self.dma
+        if grid.n_points == 0:  # the one check a builder's grid can still fail
+            raise NfsimValueError("'grid' must keep at least one point (got an empty grid)")
         m = self.pilots // grid.S_r
         proj, power = _fused_levels(dma, grid, channel)
         # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals

@@ -356,6 +356,12 @@ class BurstChannel:
             raise NfsimValueError(f"'r' and 'scatterer' must be finite with ranges in (0, 1e9] m and 'los_amplitude' "
                                   f">= 0 (got r = {r!r}, phi = {phi!r}, scatterer = ({sr!r}, {sphi!r}), amplitude {amp!r})")
         check_rng("rng", rng)
+        return self.trusted(r, phi, sr, sphi, rng, amp)
+
+    def trusted(self, r: float, phi: float, sr: float, sphi: float, rng: np.random.Generator,
+                amp: float = 1.0) -> np.ndarray:
+        """:meth:`__call__` for floats within its bounds (the simulator's burst: a validated track and a
+        scatterer drawn in front of the array), LoS amplitude ``amp``; still refuses a scatterer on the UE."""
         d = math.hypot(r * math.cos(phi) - sr * math.cos(sphi), r * math.sin(phi) - sr * math.sin(sphi))
         if not d > 0:
             raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")

@@ -53,7 +53,7 @@ def _depth_kernel(r, r_lim, minus, plus):  # pragma: no cover - compiled
 
 
 @_kernel
-def _regions_kernel(r, r_lim, out):  # pragma: no cover - compiled
+def regions_kernel(r, r_lim, out):  # pragma: no cover - compiled
     for j in range(r.shape[0]):
         m, p = depth_pair(r[j], r_lim)
         out[j, 0] = r[j] - m
@@ -127,7 +127,7 @@ def range_regions(ranges: np.ndarray, r_lim: float) -> np.ndarray:
     """[r - Delta^-, r + Delta^+] of eq. (Dr) for each range of a 1-D array, shape (S_r, 2) (Alg. 1 levels)."""
     flat, _ = _flat(ranges)
     out = np.empty((flat.size, 2))
-    _regions_kernel(flat, float(r_lim), out)
+    regions_kernel(flat, float(r_lim), out)
     return out
 
 

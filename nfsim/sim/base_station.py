@@ -152,7 +152,12 @@ class Estimator:
             else:
                 builder = GridPlan.dynamic(cfg.dma, plan.delta, angular=cfg.angular, rule=cfg.grid_rule)
             self._plans[key] = builder
-        return builder(plan.r_hat, plan.phi_hat, radius)
+        r_hat, phi_hat = plan.r_hat, plan.phi_hat
+        # a built-in policy's circle is floats within the bounds: the plan's checks are skipped
+        if (type(r_hat) is float and type(phi_hat) is float and type(radius) is float and 0.0 < r_hat < math.inf
+                and 0.0 <= phi_hat <= math.pi and 0.0 <= radius < math.inf):
+            return builder.trusted(r_hat, phi_hat, radius)
+        return builder(r_hat, phi_hat, radius)  # refuses a bad circle by name
 
     def _scatterer(self, plan, radius) -> tuple[float, float]:
         """A point uniform in the disc C(p_hat, radius), redrawn until it lies in front of the array (y > 0)."""
@@ -178,10 +183,11 @@ class Estimator:
         r_t, phi_t = float(self.ue.r[k]), float(self.ue.phi[k])
         scat = self._scatterer(plan, max(radius, 1e-9))
         # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
-        h = self.burst(r_t, phi_t, scat, rng=self.rng_scatterer, los_amplitude=None if los else self.blocked_amplitude)
+        # the UE's track is validated and the scatterer in front of the array: the burst's checks are skipped
+        h = self.burst.trusted(r_t, phi_t, scat[0], scat[1], self.rng_scatterer, 1.0 if los else self.blocked_amplitude)
         refine = cfg.refine if plan.refine is None else plan.refine
         if self.fast_sweep is not None:
-            r_hat, phi_hat, pilots_used = self.fast_sweep(grid, h, rng=self.rng_noise, refine=refine)
+            r_hat, phi_hat, pilots_used = self.fast_sweep.trusted(grid, h, self.rng_noise, refine)
         else:
             est = sweep(cfg.dma, grid, h, rng=self.rng_noise, refine=refine, **self.sweep_kwargs)
             r_hat, phi_hat, pilots_used = float(est.r), float(est.phi), int(est.pilots_used)

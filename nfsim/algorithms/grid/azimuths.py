@@ -117,7 +117,7 @@ def _next(kind, s, lo_valid, hi_valid, last, up, published):  # pragma: no cover
 
 
 @_jit
-def _step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_samples):  # pragma: no cover
+def step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_samples):  # pragma: no cover
     """Steps 2-8; returns max_samples + 1 azimuths when there would be more (the caller refuses)."""
     out = np.empty(16)
     out[0] = _clip(phi_lo, lo_valid, hi_valid)
@@ -143,7 +143,7 @@ def _step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_s
 
 
 @_jit
-def _snap(v):  # pragma: no cover - compiled
+def snap_edge(v):  # pragma: no cover - compiled
     """The last ulps of an edge onto the sides 0 and pi (lo_valid / hi_valid are built to touch them)."""
     if v <= 1e-12:
         return 0.0
@@ -151,13 +151,13 @@ def _snap(v):  # pragma: no cover - compiled
 
 
 @_jit
-def _closed_regions(phis, step, out):  # pragma: no cover - compiled
+def closed_regions(phis, step, out):  # pragma: no cover - compiled
     """[phi -+ Delta(phi)] of eq. (Dphi) (inf at the sides), snapped onto [0, pi]."""
     for j in range(phis.shape[0]):
         p = phis[j]
         w = width_closed(p, step)
-        out[j, 0] = _snap(p - w)
-        out[j, 1] = _snap(p + w)
+        out[j, 0] = snap_edge(p - w)
+        out[j, 1] = snap_edge(p + w)
 
 
 class AzimuthAxis:
@@ -195,7 +195,7 @@ class AzimuthAxis:
         phis = np.asarray(phis, dtype=float)
         reg = np.empty((phis.size, 2))
         if self.kind == "closed":
-            _closed_regions(phis, self.s, reg)
+            closed_regions(phis, self.s, reg)
             return reg
         if self.kind == "exact":
             minus, plus = exact_limits(phis, self.s)
@@ -218,7 +218,7 @@ def azimuth_samples(axis: AzimuthAxis, phi_lo: float, phi_hi: float, spacing: st
 
     ``spacing`` is ``"published"`` (steps 5-6) or ``"contiguous"`` (edge to edge).
     """
-    phis = _step_azimuths(axis.code, axis.s, axis.lo_valid, axis.hi_valid, float(phi_lo), float(phi_hi),
+    phis = step_azimuths(axis.code, axis.s, axis.lo_valid, axis.hi_valid, float(phi_lo), float(phi_hi),
                           spacing == "published", max_samples)
     if phis.size > max_samples:
         raise NfsimValueError(

@@ -35,15 +35,16 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from ..._validate import (NfsimValueError, check_choice, check_fraction, check_int, check_scalar)
 from ...physics import DMA, angular_limits, angular_width, check_dma, cos_step, depth_limits, focus_limit_range
-from ...physics.closed_forms import range_regions
-from .azimuths import AzimuthAxis, azimuth_extent, azimuth_samples
-from .levels import dynamic_levels, uniform_levels
-from .polar_grid import PolarGrid
-from .selection import select_arc, select_band
+from ...physics.closed_forms import range_regions, regions_kernel
+from .azimuths import AzimuthAxis, azimuth_extent, azimuth_samples, closed_regions, snap_edge, step_azimuths
+from .levels import dynamic_levels, dynamic_ranges, uniform_levels
+from .polar_grid import PolarGrid, points_kernel
+from .selection import band_kernel, select_arc, select_band
 
 __all__ = ["GridPlan", "polar_grid", "uniform_grid", "local_grid", "RULES", "ANGULAR"]
 
@@ -85,6 +86,14 @@ class GridPlan:
         self.mode, self.axis, self.opts, self.delta = mode, axis, opts, delta
         self.min_range, self.max_points, self.r_lim, self.dr = min_range, max_points, r_lim, range_resolution
         self.aperture, self.meta = aperture, meta
+        # the one-call path (trusted): the axes and the selection grid_kernel implements
+        self._fused = axis.kind in ("closed", "uniform") and opts["selection"] == "band"
+        self._mode_code = 0 if mode == "dynamic" else 1
+        self._level_step = r_lim if mode == "dynamic" else range_resolution
+        self._circle = opts["extent"] == "circle"
+        self._published = opts["spacing"] == "published"
+        # the options of every grid, in the order of _assemble's (min_range and the extent per grid)
+        self._options = {"mode": mode, "angular": axis.kind, "min_range": None, **meta, **opts, "azimuth_extent": None}
 
     @classmethod
     def dynamic(cls, dma: DMA, delta, *, angular: str = "closed", rule: str = "covering", extent: str | None = None,
@@ -120,7 +129,31 @@ class GridPlan:
         r_hat = check_scalar("r_hat", r_hat, gt=0.0)
         phi_hat = check_scalar("phi_hat", phi_hat, ge=0.0, le=np.pi)
         radius = check_scalar("radius", radius, ge=0.0)
+        return self.trusted(r_hat, phi_hat, radius)
+
+    def trusted(self, r_hat: float, phi_hat: float, radius: float) -> PolarGrid:
+        """:meth:`__call__` for floats already within its bounds (the simulator's slot: a policy's circle).
+
+        The closed-form and uniform azimuth axes with the covering rule's band selection (the
+        defaults, and the benchmark's grid) are one compiled call (:func:`grid_kernel`); the exact
+        limits (numpy's ``arccos``) and the published arc selection take the step-by-step path.
+        A grid that breaks a size limit takes that path too, which raises the limit's message.
+        """
         r_floor = min(self.aperture if self.min_range is None else self.min_range, r_hat)
+        if self._fused:
+            out = grid_kernel(self._mode_code, self._level_step, self.axis.code, self.axis.s, self.axis.lo_valid,
+                              self.axis.hi_valid, self._circle, self._published, r_hat, phi_hat, radius, r_floor,
+                              self.max_points)
+            if out[0] == 0:
+                _, ranges, regions, phis, az_regions, first, sizes, level_index, azimuth_index, points, lo, hi = out
+                options = self._options.copy()
+                options["min_range"] = r_floor
+                options["azimuth_extent"] = (lo, hi)
+                return PolarGrid.from_blocks(ranges, regions, phis, az_regions, first, sizes, (r_hat, phi_hat), radius,
+                                             self.delta, options, per_point=(level_index, azimuth_index, points))
+        return self._stepwise(r_hat, phi_hat, radius, r_floor)
+
+    def _stepwise(self, r_hat, phi_hat, radius, r_floor) -> PolarGrid:
         r_start = max(r_hat - radius, r_floor)
         if self.mode == "dynamic":
             ranges = dynamic_levels(self.r_lim, r_start, r_hat + radius, self.max_points)
@@ -151,6 +184,78 @@ class GridPlan:
             ranges, regions, phis, azimuth_regions, first, sizes, (r_hat, phi_hat), radius, self.delta,
             {**meta, **opts, "azimuth_extent": (phi_lo, phi_hi)},
         )
+
+
+@numba.njit(cache=True, nogil=True)
+def grid_kernel(mode, level_step, kind, s, lo_valid, hi_valid, circle, published, r_hat, phi_hat, radius, r_floor,
+                max_points):  # pragma: no cover - compiled
+    """:meth:`GridPlan.trusted` in one call for the closed-form and uniform axes and the band selection.
+
+    The same IEEE float64 operations, in the same order, as the step-by-step path (levels,
+    :func:`azimuth_extent` with libm's asin/acos as Python's ``math`` calls them, the azimuth
+    stepping, the regions, steps 14-15, the per-point arrays), without fastmath: bit for bit
+    (tests/test_fast_paths.py). ``mode`` 0: Algorithm 1's levels (``level_step`` = r_lim), 1: uniform
+    (``level_step`` = Dr). Returns (status, ranges, range regions, azimuths, azimuth regions, first,
+    sizes, level index, azimuth index, points, phi_lo, phi_hi); status 1 when a size limit is broken
+    (the caller takes the step-by-step path, which raises its message).
+    """
+    empty = np.empty(0)
+    empty2 = np.empty((0, 2))
+    ints = np.empty(0, dtype=np.intp)
+    r_start = max(r_hat - radius, r_floor)
+    r_stop = r_hat + radius
+    if mode == 0:  # dynamic_levels
+        u1, uf = 1.0 / r_start, 1.0 / r_stop
+        more = math.floor(((u1 - uf) * level_step + 1.0) / 2.0) if u1 - 1.0 / level_step >= uf else 0.0
+    else:  # uniform_levels
+        more = math.floor((r_stop - r_start + level_step) / (2.0 * level_step)) if r_start + level_step <= r_stop else 0.0
+    more = max(more, 0.0)
+    if more + 1.0 > max_points:
+        return 1, empty, empty2, empty, empty2, ints, ints, ints, ints, empty2, 0.0, 0.0
+    n_s = int(more) + 1
+    ranges = np.empty(n_s)
+    regions = np.empty((n_s, 2))
+    if mode == 0:
+        dynamic_ranges(u1, uf, level_step, ranges)
+        regions_kernel(ranges, level_step, regions)
+    else:
+        step2 = 2.0 * level_step
+        for j in range(n_s):
+            ranges[j] = r_start + step2 * float(j)
+            regions[j, 0] = ranges[j] - level_step
+            regions[j, 1] = ranges[j] + level_step
+    # azimuth_extent
+    if radius >= r_hat:
+        phi_lo, phi_hi = 0.0, math.pi
+    else:
+        if circle:
+            half = math.asin(radius / r_hat)
+        else:
+            half = math.acos(min(max(1.0 - radius * radius / (2 * r_hat * r_hat), -1.0), 1.0))
+        phi_lo, phi_hi = max(phi_hat - half, 0.0), min(phi_hat + half, math.pi)
+    phis = step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_points)
+    m = phis.shape[0]
+    if m > max_points or n_s * m > max_points:
+        return 1, empty, empty2, empty, empty2, ints, ints, ints, ints, empty2, 0.0, 0.0
+    az_regions = np.empty((m, 2))
+    if kind == 0:
+        closed_regions(phis, s, az_regions)
+    else:  # uniform: phi -+ s, snapped onto the sides as AzimuthAxis.regions does
+        for j in range(m):
+            az_regions[j, 0] = snap_edge(phis[j] - s)
+            az_regions[j, 1] = snap_edge(phis[j] + s)
+    first = np.empty(n_s, dtype=np.intp)
+    sizes = np.empty(n_s, dtype=np.intp)
+    if band_kernel(regions, az_regions, r_hat, phi_hat, radius, r_floor, first, sizes) != 0:
+        return 1, empty, empty2, empty, empty2, ints, ints, ints, ints, empty2, 0.0, 0.0
+    k = 0
+    for j in range(n_s):
+        k += sizes[j]
+    level_index = np.empty(k, dtype=np.intp)
+    azimuth_index = np.empty(k, dtype=np.intp)
+    points = np.empty((k, 2))
+    points_kernel(ranges, phis, first, sizes, level_index, azimuth_index, points)
+    return 0, ranges, regions, phis, az_regions, first, sizes, level_index, azimuth_index, points, phi_lo, phi_hi
 
 
 @lru_cache(maxsize=256)

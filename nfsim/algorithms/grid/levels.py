@@ -22,7 +22,7 @@ __all__ = ["dynamic_levels", "uniform_levels"]
 
 # error_model="numpy": u > 0 where it divides (the last level is moved to uf > 0 otherwise)
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _dynamic_ranges(u1, uf, r_lim, out):  # pragma: no cover - compiled
+def dynamic_ranges(u1, uf, r_lim, out):  # pragma: no cover - compiled
     """1 / (u1 - 2 j / r_lim), j = 0..len(out)-1, the last at 1 / uf if its u is <= 0."""
     n = out.shape[0]
     for j in range(n):
@@ -50,7 +50,7 @@ def dynamic_levels(r_lim: float, r_start: float, r_stop: float, max_levels: int)
             "raise max_points or min_range, or search a smaller circle)"
         )
     out = np.empty(more + 1)
-    _dynamic_ranges(u1, uf, r_lim, out)
+    dynamic_ranges(u1, uf, r_lim, out)
     return out
 
 

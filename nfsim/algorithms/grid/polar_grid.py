@@ -89,10 +89,11 @@ class PolarGrid:
 
     @classmethod
     def from_blocks(cls, ranges, range_regions, azimuths, azimuth_regions, first, sizes, centre, radius, delta,
-                    options) -> "PolarGrid":
+                    options, per_point=None) -> "PolarGrid":
         """The builders' constructor: arrays that are fresh, float64 and valid by construction (trusted).
 
-        Level s keeps the azimuths ``first[s] .. first[s] + sizes[s] - 1``. Skips the copies and the
+        Level s keeps the azimuths ``first[s] .. first[s] + sizes[s] - 1``; ``per_point`` = (level_index,
+        azimuth_index, points) when the caller computed them (:func:`points_kernel`). Skips the copies and the
         checks of ``__post_init__`` (a slot builds one grid: they were a fifth of its cost); the
         result is the same frozen object. The arrays are frozen in place (made read-only).
         """
@@ -100,11 +101,14 @@ class PolarGrid:
         set_ = object.__setattr__
         sizes = np.asarray(sizes, dtype=np.intp)
         first = np.asarray(first, dtype=np.intp)
-        n = int(sizes.sum())
-        level_index = np.empty(n, dtype=np.intp)
-        azimuth_index = np.empty(n, dtype=np.intp)
-        points = np.empty((n, 2))
-        _points_kernel(ranges, azimuths, first, sizes, level_index, azimuth_index, points)
+        if per_point is None:
+            n = int(sizes.sum())
+            level_index = np.empty(n, dtype=np.intp)
+            azimuth_index = np.empty(n, dtype=np.intp)
+            points = np.empty((n, 2))
+            points_kernel(ranges, azimuths, first, sizes, level_index, azimuth_index, points)
+        else:  # computed by the builder's compiled call (points_kernel's arrays)
+            level_index, azimuth_index, points = per_point
         for a in (ranges, range_regions, azimuths, azimuth_regions, level_index, azimuth_index, points):
             a.setflags(write=False)
         for name, value in (("ranges", ranges), ("range_regions", range_regions), ("azimuths", azimuths),
@@ -215,7 +219,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _points_kernel(ranges, azimuths, first, sizes, level_index, azimuth_index, points):  # pragma: no cover
+def points_kernel(ranges, azimuths, first, sizes, level_index, azimuth_index, points):  # pragma: no cover
     """PolarGrid's per-point arrays: level s keeps azimuths first[s] .. first[s] + sizes[s] - 1."""
     k = 0
     for s in range(sizes.shape[0]):

@@ -35,7 +35,7 @@ def _sorted(reg):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _band_kernel(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes):  # pragma: no cover
+def band_kernel(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes):  # pragma: no cover
     """The band's half-angle per level, then the kept block by binary search (numpy's searchsorted left/right).
 
     Returns 0, or 1 / 2 when the range / azimuth regions are not sorted (the caller refuses).
@@ -82,7 +82,7 @@ def select_band(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor)
     """Steps 14-15 with the covering rule: (first kept azimuth, number kept) per level."""
     first = np.empty(range_regions.shape[0], dtype=np.intp)
     sizes = np.empty(range_regions.shape[0], dtype=np.intp)
-    bad = _band_kernel(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes)
+    bad = band_kernel(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor, first, sizes)
     if bad:
         check_sorted("range_regions", range_regions)  # raises, naming the array
         check_sorted("azimuth_regions", azimuth_regions)

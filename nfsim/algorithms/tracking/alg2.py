@@ -90,6 +90,11 @@ def predict_velocity(speeds, gamma: float, u_th: float) -> float:
 def measured_speed(r_prev: float, phi_prev: float, r_new: float, phi_new: float, elapsed: float) -> float:
     """Alg. 2 step 12: ||p_new - p_prev||_2 / elapsed, the distance in the UE plane between two polar points [m/s]."""
     elapsed = float(check_real("elapsed", elapsed, gt=0.0))
+    return _speed(r_prev, phi_prev, r_new, phi_new, elapsed)
+
+
+def _speed(r_prev: float, phi_prev: float, r_new: float, phi_new: float, elapsed: float) -> float:
+    """:func:`measured_speed` for a checked elapsed > 0."""
     dx = r_new * math.cos(phi_new) - r_prev * math.cos(phi_prev)
     dy = r_new * math.sin(phi_new) - r_prev * math.sin(phi_prev)
     return math.hypot(dx, dy) / elapsed
@@ -240,7 +245,7 @@ class Alg2Policy:
 
             raise NfsimValueError(f"'tti' must follow the previous slot's TTI {state.tti} (got {tti})")
         p = self.params
-        u = measured_speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * self.tti)
+        u = _speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * self.tti)
         speeds = state.speeds + (u,)
         # predict_velocity and coherence_distance without re-checking what was checked on entry
         arr = self._speed_array(speeds, state.speeds)

@@ -187,8 +187,11 @@ class FixedFocus(BeamSchedule):
     phi: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "r", check_scalar("r", self.r, gt=0.0))
-        object.__setattr__(self, "phi", check_scalar("phi", self.phi))
+        r, phi = self.r, self.phi
+        if type(r) is float and type(phi) is float and 0.0 < r < math.inf and -math.inf < phi < math.inf:
+            return  # what check_scalar would return: the floats themselves
+        object.__setattr__(self, "r", check_scalar("r", r, gt=0.0))
+        object.__setattr__(self, "phi", check_scalar("phi", phi))
 
     def focus_at(self, ttis, r, phi):
         n = np.shape(ttis)[0]
@@ -272,6 +275,13 @@ class LinearFocus(BeamSchedule):
         return np.arange(first, stop, self.every, dtype=np.int64)
 
 
+def _plain_report(report: dict) -> bool:
+    for key, value in report.items():
+        if type(key) is not str or type(value) is not float:
+            return False
+    return True
+
+
 @dataclass(frozen=True)
 class Decision:
     """What a policy decides after a slot (or at the start).
@@ -291,7 +301,12 @@ class Decision:
     delay_ttis: int = 0
 
     def __post_init__(self) -> None:
-        # a policy's decision is checked once here, so a bad one fails at its source, in one line
+        # a policy's decision is checked once here, so a bad one fails at its source, in one line;
+        # the usual one (Python ints and floats) passes the first test (the full checks cost ~4 us a slot)
+        i, d, report = self.interval_ttis, self.delay_ttis, self.report
+        if (type(i) is int and 1 <= i <= NEVER and type(d) is int and 0 <= d <= NEVER and type(report) is dict
+                and isinstance(self.beam, BeamSchedule) and _plain_report(report)):
+            return
         object.__setattr__(self, "interval_ttis", check_int("interval_ttis", self.interval_ttis, ge=1, le=NEVER))
         object.__setattr__(self, "delay_ttis", check_int("delay_ttis", self.delay_ttis, ge=0, le=NEVER))
         if not isinstance(self.beam, BeamSchedule):
