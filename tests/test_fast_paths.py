@@ -10,6 +10,7 @@ over elements and strips) or a loop is fused with fastmath (the burst channel, ~
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from nfsim.algorithms.grid.levels import dynamic_levels
 from nfsim.algorithms.tracking import AdaptivePolicy, Estimate, Fix, predict_velocity, velocity_weights
 from nfsim.algorithms.tracking.alg2 import _weights
 from nfsim.physics import closed_forms
+from nfsim import NfsimValueError
 
 DMA0 = nfsim.DMA()
 
@@ -269,3 +271,42 @@ def test_dma_identity_hash_and_equality():
     assert a == b and hash(a) == hash(b) and {a: 1}[b] == 1
     assert a != nfsim.DMA(n_elements=100) and a != a.replace(height=2.0)
     assert (a == "DMA") is False
+
+
+@pytest.mark.parametrize("mode", ["dynamic", "uniform"])
+@pytest.mark.parametrize("rule", ["covering", "published"])
+def test_grid_kernel_is_the_step_by_step_grid_bit_for_bit(mode, rule):
+    """GridPlan's one compiled call (grid_kernel) against the step-by-step path it replaces, on every array it
+    returns and the options: circles of every size (containing the origin too), at the sides, every extent and
+    spacing with the band selection; the published rule (arc selection) keeps the step-by-step path."""
+    rng = np.random.default_rng(15)
+    circles = list(_circles(rng, 60)) + [(5.0, 0.0, 0.3), (5.0, np.pi, 0.3), (3.0, 1.0, 3.5), (2.0, 0.5, 0.0),
+                                         (1e6, 1.2, 1e3), (1.5, 1e-9, 0.01)]
+    for extent in ("circle", "published"):
+        for spacing in ("contiguous", "published"):
+            if mode == "dynamic":
+                plan = nfsim.GridPlan.dynamic(DMA0, 0.95, rule=rule, extent=extent, spacing=spacing)
+            else:
+                plan = nfsim.GridPlan.uniform(DMA0, 0.05, 0.01, rule=rule, extent=extent, spacing=spacing)
+            assert plan._fused == (rule == "covering")
+            for r_hat, phi_hat, radius in circles:
+                r_floor = min(plan.aperture, r_hat)
+                g = plan.trusted(float(r_hat), float(phi_hat), float(radius))
+                ref = plan._stepwise(float(r_hat), float(phi_hat), float(radius), r_floor)
+                for name in ("ranges", "range_regions", "azimuths", "azimuth_regions", "points", "level_index",
+                             "azimuth_index", "level_sizes"):
+                    a, b = getattr(g, name), getattr(ref, name)
+                    assert a.dtype == b.dtype and a.flags.writeable == b.flags.writeable, name
+                    np.testing.assert_array_equal(a, b, err_msg=name)
+                assert list(g.options.items()) == list(ref.options.items())
+                assert g.centre == ref.centre and g.radius == ref.radius and g.delta == ref.delta
+
+
+def test_grid_kernel_leaves_size_limits_to_the_step_by_step_messages():
+    for plan, circle, rule in ((nfsim.GridPlan.dynamic(DMA0, 0.99, max_points=5), (20.0, 1.2, 5.0), "max_points = 5"),
+                               (nfsim.GridPlan.uniform(DMA0, 0.001, 0.01, max_points=50), (20.0, 1.2, 5.0),
+                                "'range_resolution' must give at most max_points = 50"),
+                               (nfsim.GridPlan.uniform(DMA0, 1.0, 1e-4, max_points=50), (20.0, 1.2, 1.0),
+                                "max_points = 50")):
+        with pytest.raises(NfsimValueError, match=re.escape(rule)):
+            plan.trusted(*circle)

@@ -493,11 +493,26 @@ def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, 
     return _nb_best(scores, starts, sizes)
 
 
+def _nb_slot(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, x_u, sigma2, m, w, phis, level, sizes,
+             phi_c, co2, lam, scores):
+    """One slot's sweep in one call: the level projections (:func:`_nb_levels`), then :func:`_nb_locate_tail`.
+
+    ``w``: the noise draw (S_r x N_m x 2 standard normals), drawn by the caller before the call
+    (the projections draw nothing, so the stream is the same). Returns the estimate's index.
+    """
+    n_m = h.shape[0]
+    proj = np.empty((ranges.shape[0], n_m), dtype=np.complex128)
+    power = np.empty((ranges.shape[0], n_m))
+    _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, proj, power)
+    return _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, lam, scores)
+
+
 _nb_levels = numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
 _nb_scan = numba.njit(cache=True, nogil=True)(_nb_scan)
 _nb_best = numba.njit(cache=True, nogil=True)(_nb_best)
 _nb_received = numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)
 _nb_locate_tail = numba.njit(cache=True, nogil=True)(_nb_locate_tail)
+_nb_slot = numba.njit(cache=True, nogil=True)(_nb_slot)
 
 
 class SweepPlan:
@@ -524,6 +539,11 @@ class SweepPlan:
         # within LinkConfig's bounds: 10^(dBm/10) stays finite
         self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm, ge=-500.0, le=500.0)))))
         self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm, ge=-500.0, le=500.0)))
+        x, h2, taper, off_re, off_im, k, co2 = _constants(self.dma)
+        # _fused_levels' arguments, once per plan (the same expressions)
+        self._kernel_constants = (x, h2, k / (2 * np.pi), taper, off_re, off_im)
+        self._tail_constants = (co2, self.dma.wavelength)
+        self._strips = (self.dma.n_microstrips, self.dma.n_elements)
 
     def __call__(self, grid: PolarGrid, channel: np.ndarray, *, rng: np.random.Generator,
                  refine: bool = False) -> tuple[float, float, int]:
@@ -550,22 +570,24 @@ class SweepPlan:
                 refine: bool = False) -> tuple[float, float, int]:
         """:meth:`__call__` without its checks, for inputs valid by construction (the simulator's slot:
         a grid of a :class:`GridPlan` with 1 <= S_r <= N_p, a finite complex128 burst channel (N,))."""
-        dma = self.dma
-        if grid.n_points == 0:  # the one check a builder's grid can still fail
+        ranges, level, pts = grid.ranges, grid.level_index, grid.points
+        if level.shape[0] == 0:  # the one check a builder's grid can still fail
             raise NfsimValueError("'grid' must keep at least one point (got an empty grid)")
-        m = self.pilots // grid.S_r
-        proj, power = _fused_levels(dma, grid, channel)
+        s_r = ranges.shape[0]
+        m = self.pilots // s_r
+        n_m, n_e = self._strips
+        x, h2, cycles_per_m, taper, off_re, off_im = self._kernel_constants
+        co2, lam = self._tail_constants
         # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
-        w = rng.standard_normal(proj.shape + (2,))
-        x, _, _, _, _, _, co2 = _constants(dma)
-        pts = grid.points
-        scores = np.empty(grid.n_points)
-        best = _nb_locate_tail(proj, power, self.x_u, self.sigma2, m, w, grid.ranges, pts[:, 1], grid.level_index,
-                               grid.level_sizes, grid.centre[1], x, co2, dma.wavelength, scores)
+        w = rng.standard_normal((s_r, n_m, 2))
+        scores = np.empty(level.shape[0])
+        phi_c = grid.centre[1]
+        best = _nb_slot(ranges, math.cos(phi_c), x, h2, cycles_per_m, taper, off_re, off_im, channel.reshape(n_m, n_e),
+                        self.x_u, self.sigma2, m, w, pts[:, 1], level, grid.level_sizes, phi_c, co2, lam, scores)
         if refine:
             r_hat, phi_hat = refine_offgrid(grid, scores, best)
-            return r_hat, phi_hat, m * grid.S_r
-        return float(pts[best, 0]), float(pts[best, 1]), m * grid.S_r
+            return r_hat, phi_hat, m * s_r
+        return float(pts[best, 0]), float(pts[best, 1]), m * s_r
 
 
 @numba.njit(cache=True, nogil=True)

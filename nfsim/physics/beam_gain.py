@@ -164,11 +164,19 @@ class BeamGain:
     def __init__(self, dma: DMA, r_hat: float, phi_hat: float, *, block_elements: int = 65536,
                  backend: str = "numba") -> None:
         check_dma(dma)
-        self.backend = check_choice("backend", backend, BACKENDS)
-        r_hat = check_scalar("r_hat", r_hat, gt=0.0)
-        phi_hat = check_scalar("phi_hat", phi_hat)
-        self.dma = dma
-        self.focus = (r_hat, phi_hat)
+        backend = check_choice("backend", backend, BACKENDS)
+        self._setup(dma, check_scalar("r_hat", r_hat, gt=0.0), check_scalar("phi_hat", phi_hat), backend,
+                    block_elements)
+
+    @classmethod
+    def trusted(cls, dma: DMA, r_hat: float, phi_hat: float) -> "BeamGain":
+        """The numba plan of a focus already checked (floats, r_hat > 0: a policy's beam), without the checks."""
+        self = object.__new__(cls)
+        self._setup(dma, r_hat, phi_hat, "numba", 65536)
+        return self
+
+    def _setup(self, dma: DMA, r_hat: float, phi_hat: float, backend: str, block_elements: int) -> None:
+        self.backend, self.dma, self.focus = backend, dma, (r_hat, phi_hat)
         x, xx, hh, self._basis, self._w, self._norm, self._w64 = _constants(dma)
         # sqrt(max(r^2 - 2 r cos(phi) x + x^2 + h^2, 0)) / lambda, the terms added in this order
         self._beam_cycles = np.empty(x.size)

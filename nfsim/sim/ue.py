@@ -116,8 +116,8 @@ class UE:
         beam = self.seg_beam[v]
         r, phi = self.r[idx], self.phi[idx]
         if isinstance(beam, FixedFocus):
-            if self._plan is None or self._plan[0] != v:  # one plan per segment
-                self._plan = (v, BeamGain(self.dma, beam.r, beam.phi))
+            if self._plan is None or self._plan[0] != v:  # one plan per segment (FixedFocus checked its focus)
+                self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
             return self._plan[1].gains(r, phi)
         if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
             return relative_gain(self.dma, r, phi, r, phi)

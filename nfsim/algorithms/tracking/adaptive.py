@@ -6,7 +6,7 @@ focuses the DL beam on each estimate and schedules the next slot after T_c (:mod
 
 from __future__ import annotations
 
-from .alg2 import Alg2Params, Alg2Policy, TrackerState, interval_ttis, search_radius
+from .alg2 import Alg2Params, Alg2Policy, TrackerState, search_radius
 from .protocol import SearchPlan
 from .registry import register_scheme
 
@@ -25,7 +25,7 @@ class AdaptivePolicy(Alg2Policy):
 
     def next_interval(self, state: TrackerState) -> int:
         """max(1, floor(T_c / TTI)) (Fig. "UL_protocol")."""
-        return interval_ttis(state.t_c, self.tti)
+        return self._ttis(state.t_c)
 
 
 def _adaptive(link, params: Alg2Params) -> AdaptivePolicy:

@@ -114,6 +114,11 @@ def interval_ttis(t_c: float, tti: float) -> int:
     """Fig. "UL_protocol": the next estimation falls max(1, floor(T_c / TTI)) TTIs after this one."""
     t_c = float(check_real("t_c", t_c, ge=0.0, finite=False))
     tti = float(check_real("tti", tti, gt=0.0))
+    return _interval(t_c, tti)
+
+
+def _interval(t_c: float, tti: float) -> int:
+    """:func:`interval_ttis` for a checked t_c >= 0 (inf allowed) and tti > 0."""
     ratio = t_c / tti
     if not math.isfinite(ratio) or ratio > NEVER:
         return NEVER
@@ -230,6 +235,10 @@ class Alg2Policy:
             arr = np.asarray(speeds, dtype=float)
         self._memo = (speeds, arr)
         return arr
+
+    def _ttis(self, t_c: float) -> int:
+        """:func:`interval_ttis` of a T_c >= 0 this policy computed (no checks)."""
+        return _interval(t_c, self.tti)
 
     def _cap(self, radius: float, r_hat: float) -> float:
         return min(radius, self.params.max_radius_fraction * r_hat)

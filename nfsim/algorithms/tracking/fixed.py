@@ -71,6 +71,7 @@ class FixedPolicy(Alg2Policy):
         if None in (params.t_fix, params.dr_fix, params.dphi_fix):
             raise NfsimValueError("'t_fix', 'dr_fix' and 'dphi_fix' must be set for the fixed policy (got None)")
         super().__init__(dma, params=params, **kwargs)
+        self._interval = interval_ttis(params.t_fix, self.tti)  # the same every slot
 
     def plan(self, state: TrackerState, now: int, trigger: str) -> SearchPlan:
         p = self.params
@@ -79,7 +80,7 @@ class FixedPolicy(Alg2Policy):
         return SearchPlan(state.r_hat, state.phi_hat, radius, "uniform", self.delta, p.dr_fix, p.dphi_fix)
 
     def next_interval(self, state: TrackerState) -> int:
-        return interval_ttis(self.params.t_fix, self.tti)
+        return self._interval
 
 
 def _fixed(link, params: FixedParams) -> FixedPolicy:
