@@ -239,9 +239,11 @@ class FrontEnd:
         """
         self.bursts.append(Burst(tracker.ue.index, int(start), int(ttis), float(air_time),
                                  int(getattr(tracker, "due", start)), int(getattr(tracker, "deadline", start))))
-        yield self.env.timeout(0)
+        env = self.env
+        if env.peek() == env.now:  # others woken in this TTI: they run first (with none, the zero wait is moot)
+            yield env.timeout(0)
         if ttis > 1:
-            yield self.env.timeout(ttis - 1)
+            yield env.timeout(ttis - 1)
 
     def release(self, tracker, free_from: int) -> None:
         """The holder's burst is over; the front end takes the next burst from TTI ``free_from`` on."""

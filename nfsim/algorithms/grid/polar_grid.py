@@ -98,7 +98,6 @@ class PolarGrid:
         result is the same frozen object. The arrays are frozen in place (made read-only).
         """
         self = object.__new__(cls)
-        set_ = object.__setattr__
         sizes = np.asarray(sizes, dtype=np.intp)
         first = np.asarray(first, dtype=np.intp)
         if per_point is None:
@@ -111,12 +110,11 @@ class PolarGrid:
             level_index, azimuth_index, points = per_point
         for a in (ranges, range_regions, azimuths, azimuth_regions, level_index, azimuth_index, points):
             a.setflags(write=False)
-        for name, value in (("ranges", ranges), ("range_regions", range_regions), ("azimuths", azimuths),
-                            ("azimuth_regions", azimuth_regions), ("centre", centre), ("radius", radius),
-                            ("delta", delta), ("options", options), ("points", points),
-                            ("level_index", level_index), ("azimuth_index", azimuth_index),
-                            ("_sizes", sizes), ("_first", first)):
-            set_(self, name, value)
+        # the frozen dataclass's fields, written once (object.__setattr__ per field cost ~3 us a slot)
+        self.__dict__.update(ranges=ranges, range_regions=range_regions, azimuths=azimuths,
+                             azimuth_regions=azimuth_regions, centre=centre, radius=radius, delta=delta,
+                             options=options, points=points, level_index=level_index, azimuth_index=azimuth_index,
+                             _sizes=sizes, _first=first)
         # level_azimuth_index and level_azimuths (S_r small arrays each) are built on first use by
         # __getattr__: a tracker slot never reads them
         return self
