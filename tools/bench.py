@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """nfsim benchmark: the per-TTI gain kernels (fixed and moving focus) against a naive reference and
-the machine's floor, the cost of an estimation slot, of a simulated second (and the trajectory-aware
+the machine's floor, the cost of an estimation slot in simulate against its compiled floor (every scheme,
+r0 = 5 and 45 m; tools/slot_floor.py), of a simulated second (and the trajectory-aware
 scheme's against Algorithm 2's at 5, 25 and 45 m), and a study's
 throughput with 1 and 2 Dask workers beside the machine's own 1 -> 2 process scaling of the same
 compiled loop, measured in the same run. Prints a table and writes JSON (``--json out.json``).
@@ -27,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nfsim  # noqa: E402
 
-TARGETS = {"cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
+TARGETS = {"slot_vs_floor": 1.5, "cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
            "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0}
 
 
@@ -162,6 +163,21 @@ def bench_kernel(results, quick):
 
 
 def bench_slot(results, quick):
+    """An estimation slot inside ``simulate`` (``slot_us``) against its compiled calls replayed alone
+    (``slot_floor_us``), per scheme at r0 = 5 and 45 m (tools/slot_floor.py has the definitions); and
+    ``public_slot_us``, the public one-shot ``polar_grid`` + ``sweep`` of one slot (as before issue 15)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import slot_floor
+
+    measured = slot_floor.bench(quick)
+    results["slot_us"] = {k: m["slot_us"] for k, m in measured.items()}
+    results["slot_floor_us"] = {k: m["slot_floor_us"] for k, m in measured.items()}
+    results["slot_over_floor"] = {k: m["ratio"] for k, m in measured.items()}
+    results["slot_detail"] = measured
+    bench_public_slot(results, quick)
+
+
+def bench_public_slot(results, quick):
     from nfsim.algorithms import SweepCodebook, polar_grid, sweep
 
     dma = nfsim.DMA()
@@ -181,7 +197,7 @@ def bench_slot(results, quick):
         n = 20 if quick else 200
         t = best(lambda: [slot() for _ in range(n)], 5) / n
         out[f"r0_{int(r0)}m"] = t * 1e6
-    results["slot_us"] = out
+    results["public_slot_us"] = out
 
 
 def bench_trajectory(results, quick):
@@ -347,6 +363,8 @@ def main(argv=None) -> int:
         "kernel within 3x of floor": results["kernel_over_floor"] <= TARGETS["kernel_vs_floor"],
         "kernel max abs diff < 1e-6": results["kernel_max_abs_diff"] < 1e-6,
     }
+    for label, ratio in results["slot_over_floor"].items():
+        checks[f"slot within 1.5x of its compiled floor: {label}"] = ratio <= TARGETS["slot_vs_floor"]
     if "moving_over_fixed" in results:
         checks["moving focus within 2x of fixed"] = results["moving_over_fixed"] <= TARGETS["moving_vs_fixed"]
         checks["moving focus max abs diff < 1e-6"] = results["moving_kernel_max_abs_diff"] < 1e-6
@@ -380,7 +398,9 @@ def main(argv=None) -> int:
             ("moving / fixed focus", "moving_over_fixed"),
             ("moving-focus max |diff| to reference", "moving_kernel_max_abs_diff")) if key in results],
         ("machine 2 / 1 processes (gain loop)", results["machine_scaling"]["ratio"]),
-        *[(f"slot cost {k} [us]", v) for k, v in results["slot_us"].items()],
+        *[(f"slot {k} [us]: in simulate / compiled floor", f"{v:.4g} / {results['slot_floor_us'][k]:.4g}")
+          for k, v in results["slot_us"].items()],
+        *[(f"public polar_grid + sweep {k} [us]", v) for k, v in results["public_slot_us"].items()],
         *[(f"{k} [s wall / s simulated]", v) for k, v in results["trajectory_s_per_simulated_s"].items()],
         *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"predictive / adaptive {k[6:]}", v)
           for k, v in results.get("predictive_s_per_simulated_s", {}).items()],
@@ -392,7 +412,7 @@ def main(argv=None) -> int:
     ]
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
-        print(f"{name:<{width}}  {value:.4g}")
+        print(f"{name:<{width}}  {value if isinstance(value, str) else format(value, '.4g')}")
     for name, ok in checks.items():
         print(f"{'PASS' if ok else 'MISS'}  {name}")
     if args.json:
