@@ -261,8 +261,49 @@ def test_beam_gain_fast_path_is_its_call_and_checks_its_input():
             r, phi = rng.uniform(1.5, 60.0, 50), rng.uniform(0.0, np.pi, 50)
             beam = nfsim.BeamGain(dma, r_hat, phi_hat)
             np.testing.assert_array_equal(beam.gains(r, phi), beam(r, phi))
+            trusted = nfsim.BeamGain.trusted(dma, r_hat, phi_hat)
+            np.testing.assert_array_equal(trusted.gains(r, phi), beam.gains(r, phi))
+            assert trusted.focus == beam.focus and trusted.backend == beam.backend == "numba"
     with pytest.raises(ValueError, match="must be 1-D float64 arrays"):
         nfsim.BeamGain(DMA0, 10.0, 1.0).gains([10.0], [1.0])
+
+
+def test_trusted_burst_and_sweep_are_their_checked_calls():
+    rng = np.random.default_rng(19)
+    burst, plan = nfsim.BurstChannel(DMA0), nfsim.algorithms.SweepPlan(DMA0)
+    grids = nfsim.GridPlan.dynamic(DMA0, 0.99)
+    for _ in range(20):
+        r, phi = float(rng.uniform(2.0, 50.0)), float(rng.uniform(0.2, 2.9))
+        scat, amp = (r + float(rng.uniform(0.1, 1.0)), phi + float(rng.uniform(-0.05, 0.05))), float(rng.uniform(0, 1))
+        seed = int(rng.integers(1 << 30))
+        h = burst(r, phi, scat, rng=np.random.default_rng(seed), los_amplitude=amp)
+        np.testing.assert_array_equal(burst.trusted(r, phi, *scat, np.random.default_rng(seed), amp), h)
+        grid = grids(r, phi, 0.2 * r)
+        for refine in (False, True):
+            assert (plan.trusted(grid, h, np.random.default_rng(seed), refine)
+                    == plan(grid, h, rng=np.random.default_rng(seed), refine=refine))
+    with pytest.raises(NfsimValueError, match="away from the UE"):
+        burst.trusted(10.0, 1.0, 10.0, 1.0, rng, 1.0)
+
+
+def test_plain_decisions_and_foci_pass_the_quick_test_and_the_others_the_full_checks():
+    from nfsim.algorithms.tracking import Decision, FixedFocus, NEVER
+    beam = FixedFocus(5.0, 1.0)
+    d = Decision(None, 3, beam, {"t_c_s": 0.1})
+    assert d.interval_ttis == 3 and d.delay_ttis == 0
+    # numpy numbers are still converted, bad values still refused by name
+    d = Decision(None, np.int64(4), beam, {"t_c_s": np.float64(0.1)}, delay_ttis=np.int32(2))
+    assert type(d.interval_ttis) is int and type(d.delay_ttis) is int and d.interval_ttis == 4
+    for bad, match in (((None, 0, beam), "interval_ttis"), ((None, NEVER + 1, beam), "interval_ttis"),
+                       ((None, 1, "beam"), "'beam'"), ((None, 1, beam, {"x": True}), "'report'"),
+                       ((None, 1, beam, {1: 0.5}), "'report'"), ((None, 1.0, beam), "interval_ttis")):
+        with pytest.raises((NfsimValueError, TypeError), match=match):
+            Decision(*bad)
+    f = FixedFocus(np.float64(5.0), 1)
+    assert type(f.r) is float and type(f.phi) is float
+    for r, phi in ((0.0, 1.0), (float("nan"), 1.0), (5.0, float("inf")), (-1.0, 0.0)):
+        with pytest.raises(NfsimValueError):
+            FixedFocus(r, phi)
 
 
 def test_dma_identity_hash_and_equality():

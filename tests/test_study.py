@@ -277,3 +277,16 @@ def test_a_study_with_a_pooled_benchmark_does_not_grow(tmp_path):
     run_study(load_scenario(path), tmp_path / "out", workers=0, progress=False)
     with pytest.raises(Exception, match=r"only if no benchmark is derived from pooled runs"):
         run_study(load_scenario(path).with_overrides(trajectories=3), tmp_path / "out", workers=0, progress=False)
+
+
+def test_a_scenario_keeps_its_name_next_to_derived_and_scheme_tables(tmp_path):
+    # the loader's loops over [fixed] and [schemes.<name>] tables once overwrote the study's name
+    # (paper_r0 was called "fixed" in its study.json)
+    path = tmp_path / "named.toml"
+    path.write_text('[study]\nname = "my_study"\nschemes = ["adaptive", "fixed"]\ntrajectories = 2\n'
+                    '[fixed]\nderive = "pooled"\n[schemes.adaptive]\n[sweep]\nr0 = [10.0]\n')
+    assert load_scenario(path).name == "my_study"
+    assert load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "paper_r0.toml").name == "paper_r0"
+    path.write_text('[study]\nname = "my_study"\nschemes = ["adaptive"]\n[schemes.nosuch]\n')
+    with pytest.raises(ScenarioError, match=r"schemes\.nosuch.*got 'nosuch'"):
+        load_scenario(path)

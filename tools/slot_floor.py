@@ -17,6 +17,8 @@ points Python calls; compiled callees run inside them) and tags the calls made u
 ``UE._evaluate`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
 
     python tools/slot_floor.py [--quick]
+    python tools/slot_floor.py --study scenarios/paper_kappa.toml scenarios/paper_r0.toml [--sample 8]
+    python tools/slot_floor.py --breakdown adaptive 5
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def _copy(value):
 
 
 class Recorder:
-    """Wraps nfsim's numba entry points; records (tag, dispatcher, copied args) while ``active``."""
+    """Wraps nfsim's numba entry points; records [tag, dispatcher, copied args, result] while ``active``."""
 
     def __init__(self) -> None:
         self.calls: list = []
@@ -102,9 +104,12 @@ class Recorder:
 
     def _wrap(self, dispatcher):
         def call(*args):
-            if self.active:
-                self.calls.append(("gain" if self.gain_depth else "slot", dispatcher, _copy(args)))
-            return dispatcher(*args)
+            if not self.active:
+                return dispatcher(*args)
+            record = ["gain" if self.gain_depth else "slot", dispatcher, _copy(args), None]
+            self.calls.append(record)
+            record[3] = result = dispatcher(*args)
+            return result
 
         return call
 
@@ -145,7 +150,7 @@ class EventLoopClock:
 def replay_seconds(calls, repeats: int = 3) -> dict:
     """Sum, per tag, of each recorded call's best time over ``repeats`` replays (on fresh argument copies)."""
     out = {"slot": 0.0, "gain": 0.0}
-    for tag, dispatcher, args in calls:
+    for tag, dispatcher, args, _ in calls:
         times = []
         for _ in range(repeats):
             a = _copy(args)
@@ -191,10 +196,132 @@ def bench(quick: bool = False) -> dict:
     return out
 
 
+def study_floor(path: str | Path, sample: int = 8) -> dict:
+    """A study's compiled floor, estimated from ``sample`` of its tracks per point and scheme (the study's own seeds).
+
+    Per run: the wall time of ``simulate`` and the sum of every compiled call it makes (slots, per-TTI
+    gains, the tables' remaining gains), each replayed alone. A benchmark derived from pooled runs takes
+    the parameters published in docs/results/<study>_fixed_parameters.csv. Returns, scaled to the
+    study's tracks: worker-seconds of ``simulate`` and of its compiled calls (slot and gain parts).
+    """
+    import csv
+
+    from nfsim.algorithms.tracking import get_scheme
+    from nfsim.study import load_scenario
+    from nfsim.study.tasks import trajectory_seed
+
+    scenario = load_scenario(path)
+    root = Path(__file__).resolve().parents[1]
+    fixed_csv = root / "docs" / "results" / f"{scenario.name}_fixed_parameters.csv"
+    derived_rows = list(csv.DictReader(open(fixed_csv))) if fixed_csv.exists() else []
+    totals = {"simulate_s": 0.0, "compiled_s": 0.0, "slot_s": 0.0, "gain_s": 0.0}
+    per_point = []
+    for i, point in enumerate(scenario.points()):
+        for scheme in scenario.schemes:
+            derived = None
+            spec = get_scheme(scheme)
+            if spec.derivation is not None:
+                row = derived_rows[i]
+                derived = {f: float(row[f]) for f in spec.derivation.fields}
+            config = scenario.link_config(point, scheme, derived=derived)
+            seeds = [trajectory_seed(scenario.seed, point, j) for j in range(sample)]
+            nfsim.simulate(config, seed=seeds[0], keep_grids=False)  # warm
+            t0 = time.perf_counter()
+            for s in seeds:
+                nfsim.simulate(config, seed=s, keep_grids=False)
+            wall = (time.perf_counter() - t0) / sample
+            recorder = Recorder()
+            with recorder:
+                recorder.active = True
+                for s in seeds:
+                    nfsim.simulate(config, seed=s, keep_grids=False)
+                recorder.active = False
+            replay = replay_seconds(recorder.calls)
+            slot, gain = replay["slot"] / sample, replay["gain"] / sample
+            n = scenario.trajectories
+            per_point.append({"point": point, "scheme": scheme, "simulate_s": wall, "slot_s": slot, "gain_s": gain})
+            totals["simulate_s"] += n * wall
+            totals["slot_s"] += n * slot
+            totals["gain_s"] += n * gain
+            totals["compiled_s"] += n * (slot + gain)
+    return {"totals": totals, "per_point": per_point}
+
+
+def breakdown(config: nfsim.LinkConfig, seeds) -> dict:
+    """Per slot, the wall time inside each step of the slot path (wrapped methods; each includes its callees),
+    over ``seeds``: where the event loop's time goes. Wrapping costs ~0.3 us a call."""
+    import functools
+    import importlib
+
+    from nfsim.sim import base_station, engine, ue
+
+    modules = {name: importlib.import_module(name) for name in (
+        "nfsim.algorithms.codebook", "nfsim.algorithms.grid.builders", "nfsim.physics.channel",
+        "nfsim.physics.beam_gain", "nfsim.algorithms.tracking.alg2")}
+    policy_cls = type(engine.make_policy(config))
+    steps = [(engine.CountingEnvironment, "run"), (base_station.Estimator, "__call__"),
+             (base_station.Estimator, "_grid"), (base_station.Estimator, "_scatterer"),
+             (modules["nfsim.physics.channel"].BurstChannel, "trusted"),
+             (modules["nfsim.algorithms.codebook"].SweepPlan, "trusted"),
+             (modules["nfsim.algorithms.grid.builders"].GridPlan, "trusted"), (policy_cls, "plan"),
+             (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"),
+             (ue.UE, "serve"), (modules["nfsim.algorithms.codebook"], "_nb_slot"),
+             (modules["nfsim.algorithms.grid.builders"], "grid_kernel"), (modules["nfsim.physics.beam_gain"], "_fixed_gains")]
+    acc: dict = {}
+    restore = []
+
+    def wrap(owner, name):
+        f = getattr(owner, name)
+        label = f"{getattr(owner, '__name__', owner)}.{name}".replace("nfsim.", "")
+
+        @functools.wraps(f)
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] = acc.get(label, 0.0) + time.perf_counter() - t0
+
+        restore.append((owner, name, f))
+        setattr(owner, name, timed)
+
+    for s in seeds:
+        nfsim.simulate(config, seed=s, keep_grids=False)
+    for owner, name in steps:
+        if hasattr(owner, name):
+            wrap(owner, name)
+    try:
+        runs = [nfsim.simulate(config, seed=s, keep_grids=False) for s in seeds]
+    finally:
+        for owner, name, f in reversed(restore):
+            setattr(owner, name, f)
+    slots = sum(int(np.sum(r.slot_columns["trigger"] != "initial")) for r in runs)
+    return {k: v / slots * 1e6 for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--study", nargs="*", help="estimate these scenarios' compiled floor instead (study_floor)")
+    p.add_argument("--sample", type=int, default=8, help="tracks per point and scheme for --study")
+    p.add_argument("--breakdown", nargs=2, metavar=("SCHEME", "R0"), help="where a slot's time goes instead")
     args = p.parse_args(argv)
+    if args.breakdown:
+        scheme, r0 = args.breakdown[0], float(args.breakdown[1])
+        config = nfsim.LinkConfig(scheme=scheme, r0=r0, duration=1.0, **(FIXED if scheme == "fixed" else {}))
+        for label, us in breakdown(config, range(4)).items():
+            print(f"{label:<40} {us:8.1f} us per slot")
+        return 0
+    if args.study:
+        for path in args.study:
+            out = study_floor(path, args.sample)
+            for row in out["per_point"]:
+                print(f"{Path(path).stem} {row['scheme']:<9} {row['point']}  simulate {row['simulate_s'] * 1e3:7.1f} ms  "
+                      f"compiled: slots {row['slot_s'] * 1e3:6.1f} ms, gains {row['gain_s'] * 1e3:6.1f} ms")
+            t = out["totals"]
+            print(f"{Path(path).stem}: {t['simulate_s']:.0f} worker-s of simulate, {t['compiled_s']:.0f} of compiled calls "
+                  f"({t['slot_s']:.0f} slots, {t['gain_s']:.0f} gains)")
+        return 0
     for label, m in bench(args.quick).items():
         print(f"{label:<20} slots {m['slots']:5d}  slot {m['slot_us']:7.1f} us  floor {m['slot_floor_us']:7.1f} us  "
               f"ratio {m['ratio']:5.2f}  compiled calls/slot {m['compiled_calls_per_slot']:.1f}")

@@ -359,20 +359,20 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         if key in link:
             raise ScenarioError(f"{source}: 'link.{key}' is not allowed here (use study.schemes / the [dma] table)")
     derive = "per_point"
-    for name in sorted(_derived_tables() & set(raw)):
-        for key in raw[name]:
+    for table in sorted(_derived_tables() & set(raw)):
+        for key in raw[table]:
             if key != "derive":
-                raise ScenarioError(f"{source}: unknown key '{name}.{key}' (known: derive)")
-        derive = raw[name].get("derive", "per_point")
+                raise ScenarioError(f"{source}: unknown key '{table}.{key}' (known: derive)")
+        derive = raw[table].get("derive", "per_point")
         if derive not in DERIVE:
-            raise _err(source, f"{name}.derive", f"one of {', '.join(DERIVE)}", derive)
+            raise _err(source, f"{table}.derive", f"one of {', '.join(DERIVE)}", derive)
     scheme_options = {}
-    for name, opts in raw.get("schemes", {}).items():
-        if name not in known:
-            raise _err(source, f"schemes.{name}", f"a table named after a scheme ({', '.join(known)})", name)
+    for scheme, opts in raw.get("schemes", {}).items():
+        if scheme not in known:
+            raise _err(source, f"schemes.{scheme}", f"a table named after a scheme ({', '.join(known)})", scheme)
         if not isinstance(opts, dict):
-            raise _err(source, f"schemes.{name}", "a table of the scheme's parameters", opts)
-        scheme_options[name] = dict(opts)
+            raise _err(source, f"schemes.{scheme}", "a table of the scheme's parameters", opts)
+        scheme_options[scheme] = dict(opts)
 
     sweep_raw = dict(raw.get("sweep", {}))
     also_raw = sweep_raw.pop("also", [])

@@ -1,0 +1,52 @@
+"""tools/slot_floor.py, the bench's slot floor: its recording must hold every compiled call of the slots, with
+inputs that replay to the same results, so that the floor it reports is the run's own arithmetic."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import nfsim
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+import slot_floor  # noqa: E402
+
+
+def _recorded(config, seeds):
+    recorder = slot_floor.Recorder()
+    with recorder, slot_floor.EventLoopClock(recorder) as clock:
+        runs = [nfsim.simulate(config, seed=s, keep_grids=False) for s in seeds]
+    return recorder, clock, runs
+
+
+def test_the_recording_replays_to_the_run_and_counts_one_sweep_per_slot():
+    config = nfsim.LinkConfig(scheme="adaptive", r0=5.0, duration=0.05)
+    recorder, clock, runs = _recorded(config, [0, 1])
+    slots = sum(int(np.sum(r.slot_columns["trigger"] != "initial")) for r in runs)
+    sweeps = [c for c in recorder.calls if c[1].py_func.__name__ == "_nb_slot"]
+    assert slots > 5 and len(sweeps) == slots and all(c[0] == "slot" for c in sweeps)
+    gains = [c for c in recorder.calls if c[0] == "gain"]
+    assert gains and {c[1].py_func.__name__ for c in gains} <= {"_fixed_gains", "_focus_cycles"}
+    for tag, dispatcher, args, result in recorder.calls:
+        again = slot_floor._copy(args)
+        got = dispatcher(*again)
+        if isinstance(result, tuple):
+            for a, b in zip(got, result, strict=True):
+                np.testing.assert_array_equal(a, b)
+        else:
+            assert got == result
+    # the sweeps' best points are the run's estimates, in order
+    est = np.concatenate([r.slot_columns["r_hat_m"][r.slot_columns["trigger"] != "initial"] for r in runs])
+    for (_, _, args, best), r_hat in zip(sweeps, est, strict=True):
+        ranges, level = args[0], args[14]
+        assert ranges[level[best]] == r_hat
+    assert clock.seconds > 0
+    # unwrapped afterwards: the module attributes are the dispatchers again
+    from nfsim.algorithms import codebook
+    assert type(codebook._nb_slot).__name__ == "CPUDispatcher"
+
+
+def test_measure_reports_a_floor_below_the_slot_and_the_gains_apart():
+    m = slot_floor.measure(nfsim.LinkConfig(scheme="fixed", r0=25.0, duration=0.1, **slot_floor.FIXED), [0], repeats=1)
+    assert m["slots"] > 3 and 0 < m["slot_floor_us"] < m["slot_us"] and m["gain_kernels_s"] > 0
+    assert m["compiled_calls_per_slot"] >= 3  # grid, burst, sweep (and the policy's closed form)
