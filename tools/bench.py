@@ -348,6 +348,10 @@ def main(argv=None) -> int:
     results = {"machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count(),
                            "platform": platform.platform()}}
     t0 = time.perf_counter()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from reproduce import cpu_stat  # the host's steal time, to read the numbers by
+
+    steal0, total0 = cpu_stat()
     bench_kernel(results, args.quick)
     bench_slot(results, args.quick)
     bench_trajectory(results, args.quick)
@@ -358,6 +362,9 @@ def main(argv=None) -> int:
     if not args.skip_study:
         bench_study(results, args.quick)
     results["bench_wall_s"] = time.perf_counter() - t0
+    steal1, total1 = cpu_stat()
+    # a shared host's steal: the share of this VM's CPU time its host gave to others during the bench
+    results["machine"]["steal_during_bench"] = (steal1 - steal0) / (total1 - total0) if total1 > total0 else 0.0
     checks = {
         "kernel >= 25x below naive": results["kernel_speedup_vs_naive"] >= TARGETS["kernel_vs_naive"],
         "kernel within 3x of floor": results["kernel_over_floor"] <= TARGETS["kernel_vs_floor"],
