@@ -1,7 +1,7 @@
 """No number changes: a dozen varied runs hash to the values recorded before the simulator's redesign.
 
 ``tests/data/fingerprints.json`` was written by ``tools/fingerprint.py --write`` on the code before
-issue 11 (commit bf43815). Every per-TTI, per-slot, request and summary value of each run is
+issue 11 (commit bf43815); the predictive and NR runs on the code before issue 15 (4f7e8f6). Every per-TTI, per-slot, request and summary value of each run is
 compared bit for bit (SimPy's event count and the wall time aside). A real bug fix that changes
 numbers must re-record the file in its own commit, naming what changed.
 """

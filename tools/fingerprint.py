@@ -67,6 +67,12 @@ CASES: dict[str, tuple[dict, object]] = {
                                     outage_gain=0.6, request_delay=2e-3), 23),
     "adaptive_many_outages": (dict(scheme="adaptive", r0=10.0, duration=1.0, speed=25.0, speed_threshold=0.1,
                                    speed_margin=0.0, outage_gain=0.7), 24),
+    # the later schemes (issues 12 and 14), recorded on the code before issue 15 (4f7e8f6)
+    "predictive_5m": (dict(scheme="predictive", r0=5.0, duration=0.4), 25),
+    "predictive_45m_blockage": (dict(scheme="predictive", r0=45.0, duration=1.0, blockage_rate=8.0), 26),
+    "nr_5m_blockage": (dict(scheme="nr", r0=5.0, duration=0.4, blockage_rate=10.0), 27),
+    "nr_200m": (dict(scheme="nr", r0=200.0, duration=0.5), 28),
+    "nr_near_45m": (dict(scheme="nr_near", r0=45.0, duration=0.5, blockage_rate=5.0), 29),
 }
 
 

@@ -92,6 +92,7 @@ class Estimator:
         self._snr_base = None
         self._banks: dict = {}  # sub-aperture -> PlaneWaveBank (NR's sweeps)
         self._focused = None
+        self._points: dict = {}  # BeamSweep -> its UE-plane points
 
     @property
     def snr_base_db(self) -> np.ndarray:
@@ -119,7 +120,7 @@ class Estimator:
             best, rsrp, air = 0, None, plan.extra_time
         else:
             if plan.focused:  # one compiled call: the UE's position against every focus
-                rp, pp = plane_point(dma, plan.ux, plan.uz)
+                rp, pp, _ = self._plane_points(plan)
                 if self._focused is None:
                     self._focused = MovingBeamGain(dma)
                 g = self._focused.gains(np.full(n, r_t), np.full(n, phi_t), rp, pp)
@@ -135,12 +136,25 @@ class Estimator:
             rsrp = (np.sqrt(snr) + noise[0]) ** 2 + noise[1] ** 2
             best = int(np.argmax(rsrp))
             air = n * plan.beam_time + plan.extra_time
-        r_all, phi_all = plane_point(dma, plan.ux, plan.uz)
-        points = np.stack([r_all, phi_all], axis=1)
+        r_all, phi_all, points = self._plane_points(plan)
         if self.grids is not None:
             self.grids.append(points)
         return SlotOutcome(float(r_all[best]), float(phi_all[best]), n, n, 0, float(air), float("nan"), points,
                            (float("nan"), float("nan")), best, rsrp)
+
+    def _plane_points(self, plan: BeamSweep) -> tuple:
+        """The UE-plane points of a sweep's directions (r, phi, stacked), read-only, once per plan object
+        (an NR policy reuses its SSB sweep and one CSI-RS sweep per SSB beam)."""
+        memo = self._points.get(plan)
+        if memo is None:
+            r_all, phi_all = plane_point(self.config.dma, plan.ux, plan.uz)
+            memo = (r_all, phi_all, np.stack([r_all, phi_all], axis=1))
+            for a in memo:
+                a.setflags(write=False)
+            if len(self._points) > 256:
+                self._points.clear()
+            self._points[plan] = memo
+        return memo
 
     def _grid(self, plan, radius):
         key = (plan.grid, plan.delta, plan.dr, plan.dphi)

@@ -255,12 +255,13 @@ class Alg2Policy:
             raise NfsimValueError(f"'tti' must follow the previous slot's TTI {state.tti} (got {tti})")
         p = self.params
         u = _speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * self.tti)
-        speeds = state.speeds + (u,)
-        # predict_velocity and coherence_distance without re-checking what was checked on entry
-        arr = self._speed_array(speeds, state.speeds)
+        previous = state.speeds
+        speeds = previous + (u,)
+        # predict_velocity, coherence_distance and coherence_time without re-checking what was checked on entry
+        arr = self._speed_array(speeds, previous)
         u_pred = max(float(np.dot(_weights(arr.size, p.gamma), arr)), p.speed_threshold)
         c = self._coherence.distance(r, phi)
-        t_c = coherence_time(c, u_pred, p.speed_margin)
+        t_c = c / (u_pred * (1.0 + p.speed_margin))  # coherence_time's floats, the same operations
         new = TrackerState(r, phi, tti, speeds, u_pred, c, t_c, state.streak + 1 if outage else 0)
         return new, u
 

@@ -392,6 +392,9 @@ class NRPolicy:
         self.failure_detection = BeamFailureDetection(
             max(1, round(max(2e-3, rs_period) / tti)), p.q_out_snr_db,
             p.beam_failure_instance_max_count, p.beam_failure_detection_timer)
+        # the sweeps are the same for every UE and occasion (P-1) or per SSB beam (P-2): built and checked once
+        self._ssb_sweep = None
+        self._csi_sweeps: dict = {}
 
     # -- schedule ---------------------------------------------------------------------------------
     @staticmethod
@@ -439,11 +442,17 @@ class NRPolicy:
             ux, uz = (cb.ux[best], cb.uz[best]) if best >= 0 else (state.ux, state.uz)
             return BeamSweep("recovery", [ux], [uz], extra_time=p.recovery_time_ms * 1e-3)
         if kind == "ssb":
-            return BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time, resource_elements=SSS_RESOURCE_ELEMENTS,
-                             active=cb.active)
-        ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
-        return BeamSweep("csi_rs", ux, uz, beam_time=self.csi_beam_time, resource_elements=p.csi_rs_resource_elements,
-                         focused=self.near)
+            if self._ssb_sweep is None:
+                self._ssb_sweep = BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time,
+                                            resource_elements=SSS_RESOURCE_ELEMENTS, active=cb.active)
+            return self._ssb_sweep
+        sweep = self._csi_sweeps.get(state.ssb_best)
+        if sweep is None:
+            ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
+            sweep = self._csi_sweeps[state.ssb_best] = BeamSweep(
+                "csi_rs", ux, uz, beam_time=self.csi_beam_time, resource_elements=p.csi_rs_resource_elements,
+                focused=self.near)
+        return sweep
 
     def update(self, state: NRState, estimate, now: int) -> Decision:
         kind = self._kind(state, estimate.tti, estimate.trigger)
