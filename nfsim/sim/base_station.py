@@ -249,7 +249,8 @@ class FrontEnd:
 
         Its first step ends the instant (a zero timeout): the other processes woken in this TTI
         run before the burst's outcome is applied, as in the chapter's frame, where the burst's
-        estimate serves DL only from the TTI the burst ends.
+        estimate serves DL only from the TTI the burst ends. When no other event is due in this
+        TTI the zero timeout would order nothing, and is left out (one SimPy event less a slot).
         """
         self.bursts.append(Burst(tracker.ue.index, int(start), int(ttis), float(air_time),
                                  int(getattr(tracker, "due", start)), int(getattr(tracker, "deadline", start))))
