@@ -348,6 +348,9 @@ def test_grid_kernel_leaves_size_limits_to_the_step_by_step_messages():
                                (nfsim.GridPlan.uniform(DMA0, 0.001, 0.01, max_points=50), (20.0, 1.2, 5.0),
                                 "'range_resolution' must give at most max_points = 50"),
                                (nfsim.GridPlan.uniform(DMA0, 1.0, 1e-4, max_points=50), (20.0, 1.2, 1.0),
-                                "max_points = 50")):
+                                "max_points = 50"),
+                               # a level count beyond int64 (it once wrapped round in the compiled call: 1 level)
+                               (nfsim.GridPlan.uniform(DMA0, 1e-20, 0.01), (20.0, 1.2, 1.0),
+                                "got 100000000000000000000 radial levels")):
         with pytest.raises(NfsimValueError, match=re.escape(rule)):
             plan.trusted(*circle)

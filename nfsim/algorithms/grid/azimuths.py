@@ -234,10 +234,16 @@ def azimuth_extent(r_hat: float, phi_hat: float, radius: float, extent: str) -> 
     ``extent="circle"``: arcsin(c / r_hat), the tangent points; ``"published"``: arccos(1 - c^2 / (2 r_hat^2)).
     A circle that contains the origin (c >= r_hat) reaches every azimuth.
     """
+    return extent_kernel(float(r_hat), float(phi_hat), float(radius), extent == "circle")
+
+
+@_jit
+def extent_kernel(r_hat, phi_hat, radius, circle):  # pragma: no cover - compiled
+    """:func:`azimuth_extent` (``circle``: the tangent points) with libm's asin/acos, for the grid's compiled call too."""
     if radius >= r_hat:
-        return 0.0, np.pi  # the circle contains the origin: every azimuth
-    if extent == "circle":
+        return 0.0, _PI  # the circle contains the origin: every azimuth
+    if circle:
         half = math.asin(radius / r_hat)  # tangent points
     else:
         half = math.acos(min(max(1.0 - radius * radius / (2 * r_hat * r_hat), -1.0), 1.0))
-    return max(phi_hat - half, 0.0), min(phi_hat + half, np.pi)
+    return max(phi_hat - half, 0.0), min(phi_hat + half, _PI)

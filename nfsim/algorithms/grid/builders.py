@@ -41,8 +41,9 @@ import numpy as np
 from ..._validate import (NfsimValueError, check_choice, check_fraction, check_int, check_scalar)
 from ...physics import DMA, angular_limits, angular_width, check_dma, cos_step, depth_limits, focus_limit_range
 from ...physics.closed_forms import range_regions, regions_kernel
-from .azimuths import AzimuthAxis, azimuth_extent, azimuth_samples, closed_regions, snap_edge, step_azimuths
-from .levels import dynamic_levels, dynamic_ranges, uniform_levels
+from .azimuths import (AzimuthAxis, azimuth_extent, azimuth_samples, closed_regions, extent_kernel, snap_edge,
+                       step_azimuths)
+from .levels import dynamic_levels, dynamic_ranges, level_count, uniform_levels
 from .polar_grid import PolarGrid, points_kernel
 from .selection import band_kernel, select_arc, select_band
 
@@ -204,19 +205,14 @@ def grid_kernel(mode, level_step, kind, s, lo_valid, hi_valid, circle, published
     ints = np.empty(0, dtype=np.intp)
     r_start = max(r_hat - radius, r_floor)
     r_stop = r_hat + radius
-    if mode == 0:  # dynamic_levels
-        u1, uf = 1.0 / r_start, 1.0 / r_stop
-        more = math.floor(((u1 - uf) * level_step + 1.0) / 2.0) if u1 - 1.0 / level_step >= uf else 0.0
-    else:  # uniform_levels
-        more = math.floor((r_stop - r_start + level_step) / (2.0 * level_step)) if r_start + level_step <= r_stop else 0.0
-    more = max(more, 0.0)
+    more = level_count(mode, level_step, r_start, r_stop)
     if more + 1.0 > max_points:
         return 1, empty, empty2, empty, empty2, ints, ints, ints, ints, empty2, 0.0, 0.0
     n_s = int(more) + 1
     ranges = np.empty(n_s)
     regions = np.empty((n_s, 2))
     if mode == 0:
-        dynamic_ranges(u1, uf, level_step, ranges)
+        dynamic_ranges(1.0 / r_start, 1.0 / r_stop, level_step, ranges)
         regions_kernel(ranges, level_step, regions)
     else:
         step2 = 2.0 * level_step
@@ -224,15 +220,7 @@ def grid_kernel(mode, level_step, kind, s, lo_valid, hi_valid, circle, published
             ranges[j] = r_start + step2 * float(j)
             regions[j, 0] = ranges[j] - level_step
             regions[j, 1] = ranges[j] + level_step
-    # azimuth_extent
-    if radius >= r_hat:
-        phi_lo, phi_hi = 0.0, math.pi
-    else:
-        if circle:
-            half = math.asin(radius / r_hat)
-        else:
-            half = math.acos(min(max(1.0 - radius * radius / (2 * r_hat * r_hat), -1.0), 1.0))
-        phi_lo, phi_hi = max(phi_hat - half, 0.0), min(phi_hat + half, math.pi)
+    phi_lo, phi_hi = extent_kernel(r_hat, phi_hat, radius, circle)
     phis = step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_points)
     m = phis.shape[0]
     if m > max_points or n_s * m > max_points:

@@ -10,7 +10,6 @@ The fixed-resolution benchmark steps by 2 Delta r instead.
 
 from __future__ import annotations
 
-import math
 
 import numba
 import numpy as np
@@ -32,6 +31,22 @@ def dynamic_ranges(u1, uf, r_lim, out):  # pragma: no cover - compiled
         out[j] = 1.0 / u
 
 
+@numba.njit(cache=True, nogil=True)
+def level_count(mode, step, r_start, r_stop):  # pragma: no cover - compiled
+    """The number of levels after the first, as a float (np.floor: no integer overflow for a tiny step).
+
+    ``mode`` 0: Algorithm 1's levels (``step`` = r_lim; :func:`dynamic_levels`), 1: a fixed half-width
+    (``step`` = Dr; :func:`uniform_levels`). One formula for the step-by-step path and the grid's
+    compiled call.
+    """
+    if mode == 0:
+        u1, uf = 1.0 / r_start, 1.0 / r_stop
+        more = np.floor(((u1 - uf) * step + 1.0) / 2.0) if u1 - 1.0 / step >= uf else 0.0
+    else:
+        more = np.floor((r_stop - r_start + step) / (2.0 * step)) if r_start + step <= r_stop else 0.0
+    return max(more, 0.0)
+
+
 def dynamic_levels(r_lim: float, r_start: float, r_stop: float, max_levels: int) -> np.ndarray:
     """Steps 9-13 in closed form: levels uniform in u = 1/r with step 2 / r_lim, from r_start.
 
@@ -41,25 +56,24 @@ def dynamic_levels(r_lim: float, r_start: float, r_stop: float, max_levels: int)
     instead: its region [r_stop R / (R + r_stop), inf) still meets the previous level's.
     Inputs are trusted (0 < r_start <= r_stop, r_lim > 0).
     """
-    u1, uf = 1.0 / r_start, 1.0 / r_stop
-    more = math.floor(((u1 - uf) * r_lim + 1.0) / 2.0) if u1 - 1.0 / r_lim >= uf else 0
-    more = max(more, 0)
-    if more + 1 > max_levels:
+    more = level_count(0, r_lim, r_start, r_stop)
+    if more + 1.0 > max_levels:
         raise NfsimValueError(
-            f"'radius' must give at most max_points = {max_levels} grid samples (got {more + 1} radial levels; "
+            f"'radius' must give at most max_points = {max_levels} grid samples (got {more + 1:.0f} radial levels; "
             "raise max_points or min_range, or search a smaller circle)"
         )
-    out = np.empty(more + 1)
+    u1, uf = 1.0 / r_start, 1.0 / r_stop
+    out = np.empty(int(more) + 1)
     dynamic_ranges(u1, uf, r_lim, out)
     return out
 
 
 def uniform_levels(step: float, r_start: float, r_stop: float, max_levels: int) -> np.ndarray:
     """Steps 9-13 with a fixed half-width Delta r: levels 2 Delta r apart while r_s + Delta r <= r_stop."""
-    more = math.floor((r_stop - r_start + step) / (2.0 * step)) if r_start + step <= r_stop else 0
-    if more + 1 > max_levels:
+    more = level_count(1, step, r_start, r_stop)
+    if more + 1.0 > max_levels:
         raise NfsimValueError(
             f"'range_resolution' must give at most max_points = {max_levels} grid samples "
-            f"(got {more + 1} radial levels at range_resolution = {step!r})"
+            f"(got {more + 1:.0f} radial levels at range_resolution = {step!r})"
         )
-    return r_start + 2.0 * step * np.arange(more + 1)
+    return r_start + 2.0 * step * np.arange(int(more) + 1)
