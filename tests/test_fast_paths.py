@@ -354,3 +354,33 @@ def test_grid_kernel_leaves_size_limits_to_the_step_by_step_messages():
                                 "got 100000000000000000000 radial levels")):
         with pytest.raises(NfsimValueError, match=re.escape(rule)):
             plan.trusted(*circle)
+
+
+def test_beam_gain_fill_is_gains_where_unstamped_and_finds_the_first_below():
+    # the UE's cached look-ahead: the values of gains(), only where the stamp differs, chunk by chunk
+    dma = nfsim.DMA()
+    rng = np.random.default_rng(7)
+    n = 300
+    r = 20.0 + 0.5 * rng.standard_normal(n)
+    phi = 1.2 + 0.02 * rng.standard_normal(n)
+    plan = nfsim.BeamGain(dma, 20.0, 1.2)
+    ref = plan.gains(r, phi)
+    out = np.full(n, np.nan)
+    stamp = np.full(n, -1, dtype=np.int64)
+    stamp[40:60] = 3  # already evaluated with this beam: left alone
+    out[40:60] = 5.0
+    assert plan.fill(r, phi, 10, 250, out, stamp, 3) == -1  # threshold -inf: fills [10, 250)
+    np.testing.assert_array_equal(out[10:40], ref[10:40])  # bit for bit
+    np.testing.assert_array_equal(out[60:250], ref[60:250])
+    assert np.all(out[40:60] == 5.0) and np.all(np.isnan(out[:10])) and np.all(np.isnan(out[250:]))
+    assert np.all(stamp[10:250] == 3) and np.all(stamp[:10] == -1) and np.all(stamp[250:] == -1)
+    # the first point below the threshold, the chunk holding it filled and nothing after it
+    thr = float(np.sort(ref[100:])[5])
+    first = 100 + int(np.flatnonzero(ref[100:] < thr)[0])
+    out[:] = np.nan
+    stamp[:] = -1
+    assert plan.fill(r, phi, 100, n, out, stamp, 0, thr, 16) == first
+    end = min(n, 100 + 16 * ((first - 100) // 16 + 1))
+    np.testing.assert_array_equal(out[100:end], ref[100:end])
+    assert np.all(np.isnan(out[end:])) and np.all(stamp[end:] == -1)
+    assert plan.fill(r, phi, 5, 5, out, stamp, 0, 2.0) == -1  # an empty range

@@ -14,7 +14,7 @@ For one scheme and configuration, over a few seeds:
 
 The recording wraps every numba dispatcher that is a module attribute of ``nfsim`` (the entry
 points Python calls; compiled callees run inside them) and tags the calls made under
-``UE._evaluate`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
+``UE._evaluate`` and ``UE._fill`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
 
     python tools/slot_floor.py [--quick]
     python tools/slot_floor.py --study scenarios/paper_kappa.toml scenarios/paper_r0.toml [--sample 8]
@@ -51,6 +51,10 @@ CASES = [
 FIXED = dict(t_fix=0.01481132927, dr_fix=0.03765684752, dphi_fix=0.01169617869)
 
 
+# the UE's methods that compute its per-TTI gains (the general path and the fixed beam's cached look-ahead)
+GAIN_METHODS = ("_evaluate", "_fill")
+
+
 def _copy(value):
     if isinstance(value, np.ndarray):
         return value.copy()
@@ -84,18 +88,21 @@ class Recorder:
                         wrapper = wrappers[id(obj)] = self._wrap(obj)
                     self._patched.append((module, attr, obj))
                     setattr(module, attr, wrapper)
-        evaluate = ue_module.UE._evaluate
+        for name in GAIN_METHODS:
+            method = getattr(ue_module.UE, name)
+            self._patched.append((ue_module.UE, name, method))
+            setattr(ue_module.UE, name, self._tagged(method))
+        return self
 
+    def _tagged(self, method):
         def tagged(ue, *args):
             self.gain_depth += 1
             try:
-                return evaluate(ue, *args)
+                return method(ue, *args)
             finally:
                 self.gain_depth -= 1
 
-        self._patched.append((ue_module.UE, "_evaluate", evaluate))
-        ue_module.UE._evaluate = tagged
-        return self
+        return tagged
 
     def __exit__(self, *exc) -> None:
         for owner, attr, obj in reversed(self._patched):
@@ -264,7 +271,7 @@ def breakdown(config: nfsim.LinkConfig, seeds) -> dict:
              (modules["nfsim.physics.channel"].BurstChannel, "trusted"),
              (modules["nfsim.algorithms.codebook"].SweepPlan, "trusted"),
              (modules["nfsim.algorithms.grid.builders"].GridPlan, "trusted"), (policy_cls, "plan"),
-             (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"),
+             (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"), (ue.UE, "_fill"),
              (ue.UE, "serve"), (modules["nfsim.algorithms.codebook"], "_nb_slot"),
              (modules["nfsim.algorithms.grid.builders"], "grid_kernel"), (modules["nfsim.physics.beam_gain"], "_fixed_gains")]
     acc: dict = {}

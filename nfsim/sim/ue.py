@@ -116,9 +116,7 @@ class UE:
         beam = self.seg_beam[v]
         r, phi = self.r[idx], self.phi[idx]
         if isinstance(beam, FixedFocus):
-            if self._plan is None or self._plan[0] != v:  # one plan per segment (FixedFocus checked its focus)
-                self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
-            return self._plan[1].gains(r, phi)
+            return self._fixed_plan(v).gains(r, phi)
         if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
             return relative_gain(self.dma, r, phi, r, phi)
         if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks): one plan per segment
@@ -132,10 +130,25 @@ class UE:
         return self._moving.gains(r, phi, np.ascontiguousarray(r_hat, dtype=float),
                                   np.ascontiguousarray(phi_hat, dtype=float))
 
+    def _fixed_plan(self, v: int) -> BeamGain:
+        """Segment v's plan (a FixedFocus beam), one per segment (FixedFocus checked its focus)."""
+        if self._plan is None or self._plan[0] != v:
+            beam = self.seg_beam[v]
+            self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
+        return self._plan[1]
+
+    def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf) -> int:
+        """Segment v's fixed beam: the gains of TTIs [a, b) not yet evaluated with it, cached, in one compiled
+        call; the first TTI at which the gain is below ``threshold`` (-1 for none), chunk by chunk."""
+        return self._fixed_plan(v).fill(self.r, self.phi, a, b, self._gain, self._gain_seg, v, threshold, _WATCH_CHUNK)
+
     def gains(self, a: int, b: int) -> np.ndarray:
         """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b), cached."""
         v = self.version
         sl = slice(a, b)
+        if isinstance(self.seg_beam[v], FixedFocus):
+            self._fill(v, a, b)
+            return self._gain[sl]
         seen = self._gain_seg[sl] == v
         if not seen.any():  # the usual case, a stretch not evaluated with this beam yet: slices only
             self._gain[sl] = self._evaluate(v, sl)
@@ -159,6 +172,9 @@ class UE:
         if self.outage_gain <= 0 or isinstance(self.seg_beam[self.version], FollowTruth):
             return None, ""
         horizon = min(self.tracker.next_slot, self.n_tti)
+        if isinstance(self.seg_beam[self.version], FixedFocus):  # the usual beam: the look-ahead in one call
+            k = self._fill(self.version, now, horizon, self.outage_gain)
+            return (k, "gain") if k >= 0 else (None, "")
         a = now
         while a < horizon:
             b = min(horizon, a + _WATCH_CHUNK)
@@ -181,6 +197,9 @@ class UE:
             if not is_fixed and bounds[v] < bounds[v + 1]:
                 sl = slice(bounds[v], bounds[v + 1])
                 focus_r[sl], focus_phi[sl] = self.seg_beam[v].focus_at(k[sl], self.r[sl], self.phi[sl])
+        for v, is_fixed in enumerate(fixed):
+            if is_fixed and bounds[v] < bounds[v + 1]:  # what no watcher saw, one compiled call per segment
+                self._fill(v, bounds[v], bounds[v + 1])
         stale = self._gain_seg != seg
         if stale.any():
             # every TTI no watcher saw, one kernel call per beam segment
