@@ -356,8 +356,13 @@ def test_grid_kernel_leaves_size_limits_to_the_step_by_step_messages():
             plan.trusted(*circle)
 
 
-def test_beam_gain_fill_is_gains_where_unstamped_and_finds_the_first_below():
-    # the UE's cached look-ahead: the values of gains(), only where the stamp differs, chunk by chunk
+
+def test_gains_into_slices_is_gains_and_the_ue_look_ahead_fills_only_what_it_has_not_seen():
+    import simpy
+
+    from nfsim.algorithms.tracking import FixedFocus
+    from nfsim.sim.ue import UE
+
     dma = nfsim.DMA()
     rng = np.random.default_rng(7)
     n = 300
@@ -366,21 +371,18 @@ def test_beam_gain_fill_is_gains_where_unstamped_and_finds_the_first_below():
     plan = nfsim.BeamGain(dma, 20.0, 1.2)
     ref = plan.gains(r, phi)
     out = np.full(n, np.nan)
-    stamp = np.full(n, -1, dtype=np.int64)
-    stamp[40:60] = 3  # already evaluated with this beam: left alone
-    out[40:60] = 5.0
-    assert plan.fill(r, phi, 10, 250, out, stamp, 3) == -1  # threshold -inf: fills [10, 250)
-    np.testing.assert_array_equal(out[10:40], ref[10:40])  # bit for bit
-    np.testing.assert_array_equal(out[60:250], ref[60:250])
-    assert np.all(out[40:60] == 5.0) and np.all(np.isnan(out[:10])) and np.all(np.isnan(out[250:]))
-    assert np.all(stamp[10:250] == 3) and np.all(stamp[:10] == -1) and np.all(stamp[250:] == -1)
-    # the first point below the threshold, the chunk holding it filled and nothing after it
+    plan.gains_into(r[10:250], phi[10:250], out[10:250])  # views, written in place
+    np.testing.assert_array_equal(out[10:250], ref[10:250])  # bit for bit
+    assert np.all(np.isnan(out[:10])) and np.all(np.isnan(out[250:]))
+    # the UE's cache: what was evaluated with this beam is left alone, the rest filled, then searched
+    ue = UE(simpy.Environment(), 0, dma, r, phi, outage_gain=0.5, request_delay_ttis=1)
+    ue.serve(0, FixedFocus(20.0, 1.2))
+    ue._gain[40:60], ue._gain_seg[40:60] = 5.0, 0
+    assert ue._fill(0, 10, 250) == -1
+    np.testing.assert_array_equal(ue._gain[10:40], ref[10:40])
+    np.testing.assert_array_equal(ue._gain[60:250], ref[60:250])
+    assert np.all(ue._gain[40:60] == 5.0) and np.all(np.isnan(ue._gain[:10])) and np.all(ue._gain_seg[:10] == -1)
     thr = float(np.sort(ref[100:])[5])
     first = 100 + int(np.flatnonzero(ref[100:] < thr)[0])
-    out[:] = np.nan
-    stamp[:] = -1
-    assert plan.fill(r, phi, 100, n, out, stamp, 0, thr, 16) == first
-    end = min(n, 100 + 16 * ((first - 100) // 16 + 1))
-    np.testing.assert_array_equal(out[100:end], ref[100:end])
-    assert np.all(np.isnan(out[end:])) and np.all(stamp[end:] == -1)
-    assert plan.fill(r, phi, 5, 5, out, stamp, 0, 2.0) == -1  # an empty range
+    assert ue._fill(0, 100, n, thr) == first
+    assert ue._fill(0, 5, 5, 2.0) == -1  # an empty range

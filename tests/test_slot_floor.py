@@ -26,7 +26,7 @@ def test_the_recording_replays_to_the_run_and_counts_one_sweep_per_slot():
     sweeps = [c for c in recorder.calls if c[1].py_func.__name__ == "_nb_slot"]
     assert slots > 5 and len(sweeps) == slots and all(c[0] == "slot" for c in sweeps)
     gains = [c for c in recorder.calls if c[0] == "gain"]
-    assert gains and {c[1].py_func.__name__ for c in gains} <= {"_fixed_gains", "_focus_cycles", "_fill_below"}
+    assert gains and {c[1].py_func.__name__ for c in gains} <= {"_fixed_gains", "_focus_cycles"}
     for tag, dispatcher, args, result in recorder.calls:
         again = slot_floor._copy(args)
         got = dispatcher(*again)

@@ -58,35 +58,6 @@ def _fixed_gains(r, phi, inv_lam2, bx, bc, beam, w, norm, out):  # pragma: no co
         out[p] = g if g < 1.0 else 1.0
 
 
-@numba.njit(cache=True, nogil=True)
-def _fill_below(r, phi, lo, hi, chunk, threshold, inv_lam2, bx, bc, beam, w, norm, out, stamp,
-                tag):  # pragma: no cover - compiled by numba
-    """:meth:`BeamGain.fill`: chunk by chunk, the gains of the unstamped points of [lo, hi), then the first below.
-
-    Each run of unstamped points is one :func:`_fixed_gains` call on views (the same loop, point by
-    point, as a call from Python). No fastmath here: the comparisons must see NaN as numpy does.
-    """
-    a = lo
-    while a < hi:
-        b = min(hi, a + chunk)
-        k = a
-        while k < b:
-            if stamp[k] == tag:
-                k += 1
-                continue
-            e = k + 1
-            while e < b and stamp[e] != tag:
-                e += 1
-            _fixed_gains(r[k:e], phi[k:e], inv_lam2, bx, bc, beam, w, norm, out[k:e])
-            stamp[k:e] = tag
-            k = e
-        for k in range(a, b):
-            if out[k] < threshold:
-                return k
-        a = b
-    return -1
-
-
 @numba.njit(fastmath=True, cache=True, nogil=True)
 def _moving_gains(r, phi, r_hat, phi_hat, inv_lam2, bx, bc, w, norm, out):  # pragma: no cover - compiled
     """:func:`_fixed_gains` with the focus (r_hat[p], phi_hat[p]) of each point.
@@ -221,18 +192,11 @@ class BeamGain:
                      self._norm, out)
         return out
 
-    def fill(self, r: np.ndarray, phi: np.ndarray, lo: int, hi: int, out: np.ndarray, stamp: np.ndarray, tag: int,
-             threshold: float = -math.inf, chunk: int = 2048) -> int:
-        """The simulator's cached look-ahead in one compiled call: the first k in [lo, hi) with out[k] < threshold, or -1.
-
-        Trusted inputs: ``r``, ``phi`` (float64) and ``out`` (float64), ``stamp`` (int64) are 1-D
-        arrays of one length, 0 <= lo <= hi <= that length, chunk >= 1. Chunk by chunk from ``lo``,
-        the gains at (r[k], phi[k]) of every k whose ``stamp[k] != tag`` are written to ``out[k]``
-        (the values of :meth:`gains`) and stamped ``tag``; then the chunk is searched. Points after
-        the chunk holding the first one below are left as they are. ``threshold`` = -inf fills all of [lo, hi).
-        """
-        return int(_fill_below(r, phi, lo, hi, chunk, threshold, self._basis[0, 0], self._basis[1], self._basis[2],
-                               self._beam_cycles, self._w64, self._norm, out, stamp, tag))
+    def gains_into(self, r: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`gains` written into ``out``: trusted 1-D C-contiguous float64 arrays of one length
+        (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
+        _fixed_gains(r, phi, self._basis[0, 0], self._basis[1], self._basis[2], self._beam_cycles, self._w64,
+                     self._norm, out)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (validated, broadcast together), in [0, 1]."""

@@ -65,7 +65,8 @@ class UE:
     def __init__(self, env: simpy.Environment, index: int, dma, r: np.ndarray, phi: np.ndarray, *,
                  outage_gain: float, request_delay_ttis: int) -> None:
         self.env, self.index, self.dma = env, index, dma
-        self.r, self.phi = r, phi
+        # C-contiguous float64 (a no-op for a track's arrays): the gain cache's slices go to the kernel as views
+        self.r, self.phi = np.ascontiguousarray(r, dtype=float), np.ascontiguousarray(phi, dtype=float)
         self.n_tti = r.size
         self.outage_gain = outage_gain
         self.request_delay_ttis = request_delay_ttis
@@ -138,9 +139,31 @@ class UE:
         return self._plan[1]
 
     def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf) -> int:
-        """Segment v's fixed beam: the gains of TTIs [a, b) not yet evaluated with it, cached, in one compiled
-        call; the first TTI at which the gain is below ``threshold`` (-1 for none), chunk by chunk."""
-        return self._fixed_plan(v).fill(self.r, self.phi, a, b, self._gain, self._gain_seg, v, threshold, _WATCH_CHUNK)
+        """Segment v's fixed beam, chunk by chunk over TTIs [a, b): the gains not yet evaluated with it,
+        cached, then the first TTI whose gain is below ``threshold`` (-1 for none).
+
+        The usual chunk (nothing in it evaluated with this beam) is one compiled call writing into
+        the cache's slice: no index arrays, copies or checks.
+        """
+        plan = self._fixed_plan(v)
+        gain, stamp = self._gain, self._gain_seg
+        while a < b:
+            e = min(b, a + _WATCH_CHUNK)
+            seen = stamp[a:e] == v
+            if not seen.any():
+                plan.gains_into(self.r[a:e], self.phi[a:e], gain[a:e])
+                stamp[a:e] = v
+            elif not seen.all():
+                idx = np.flatnonzero(~seen) + a
+                gain[idx] = plan.gains(self.r[idx], self.phi[idx])
+                stamp[idx] = v
+            if threshold > -np.inf:
+                below = gain[a:e] < threshold
+                j = int(below.argmax())
+                if below[j]:
+                    return a + j
+            a = e
+        return -1
 
     def gains(self, a: int, b: int) -> np.ndarray:
         """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b), cached."""
