@@ -386,3 +386,24 @@ def test_gains_into_slices_is_gains_and_the_ue_look_ahead_fills_only_what_it_has
     first = 100 + int(np.flatnonzero(ref[100:] < thr)[0])
     assert ue._fill(0, 100, n, thr) == first
     assert ue._fill(0, 5, 5, 2.0) == -1  # an empty range
+
+
+def test_prefetched_streams_serve_the_generators_own_numbers_in_order():
+    from nfsim.sim.streams import Prefetched
+
+    direct, ahead = np.random.default_rng(11), Prefetched(np.random.default_rng(11), "uniform", first=4, largest=64)
+    for _ in range(500):  # across many block boundaries; the calls the slot makes (numpy's formula)
+        assert ahead.uniform() == direct.uniform()
+        assert ahead.uniform(0.0, 2 * math.pi) == direct.uniform(0.0, 2 * math.pi)
+        assert ahead.uniform(-np.pi, np.pi) == direct.uniform(-np.pi, np.pi)
+    direct, ahead = np.random.default_rng(12), Prefetched(np.random.default_rng(12), "normal", first=8, largest=256)
+    for s_r in [1, 3, 7, 2, 40, 5] * 20:  # shapes larger than a block, too
+        got = ahead.standard_normal((s_r, 40, 2))
+        np.testing.assert_array_equal(got, direct.standard_normal((s_r, 40, 2)))
+        assert got.shape == (s_r, 40, 2) and not got.flags.writeable
+    with pytest.raises(TypeError, match="serves standard normals"):
+        ahead.uniform()
+    with pytest.raises(TypeError, match="serves uniforms"):
+        Prefetched(np.random.default_rng(0), "uniform").standard_normal((2, 3))
+    with pytest.raises(ValueError, match="'kind'"):
+        Prefetched(np.random.default_rng(0), "poisson")

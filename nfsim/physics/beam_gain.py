@@ -104,8 +104,13 @@ def _focus_cycles(r2, coef, x, xx, hh, lam, out):  # pragma: no cover - compiled
 _CONSTANTS: dict = {}
 
 
+_LAST: list = [None, None]  # the array of the latest call and its constants
+
+
 def _constants(dma: DMA) -> tuple:
     """The focus-independent arrays of one array (x, x^2, h^2, the distance basis, weights, norm), built once."""
+    if _LAST[0] is dma:  # the usual call (every beam of a run): no hash, and no field-by-field equality with
+        return _LAST[1]  # an equal array of an earlier run (a study builds one per task)
     c = _CONSTANTS.get(dma)
     if c is None:
         x = np.repeat(dma.strip_offsets, dma.n_elements)
@@ -125,6 +130,7 @@ def _constants(dma: DMA) -> tuple:
         if len(_CONSTANTS) > 64:
             _CONSTANTS.clear()
         _CONSTANTS[dma] = c
+    _LAST[:] = [dma, c]
     return c
 
 

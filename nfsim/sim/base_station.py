@@ -29,6 +29,7 @@ from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
 from .schedulers import get_scheduler
 from .slot_log import SlotLog
+from .streams import Prefetched
 
 __all__ = ["BaseStation", "FrontEnd", "Tracker", "Estimator", "SlotOutcome", "Burst"]
 
@@ -78,8 +79,9 @@ class Estimator:
 
     def __init__(self, config, streams: dict, grids: list, ue) -> None:
         self.config, self.ue, self.grids = config, ue, grids
-        self.rng_scatterer = streams["scatterer"]
-        self.rng_noise = streams["noise"]
+        # the slot's draws served from blocks drawn ahead (the same numbers; streams.Prefetched): the
+        # scatterer stream draws only uniforms, the noise stream only normals unless sweep() draws it
+        self.rng_scatterer = Prefetched(streams["scatterer"], "uniform")
         self.blocked_amplitude = 10.0 ** (-config.blockage_loss_db / 20.0)
         self.sweep_kwargs = dict(pilots=config.pilots, tx_power_dbm=config.tx_power_dbm, noise_dbm=config.noise_dbm)
         if config.combiner is not None:
@@ -87,6 +89,7 @@ class Estimator:
         # the slot's fast paths, checked once here: each slot calls them on the tracker's own estimates
         self.fast_sweep = SweepPlan(config.dma, pilots=config.pilots, tx_power_dbm=config.tx_power_dbm,
                                     noise_dbm=config.noise_dbm) if config.combiner in (None, "centred") else None
+        self.rng_noise = streams["noise"] if self.fast_sweep is None else Prefetched(streams["noise"], "normal")
         self.burst = BurstChannel(config.dma)
         self._plans: dict = {}
         self._snr_base = None

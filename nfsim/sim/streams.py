@@ -9,11 +9,13 @@ no draw of the users already there, and switching the blockage on does not chang
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._validate import check_int
 
-__all__ = ["STREAMS", "run_streams", "ue_streams", "ue_seed"]
+__all__ = ["STREAMS", "run_streams", "ue_streams", "ue_seed", "Prefetched"]
 
 STREAMS = ("trajectory", "scatterer", "noise", "blockage")
 
@@ -52,3 +54,67 @@ def ue_seed(seed, ue: int) -> np.random.SeedSequence:
     ss = _root(seed)
     ue = check_int("ue", ue, ge=0)
     return ss if ue == 0 else _child(ss, len(STREAMS), ue)
+
+
+class Prefetched:
+    """One kind of draw from a Generator, served from blocks drawn ahead: the same numbers in the same order.
+
+    A Generator's per-call overhead (~1.4 us for one ``uniform()``, ~7 us for a few hundred
+    standard normals here) dwarfs the draws of an estimation slot. Drawing n values in one call
+    gives the values n calls would, in order (numpy's ``random`` and ziggurat ``standard_normal``
+    keep no state between calls but the bit generator's), so a block serves the calls that follow.
+    Only one kind per stream: a uniform consumes one 64-bit word, a normal one or more, so mixing
+    kinds on a prefetched stream would reorder them; the kind not prefetched is refused by name.
+    The Generator ends the run further along its stream than the draws it served (nothing reads it then).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The stream, used by nothing else afterwards.
+    kind : {"uniform", "normal"}
+        What :meth:`uniform` (U[low, high): ``low + (high - low) u``, numpy's formula) or
+        :meth:`standard_normal` serves.
+    first, largest : int
+        The first block's size and the cap of the doubling sizes (a short run draws little ahead).
+    """
+
+    def __init__(self, rng: np.random.Generator, kind: str, *, first: int = 256, largest: int = 16384) -> None:
+        if kind not in ("uniform", "normal"):
+            raise ValueError(f"'kind' must be 'uniform' or 'normal' (got {kind!r})")
+        self.rng, self.kind = rng, kind
+        self._next, self._largest = int(first), int(largest)
+        self._block: list | np.ndarray = []
+        self._at = 0
+
+    def _refill(self, need: int) -> None:
+        size = max(need, self._next)
+        self._next = min(2 * self._next, self._largest)
+        rest = self._block[self._at:]
+        if self.kind == "uniform":
+            self._block = list(rest) + self.rng.random(size).tolist()
+        else:
+            self._block = np.concatenate([rest, self.rng.standard_normal(size)])
+        self._at = 0
+
+    def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
+        """``rng.uniform(low, high)`` (a float): the next U[0, 1) draw u, as ``low + (high - low) * u``."""
+        if self.kind != "uniform":
+            raise TypeError("this Prefetched stream serves standard normals, not uniforms")
+        if self._at >= len(self._block):
+            self._refill(1)
+        u = self._block[self._at]
+        self._at += 1
+        return low + (high - low) * u
+
+    def standard_normal(self, shape) -> np.ndarray:
+        """``rng.standard_normal(shape)``: the next prod(shape) standard normals, read-only, in C order."""
+        if self.kind != "normal":
+            raise TypeError("this Prefetched stream serves uniforms, not standard normals")
+        n = math.prod(shape) if isinstance(shape, tuple) else int(shape)
+        if self._at + n > len(self._block):
+            self._refill(n)
+        out = self._block[self._at:self._at + n]
+        self._at += n
+        out = out.reshape(shape)
+        out.flags.writeable = False
+        return out
