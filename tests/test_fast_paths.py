@@ -400,7 +400,7 @@ def test_prefetched_streams_serve_the_generators_own_numbers_in_order():
     for s_r in [1, 3, 7, 2, 40, 5] * 20:  # shapes larger than a block, too
         got = ahead.standard_normal((s_r, 40, 2))
         np.testing.assert_array_equal(got, direct.standard_normal((s_r, 40, 2)))
-        assert got.shape == (s_r, 40, 2) and not got.flags.writeable
+        assert got.shape == (s_r, 40, 2) and got.flags.c_contiguous
     with pytest.raises(TypeError, match="serves standard normals"):
         ahead.uniform()
     with pytest.raises(TypeError, match="serves uniforms"):

@@ -107,7 +107,8 @@ class Prefetched:
         return low + (high - low) * u
 
     def standard_normal(self, shape) -> np.ndarray:
-        """``rng.standard_normal(shape)``: the next prod(shape) standard normals, read-only, in C order."""
+        """``rng.standard_normal(shape)``: the next prod(shape) standard normals, in C order (a view of the
+        block: writing to it changes only draws already served, and the kernels see the array type they always had)."""
         if self.kind != "normal":
             raise TypeError("this Prefetched stream serves uniforms, not standard normals")
         n = math.prod(shape) if isinstance(shape, tuple) else int(shape)
@@ -115,6 +116,4 @@ class Prefetched:
             self._refill(n)
         out = self._block[self._at:self._at + n]
         self._at += n
-        out = out.reshape(shape)
-        out.flags.writeable = False
-        return out
+        return out.reshape(shape)
