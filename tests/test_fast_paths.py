@@ -407,3 +407,16 @@ def test_prefetched_streams_serve_the_generators_own_numbers_in_order():
         Prefetched(np.random.default_rng(0), "uniform").standard_normal((2, 3))
     with pytest.raises(ValueError, match="'kind'"):
         Prefetched(np.random.default_rng(0), "poisson")
+
+
+def test_beam_constants_follow_the_array_of_each_call():
+    # the latest array's constants are served without hashing it; another array, or an equal one
+    # built anew (a study's next task), still gets its own
+    plain, lossy = nfsim.DMA(), nfsim.DMA(attenuation=2.0)
+    r, phi = np.linspace(9.0, 11.0, 7), np.full(7, 1.0)
+    ref_plain = nfsim.relative_gain(plain, r, phi, 10.0, 1.0)
+    ref_lossy = nfsim.relative_gain(lossy, r, phi, 10.0, 1.0)
+    for dma, ref in ((plain, ref_plain), (lossy, ref_lossy), (plain, ref_plain), (nfsim.DMA(), ref_plain),
+                     (nfsim.DMA(attenuation=2.0), ref_lossy)):
+        np.testing.assert_allclose(nfsim.BeamGain(dma, 10.0, 1.0).gains(r, phi), ref, atol=1e-10)
+    assert not np.allclose(ref_plain, ref_lossy, atol=1e-6)  # the two arrays' gains differ: the check can fail

@@ -104,13 +104,15 @@ def _focus_cycles(r2, coef, x, xx, hh, lam, out):  # pragma: no cover - compiled
 _CONSTANTS: dict = {}
 
 
-_LAST: list = [None, None]  # the array of the latest call and its constants
+_LAST: tuple = (None, None)  # (the array of the latest call, its constants), rebound as one object
 
 
 def _constants(dma: DMA) -> tuple:
     """The focus-independent arrays of one array (x, x^2, h^2, the distance basis, weights, norm), built once."""
-    if _LAST[0] is dma:  # the usual call (every beam of a run): no hash, and no field-by-field equality with
-        return _LAST[1]  # an equal array of an earlier run (a study builds one per task)
+    global _LAST
+    last = _LAST  # one read: another thread may rebind it meanwhile
+    if last[0] is dma:  # the usual call (every beam of a run): no hash, and no field-by-field equality with
+        return last[1]  # an equal array of an earlier run (a study builds one per task)
     c = _CONSTANTS.get(dma)
     if c is None:
         x = np.repeat(dma.strip_offsets, dma.n_elements)
@@ -130,7 +132,7 @@ def _constants(dma: DMA) -> tuple:
         if len(_CONSTANTS) > 64:
             _CONSTANTS.clear()
         _CONSTANTS[dma] = c
-    _LAST[:] = [dma, c]
+    _LAST = (dma, c)
     return c
 
 

@@ -195,7 +195,7 @@ class UE:
         if self.outage_gain <= 0 or isinstance(self.seg_beam[self.version], FollowTruth):
             return None, ""
         horizon = min(self.tracker.next_slot, self.n_tti)
-        if isinstance(self.seg_beam[self.version], FixedFocus):  # the usual beam: the look-ahead in one call
+        if isinstance(self.seg_beam[self.version], FixedFocus):  # the usual beam: on the cache's slices
             k = self._fill(self.version, now, horizon, self.outage_gain)
             return (k, "gain") if k >= 0 else (None, "")
         a = now
@@ -221,7 +221,7 @@ class UE:
                 sl = slice(bounds[v], bounds[v + 1])
                 focus_r[sl], focus_phi[sl] = self.seg_beam[v].focus_at(k[sl], self.r[sl], self.phi[sl])
         for v, is_fixed in enumerate(fixed):
-            if is_fixed and bounds[v] < bounds[v + 1]:  # what no watcher saw, one compiled call per segment
+            if is_fixed and bounds[v] < bounds[v + 1]:  # what no watcher saw, on the cache's slices
                 self._fill(v, bounds[v], bounds[v + 1])
         stale = self._gain_seg != seg
         if stale.any():
