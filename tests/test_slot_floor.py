@@ -50,3 +50,9 @@ def test_measure_reports_a_floor_below_the_slot_and_the_gains_apart():
     m = slot_floor.measure(nfsim.LinkConfig(scheme="fixed", r0=25.0, duration=0.1, **slot_floor.FIXED), [0], repeats=1)
     assert m["slots"] > 3 and 0 < m["slot_floor_us"] < m["slot_us"] and m["gain_kernels_s"] > 0
     assert m["compiled_calls_per_slot"] >= 3  # grid, burst, sweep (and the policy's closed form)
+
+
+def test_a_slot_is_judged_only_where_the_gains_are_not_most_of_the_event_loop():
+    assert slot_floor.measurable({"gain_kernels_s": 0.1, "event_loop_s": 1.0})
+    assert slot_floor.measurable({"gain_kernels_s": 0.5, "event_loop_s": 1.0})
+    assert not slot_floor.measurable({"gain_kernels_s": 0.9, "event_loop_s": 1.0})

@@ -51,6 +51,8 @@ CASES = [
 FIXED = dict(t_fix=0.01481132927, dr_fix=0.03765684752, dphi_fix=0.01169617869)
 
 
+# slot_us is judged only where the replayed per-TTI gains are at most this share of the event loop
+GAIN_SHARE_MAX = 0.5
 # the UE's methods that compute its per-TTI gains (the general path and the fixed beam's cached look-ahead)
 GAIN_METHODS = ("_evaluate", "_fill")
 
@@ -189,6 +191,11 @@ def measure(config: nfsim.LinkConfig, seeds, repeats: int = 3) -> dict:
             "event_loop_s": best, "gain_kernels_s": replay["gain"]}
 
 
+def measurable(m: dict) -> bool:
+    """Whether a measurement's slot_us can be judged: its replayed gains are at most GAIN_SHARE_MAX of its event loop."""
+    return bool(m["gain_kernels_s"] <= GAIN_SHARE_MAX * m["event_loop_s"])
+
+
 def bench(quick: bool = False) -> dict:
     seeds = range(1 if quick else 4)
     out = {}
@@ -199,6 +206,10 @@ def bench(quick: bool = False) -> dict:
         config = nfsim.LinkConfig(**fields, **extra, duration=0.25 if quick else 1.0)
         m = measure(config, seeds, repeats=1 if quick else 3)
         m["ratio"] = m["slot_us"] / m["slot_floor_us"]
+        # slot_us is the event loop minus the replayed gains: where the gains are most of the loop
+        # (a few slots over long segments: Algorithm 2 and predictive at 45 m) it is mostly the error
+        # of that subtraction (it can come out below the floor), and no target is judged on it
+        m["measurable"] = measurable(m)
         out[label] = m
     return out
 
