@@ -138,24 +138,27 @@ class UE:
             self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
         return self._plan[1]
 
-    def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf) -> int:
-        """Segment v's fixed beam, chunk by chunk over TTIs [a, b): the gains not yet evaluated with it,
+    def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf, chunk: int = _WATCH_CHUNK) -> int:
+        """Segment v's beam, ``chunk`` TTIs at a time over [a, b): the gains not yet evaluated with it,
         cached, then the first TTI whose gain is below ``threshold`` (-1 for none).
 
-        The usual chunk (nothing in it evaluated with this beam) is one compiled call writing into
-        the cache's slice: no index arrays, copies or checks.
+        A chunk nothing of which was evaluated with this beam is one call: for a fixed focus the
+        compiled kernel writing into the cache's slice (no index arrays, copies or checks).
         """
-        plan = self._fixed_plan(v)
         gain, stamp = self._gain, self._gain_seg
+        fixed = isinstance(self.seg_beam[v], FixedFocus)
         while a < b:
-            e = min(b, a + _WATCH_CHUNK)
+            e = min(b, a + chunk)
             seen = stamp[a:e] == v
             if not seen.any():
-                plan.gains_into(self.r[a:e], self.phi[a:e], gain[a:e])
+                if fixed:
+                    self._fixed_plan(v).gains_into(self.r[a:e], self.phi[a:e], gain[a:e])
+                else:
+                    gain[a:e] = self._evaluate(v, slice(a, e))
                 stamp[a:e] = v
             elif not seen.all():
                 idx = np.flatnonzero(~seen) + a
-                gain[idx] = plan.gains(self.r[idx], self.phi[idx])
+                gain[idx] = self._evaluate(v, idx)
                 stamp[idx] = v
             if threshold > -np.inf:
                 below = gain[a:e] < threshold
@@ -167,20 +170,8 @@ class UE:
 
     def gains(self, a: int, b: int) -> np.ndarray:
         """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b), cached."""
-        v = self.version
-        sl = slice(a, b)
-        if isinstance(self.seg_beam[v], FixedFocus):
-            self._fill(v, a, b)
-            return self._gain[sl]
-        seen = self._gain_seg[sl] == v
-        if not seen.any():  # the usual case, a stretch not evaluated with this beam yet: slices only
-            self._gain[sl] = self._evaluate(v, sl)
-            self._gain_seg[sl] = v
-        elif not seen.all():
-            idx = np.arange(a, b)[~seen]
-            self._gain[idx] = self._evaluate(v, idx)
-            self._gain_seg[idx] = v
-        return self._gain[sl]
+        self._fill(self.version, a, b, chunk=max(1, b - a))  # one stretch, one call
+        return self._gain[a:b]
 
     def first_outage(self, now: int) -> tuple[int | None, str]:
         """The first TTI >= now, before the BS's next scheduled slot, at which the UE is in outage.
@@ -194,18 +185,8 @@ class UE:
             return None, ""
         if self.outage_gain <= 0 or isinstance(self.seg_beam[self.version], FollowTruth):
             return None, ""
-        horizon = min(self.tracker.next_slot, self.n_tti)
-        if isinstance(self.seg_beam[self.version], FixedFocus):  # the usual beam: on the cache's slices
-            k = self._fill(self.version, now, horizon, self.outage_gain)
-            return (k, "gain") if k >= 0 else (None, "")
-        a = now
-        while a < horizon:
-            b = min(horizon, a + _WATCH_CHUNK)
-            below = np.flatnonzero(self.gains(a, b) < self.outage_gain)
-            if below.size:
-                return a + int(below[0]), "gain"
-            a = b
-        return None, ""
+        k = self._fill(self.version, now, min(self.tracker.next_slot, self.n_tti), self.outage_gain)
+        return (k, "gain") if k >= 0 else (None, "")
 
     def finalise(self) -> dict[str, np.ndarray]:
         """Per-TTI arrays of the whole run: beam focus, gain, LoS, segment (fills what no watcher evaluated)."""
