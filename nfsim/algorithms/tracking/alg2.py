@@ -107,7 +107,12 @@ def search_radius(c_kappa: float, e_c: float) -> float:
 
 def coherence_time(c_kappa: float, u_hat: float, e_u: float) -> float:
     """Alg. 2 step 15: T_c = c_kappa / (u_hat (1 + e_u)) [s] (e_u: ``speed_margin``)."""
-    return float(c_kappa) / (float(u_hat) * (1.0 + float(e_u)))
+    return _coherence_time(float(c_kappa), float(u_hat), float(e_u))
+
+
+def _coherence_time(c_kappa: float, u_hat: float, e_u: float) -> float:
+    """:func:`coherence_time` of floats."""
+    return c_kappa / (u_hat * (1.0 + e_u))
 
 
 def interval_ttis(t_c: float, tti: float) -> int:
@@ -257,11 +262,11 @@ class Alg2Policy:
         u = _speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * self.tti)
         previous = state.speeds
         speeds = previous + (u,)
-        # predict_velocity, coherence_distance and coherence_time without re-checking what was checked on entry
+        # predict_velocity, coherence_distance and coherence_time without re-converting what was checked on entry
         arr = self._speed_array(speeds, previous)
         u_pred = max(float(np.dot(_weights(arr.size, p.gamma), arr)), p.speed_threshold)
         c = self._coherence.distance(r, phi)
-        t_c = c / (u_pred * (1.0 + p.speed_margin))  # coherence_time's floats, the same operations
+        t_c = _coherence_time(c, u_pred, p.speed_margin)
         new = TrackerState(r, phi, tti, speeds, u_pred, c, t_c, state.streak + 1 if outage else 0)
         return new, u
 
