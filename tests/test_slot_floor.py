@@ -56,3 +56,10 @@ def test_a_slot_is_judged_only_where_the_gains_are_not_most_of_the_event_loop():
     assert slot_floor.measurable({"gain_kernels_s": 0.1, "event_loop_s": 1.0})
     assert slot_floor.measurable({"gain_kernels_s": 0.5, "event_loop_s": 1.0})
     assert not slot_floor.measurable({"gain_kernels_s": 0.9, "event_loop_s": 1.0})
+
+
+def test_the_recording_keeps_the_ue_methods_keywords():
+    # NR's beam-failure detection reads one-TTI gains through UE.gains, which passes _fill a keyword
+    recorder, clock, runs = _recorded(nfsim.LinkConfig(scheme="nr", r0=5.0, duration=0.05), [0])
+    assert runs[0].slot_columns["trigger"].size > 1 and clock.seconds > 0
+    assert any(c[0] == "gain" for c in recorder.calls)

@@ -97,10 +97,10 @@ class Recorder:
         return self
 
     def _tagged(self, method):
-        def tagged(ue, *args):
+        def tagged(ue, *args, **kwargs):
             self.gain_depth += 1
             try:
-                return method(ue, *args)
+                return method(ue, *args, **kwargs)
             finally:
                 self.gain_depth -= 1
 
