@@ -307,3 +307,19 @@ def test_the_layer3_filter_and_the_hysteresis_move_the_anchor_as_planted():
     assert anchors(filter_coefficient=0) == [5, 6, 6]
     # a 3 dB hysteresis on the filtered values: F3 1.13 < 2 x 0.7, so beam 5 stays
     assert anchors(ssb_hysteresis_db=3.0) == [5, 5, 5]
+
+
+def test_the_state_copy_is_dataclasses_replace():
+    import dataclasses
+
+    from nfsim.algorithms.tracking.nr import NRState
+
+    state = NRState(40, 3, np.array([1.0, 2.0]), 0.25, -0.5, refined=True)
+    for changes in ({}, {"ssb_best": 5, "trigger_csi": True}, {"ux": 0.1, "uz": 0.2, "refined": False},
+                    {"next_ssb": 80, "ssb_rsrp": None}):
+        got, want = state.replace(**changes), dataclasses.replace(state, **changes)
+        assert type(got) is NRState and got.__dict__.keys() == want.__dict__.keys()
+        assert all(got.__dict__[k] is want.__dict__[k] for k in want.__dict__)
+        assert got is not state and state.next_ssb == 40 and state.refined
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.replace(ssb_best=1).ssb_best = 2

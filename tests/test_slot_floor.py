@@ -63,3 +63,6 @@ def test_the_recording_keeps_the_ue_methods_keywords():
     recorder, clock, runs = _recorded(nfsim.LinkConfig(scheme="nr", r0=5.0, duration=0.05), [0])
     assert runs[0].slot_columns["trigger"].size > 1 and clock.seconds > 0
     assert any(c[0] == "gain" for c in recorder.calls)
+    # the beam's per-TTI gains are all tagged as gains, wherever the UE reads them (UE.gain_at's one-TTI reads too)
+    assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ in ("_ff_gains", "_fixed_gains"))
+

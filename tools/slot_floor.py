@@ -14,7 +14,7 @@ For one scheme and configuration, over a few seeds:
 
 The recording wraps every numba dispatcher that is a module attribute of ``nfsim`` (the entry
 points Python calls; compiled callees run inside them) and tags the calls made under
-``UE._evaluate`` and ``UE._fill`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
+``UE._evaluate``, ``UE._fill`` and ``UE.gain_at`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
 
     python tools/slot_floor.py [--quick]
     python tools/slot_floor.py --study scenarios/paper_kappa.toml scenarios/paper_r0.toml [--sample 8]
@@ -53,8 +53,8 @@ FIXED = dict(t_fix=0.01481132927, dr_fix=0.03765684752, dphi_fix=0.01169617869)
 
 # slot_us is judged only where the replayed per-TTI gains are at most this share of the event loop
 GAIN_SHARE_MAX = 0.5
-# the UE's methods that compute its per-TTI gains (the general path and the fixed beam's cached look-ahead)
-GAIN_METHODS = ("_evaluate", "_fill")
+# the UE's methods that compute its per-TTI gains (the general path, the cached look-ahead, NR's one-TTI reads)
+GAIN_METHODS = ("_evaluate", "_fill", "gain_at")
 
 
 def _copy(value):
@@ -282,8 +282,8 @@ def breakdown(config: nfsim.LinkConfig, seeds) -> dict:
              (modules["nfsim.physics.channel"].BurstChannel, "trusted"),
              (modules["nfsim.algorithms.codebook"].SweepPlan, "trusted"),
              (modules["nfsim.algorithms.grid.builders"].GridPlan, "trusted"), (policy_cls, "plan"),
-             (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"), (ue.UE, "_fill"),
-             (ue.UE, "serve"), (modules["nfsim.algorithms.codebook"], "_nb_slot"),
+             (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"),
+             (ue.UE, "_fill"), (ue.UE, "gain_at"), (ue.UE, "serve"), (modules["nfsim.algorithms.codebook"], "_nb_slot"),
              (modules["nfsim.algorithms.grid.builders"], "grid_kernel"), (modules["nfsim.physics.beam_gain"], "_fixed_gains")]
     acc: dict = {}
     restore = []

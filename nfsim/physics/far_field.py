@@ -195,9 +195,14 @@ class FarFieldGain:
         r = np.ascontiguousarray(r, dtype=np.float64).reshape(-1)
         phi = np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
         out = np.empty(r.size)
+        self.gains_into(r, phi, out)
+        return out
+
+    def gains_into(self, r: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`gains` written into ``out``: trusted 1-D C-contiguous float64 arrays of one length
+        (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
         _ff_gains(r, phi, self.ux, self.uz, self._inv_lam2, self._bx, self._bc, self._xl, self._zl,
                   self._w, self._norm, out)
-        return out
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at (r, phi) (validated, broadcast together)."""

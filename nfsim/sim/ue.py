@@ -120,10 +120,8 @@ class UE:
             return self._fixed_plan(v).gains(r, phi)
         if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
             return relative_gain(self.dma, r, phi, r, phi)
-        if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks): one plan per segment
-            if self._plan is None or self._plan[0] != v:
-                self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz, beam.active))
-            return self._plan[1].gains(r, phi)
+        if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks)
+            return self._plane_plan(v).gains(r, phi)
         if self._moving is None:
             self._moving = MovingBeamGain(self.dma)
         ttis = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else idx
@@ -136,6 +134,13 @@ class UE:
         if self._plan is None or self._plan[0] != v:
             beam = self.seg_beam[v]
             self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
+        return self._plan[1]
+
+    def _plane_plan(self, v: int) -> FarFieldGain:
+        """Segment v's plan (a PlaneWave beam), one per segment."""
+        if self._plan is None or self._plan[0] != v:
+            beam = self.seg_beam[v]
+            self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz, beam.active))
         return self._plan[1]
 
     def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf, chunk: int = _WATCH_CHUNK) -> int:
@@ -172,6 +177,24 @@ class UE:
         """Exact relative gain G/G_opt of the current beam at the true positions of TTIs [a, b), cached."""
         self._fill(self.version, a, b, chunk=max(1, b - a))  # one stretch, one call
         return self._gain[a:b]
+
+    def gain_at(self, k: int) -> float:
+        """``float(gains(k, k + 1)[0])``: the current beam's gain in one TTI (NR's beam-failure indications).
+
+        The same kernel call on the same one-TTI slice as :meth:`gains`, without the stretch's mask
+        arithmetic (a fixed or a plane-wave beam writes into the cache's slot; the others as ``_fill``).
+        """
+        v = self.version
+        if self._gain_seg[k] != v:
+            beam = self.seg_beam[v]
+            if isinstance(beam, FixedFocus):
+                self._fixed_plan(v).gains_into(self.r[k:k + 1], self.phi[k:k + 1], self._gain[k:k + 1])
+            elif isinstance(beam, PlaneWave):
+                self._plane_plan(v).gains_into(self.r[k:k + 1], self.phi[k:k + 1], self._gain[k:k + 1])
+            else:
+                self._gain[k:k + 1] = self._evaluate(v, slice(k, k + 1))
+            self._gain_seg[k] = v
+        return float(self._gain[k])
 
     def first_outage(self, now: int) -> tuple[int | None, str]:
         """The first TTI >= now, before the BS's next scheduled slot, at which the UE is in outage.
@@ -260,7 +283,7 @@ class UE:
                 continue
             if last is not None and k - last > timer:
                 counter = 0
-            g = float(self.gains(k, k + 1)[0]) * (1.0 if self.los else blocked)
+            g = self.gain_at(k) * (1.0 if self.los else blocked)
             if snr_base_db[k] + 10.0 * np.log10(max(g, 1e-30)) < spec.q_out_snr_db:
                 counter, last = counter + 1, k
                 if counter >= spec.max_count:  # counting resumes from 0 once the recovery completes

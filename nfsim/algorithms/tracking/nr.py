@@ -49,7 +49,7 @@ Data and CSI-RS beams always use the full aperture.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -350,6 +350,15 @@ class NRState:
     refined: bool = False
     trigger_csi: bool = False
 
+    def replace(self, **changes) -> "NRState":
+        """``dataclasses.replace(self, **changes)`` for a policy's own field values (no __init__: ~4 us less a copy).
+
+        NRState has no checks to run, so the new state is the old fields, updated, in a new object.
+        """
+        new = object.__new__(NRState)
+        new.__dict__.update(self.__dict__, **changes)
+        return new
+
 
 class NRPolicy:
     """``nr`` / ``nr_near``: P-1, P-2 and beam-failure recovery on the policy protocol (module docstring).
@@ -406,7 +415,7 @@ class NRPolicy:
         """The next sweep, after the new beam serves: a triggered CSI-RS at once, else the first occasion of either kind."""
         after = served_from + 1
         if state.next_ssb < after:  # its occasion passed while a sweep or a report was pending: the next one
-            state = replace(state, next_ssb=self._next(after, self.ssb_ttis))
+            state = state.replace(next_ssb=self._next(after, self.ssb_ttis))
         due = state.next_ssb
         if self.csi_ttis and state.ssb_best >= 0:
             csi = after if state.trigger_csi else self._next(after, self.csi_ttis)
@@ -465,7 +474,7 @@ class NRPolicy:
                 if others.size > 1:
                     others[state.ssb_best] = -np.inf  # the candidate list holds the other beams
                 b = int(np.argmax(others))
-                new = replace(state, ssb_best=b, ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False, trigger_csi=p2)
+                new = state.replace(ssb_best=b, ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False, trigger_csi=p2)
                 beam = PlaneWave(new.ux, new.uz, cb.active)
             else:  # no SSB measured yet: the initial direction again
                 new, beam = state, PlaneWave(state.ux, state.uz)
@@ -479,16 +488,16 @@ class NRPolicy:
             b = int(np.argmax(rsrp))
             if state.ssb_best >= 0 and rsrp[b] < rsrp[state.ssb_best] * self.hysteresis:
                 b = state.ssb_best  # not better by the hysteresis: the anchor stays (no flip on noise)
-            new = replace(state, next_ssb=self._next(k + 1, self.ssb_ttis), ssb_best=b, ssb_rsrp=rsrp,
+            new = state.replace(next_ssb=self._next(k + 1, self.ssb_ttis), ssb_best=b, ssb_rsrp=rsrp,
                           trigger_csi=p2)
             if state.refined and p2:  # the data beam stays the latest P-2 choice; P-2 now searches SSB b's cell
                 beam = self._beam(state.ux, state.uz)
             else:  # no P-2 choice: data on SSB b's own (wide) beam, the one the UE measured
-                new = replace(new, ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False)
+                new = new.replace(ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False)
                 beam = PlaneWave(new.ux, new.uz, cb.active)
             return self._decision(new, k, served_from, self.report_ttis, beam, {"nr_beam": float(b)})
         ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
-        new = replace(state, ux=float(ux[b]), uz=float(uz[b]), refined=True, trigger_csi=False)
+        new = state.replace(ux=float(ux[b]), uz=float(uz[b]), refined=True, trigger_csi=False)
         return self._decision(new, k, served_from, self.report_ttis, self._beam(new.ux, new.uz),
                               {"nr_beam": float(state.ssb_best * 100 + b)})
 
