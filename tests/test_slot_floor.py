@@ -66,3 +66,31 @@ def test_the_recording_keeps_the_ue_methods_keywords():
     # the beam's per-TTI gains are all tagged as gains, wherever the UE reads them (UE.gain_at's one-TTI reads too)
     assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ in ("_ff_gains", "_fixed_gains"))
 
+
+def test_a_kernel_compiled_while_recording_compiles_and_works_after():
+    # a fresh numba cache compiles the kernels inside the recording: their callees must stay typable
+    # (module globals replaced by Python wrappers made numba fail then, and afterwards)
+    import numba
+
+    from nfsim.physics import phasor
+
+    @numba.njit
+    def fresh(c):  # a new kernel: compiled at its first call, which is recorded
+        return phasor.cis2pi(c)[0] + phasor.cis2pi(-c)[1]
+
+    phasor.fresh_kernel_for_test = fresh  # a module attribute of nfsim, as the recording finds kernels
+    try:
+        recorder = slot_floor.Recorder()
+        with recorder:
+            recorder.active = True
+            got = phasor.fresh_kernel_for_test(0.125)
+        assert [c[1].py_func.__name__ for c in recorder.calls] == ["fresh"] and got == fresh(0.125)
+        assert type(phasor.cis2pi).__name__ == type(fresh).__name__ == "CPUDispatcher"
+
+        @numba.njit
+        def after(c):  # compiled after the recording: its callee is a dispatcher again
+            return phasor.cis2pi(c)[1]
+
+        assert abs(after(0.25) - 1.0) < 1e-12
+    finally:
+        del phasor.fresh_kernel_for_test

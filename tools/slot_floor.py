@@ -12,9 +12,10 @@ For one scheme and configuration, over a few seeds:
   scan, estimate, the policy's closed forms and filters), recorded with copies of their arguments
   during one run and replayed alone, the best of a few repeats of each call, per slot.
 
-The recording wraps every numba dispatcher that is a module attribute of ``nfsim`` (the entry
-points Python calls; compiled callees run inside them) and tags the calls made under
-``UE._evaluate``, ``UE._fill`` and ``UE.gain_at`` as per-TTI gains. Timed runs are separate, unwrapped runs of the same seeds.
+The recording sees every call Python makes of a numba dispatcher that is a module attribute of
+``nfsim`` (the entry points; compiled callees run inside them, unrecorded): while it records, each
+dispatcher's class is a recording subclass. It tags the calls made under ``UE._evaluate``,
+``UE._fill`` and ``UE.gain_at`` as per-TTI gains. Timed runs are separate, unrecorded runs of the same seeds.
 
     python tools/slot_floor.py [--quick]
     python tools/slot_floor.py --study scenarios/paper_kappa.toml scenarios/paper_r0.toml [--sample 8]
@@ -66,30 +67,42 @@ def _copy(value):
 
 
 class Recorder:
-    """Wraps nfsim's numba entry points; records [tag, dispatcher, copied args, result] while ``active``."""
+    """Records nfsim's numba calls from Python as [tag, dispatcher, copied args, result] while ``active``."""
 
     def __init__(self) -> None:
         self.calls: list = []
         self.active = False
         self.gain_depth = 0
         self._patched: list = []
+        self._swapped: list = []
 
     def __enter__(self):
         from numba.core.registry import CPUDispatcher
 
         from nfsim.sim import ue as ue_module
 
-        wrappers: dict = {}
+        recorder = self
+
+        # Each dispatcher's class is swapped for a recording subclass, rather than each module attribute
+        # for a Python wrapper: a kernel compiled while recording (a fresh numba cache, a new signature)
+        # resolves its callees (cis2pi, _nb_levels, ...) from its module's globals, and a wrapper there
+        # is a Python function numba cannot type; numba failed on it, and kept failing after the restore.
+        def __call__(dispatcher, *args, **kwargs):
+            if not recorder.active:
+                return CPUDispatcher.__call__(dispatcher, *args, **kwargs)
+            record = ["gain" if recorder.gain_depth else "slot", dispatcher, _copy(args), None]
+            recorder.calls.append(record)
+            record[3] = result = CPUDispatcher.__call__(dispatcher, *args, **kwargs)
+            return result
+
+        recording = type("RecordingDispatcher", (CPUDispatcher,), {"__slots__": (), "__call__": __call__})
         for name, module in list(sys.modules.items()):
             if not name.startswith("nfsim") or module is None:
                 continue
-            for attr, obj in list(vars(module).items()):
-                if isinstance(obj, CPUDispatcher):
-                    wrapper = wrappers.get(id(obj))
-                    if wrapper is None:
-                        wrapper = wrappers[id(obj)] = self._wrap(obj)
-                    self._patched.append((module, attr, obj))
-                    setattr(module, attr, wrapper)
+            for obj in list(vars(module).values()):
+                if type(obj) is CPUDispatcher:
+                    obj.__class__ = recording
+                    self._swapped.append(obj)
         for name in GAIN_METHODS:
             method = getattr(ue_module.UE, name)
             self._patched.append((ue_module.UE, name, method))
@@ -107,20 +120,14 @@ class Recorder:
         return tagged
 
     def __exit__(self, *exc) -> None:
+        from numba.core.registry import CPUDispatcher
+
+        for obj in self._swapped:
+            obj.__class__ = CPUDispatcher
+        self._swapped.clear()
         for owner, attr, obj in reversed(self._patched):
             setattr(owner, attr, obj)
         self._patched.clear()
-
-    def _wrap(self, dispatcher):
-        def call(*args):
-            if not self.active:
-                return dispatcher(*args)
-            record = ["gain" if self.gain_depth else "slot", dispatcher, _copy(args), None]
-            self.calls.append(record)
-            record[3] = result = dispatcher(*args)
-            return result
-
-        return call
 
 
 class EventLoopClock:
