@@ -60,19 +60,21 @@ _POWERS: dict = {}
 
 
 def _weights(n: int, gamma: float) -> np.ndarray:
-    """:func:`velocity_weights` for checked n >= 1 and gamma > 1, from a cached table of gamma^-k.
+    """:func:`velocity_weights` for checked n >= 1 and gamma > 1, from a cached table of (1 - 1/gamma) gamma^-k.
 
-    gamma ** (j - n + 1) takes the same integer-valued exponents for every n, so the table,
-    reversed, gives the same values bit for bit; rebuilding them cost ~30 us a slot at n ~ 1000.
+    gamma ** (j - n + 1) takes the same integer-valued exponents for every n, so the table gives
+    the same values bit for bit; rebuilding them cost ~30 us a slot at n ~ 1000. The table holds
+    the numerators (1 - 1/gamma) gamma^-k oldest first (k falling), so a call is one contiguous
+    slice divided once (~3 us less than scaling a reversed slice at n ~ 2000).
     """
     table = _POWERS.get(gamma)
     if table is None or table.size < n:
         size = max(n, 256, 0 if table is None else 2 * table.size)
-        table = gamma ** -np.arange(size, dtype=float)
+        table = ((1.0 - 1.0 / gamma) * gamma ** -np.arange(size, dtype=float))[::-1].copy()
         if len(_POWERS) > 64:
             _POWERS.clear()
         _POWERS[gamma] = table
-    return (1.0 - 1.0 / gamma) * table[n - 1::-1] / -np.expm1(-n * np.log(gamma))
+    return table[table.size - n:] / -np.expm1(-n * np.log(gamma))
 
 
 def predict_velocity(speeds, gamma: float, u_th: float) -> float:
