@@ -386,6 +386,21 @@ def test_gains_into_slices_is_gains_and_the_ue_look_ahead_fills_only_what_it_has
     first = 100 + int(np.flatnonzero(ref[100:] < thr)[0])
     assert ue._fill(0, 100, n, thr) == first
     assert ue._fill(0, 5, 5, 2.0) == -1  # an empty range
+    # one TTI at a time (no masks) is the stretch's kernel bit for bit, for a fixed and a plane-wave beam
+    from nfsim.algorithms.tracking import PlaneWave
+
+    for v, beam in ((1, FixedFocus(20.2, 1.19)), (2, PlaneWave(0.3, -0.05))):
+        ue.serve(v, beam)
+        one = UE(simpy.Environment(), 0, dma, r, phi, outage_gain=0.5, request_delay_ttis=1)
+        one.seg_start, one.seg_beam, one.version = list(ue.seg_start), list(ue.seg_beam), v
+        ue._fill(v, v, n)
+        got = [one.gain_at(k) for k in range(v, n)]
+        assert got == ue._gain[v:n].tolist() and np.all(one._gain_seg[v:n] == v)
+        thr = float(np.median(got))
+        hits = [one._fill(v, k, k + 1, thr) for k in range(v, n)]
+        assert hits == [k if g < thr else -1 for k, g in zip(range(v, n), got)]
+        one._gain[v + 3] = 7.0  # cached: a TTI already evaluated with this beam is not evaluated again
+        assert one.gain_at(v + 3) == 7.0
 
 
 def test_prefetched_streams_serve_the_generators_own_numbers_in_order():

@@ -143,24 +143,34 @@ class UE:
             self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz, beam.active))
         return self._plan[1]
 
+    def _write(self, v: int, a: int, e: int) -> None:
+        """Segment v's gains over [a, e) into the cache: a fixed or a plane-wave beam's kernel writing into
+        the cache's slice (no index arrays, copies or checks), the other beams through ``_evaluate``."""
+        beam = self.seg_beam[v]
+        if isinstance(beam, FixedFocus):
+            self._fixed_plan(v).gains_into(self.r[a:e], self.phi[a:e], self._gain[a:e])
+        elif isinstance(beam, PlaneWave):
+            self._plane_plan(v).gains_into(self.r[a:e], self.phi[a:e], self._gain[a:e])
+        else:
+            self._gain[a:e] = self._evaluate(v, slice(a, e))
+        self._gain_seg[a:e] = v
+
     def _fill(self, v: int, a: int, b: int, threshold: float = -np.inf, chunk: int = _WATCH_CHUNK) -> int:
         """Segment v's beam, ``chunk`` TTIs at a time over [a, b): the gains not yet evaluated with it,
         cached, then the first TTI whose gain is below ``threshold`` (-1 for none).
 
-        A chunk nothing of which was evaluated with this beam is one call: for a fixed focus the
-        compiled kernel writing into the cache's slice (no index arrays, copies or checks).
+        A chunk nothing of which was evaluated with this beam is one call (:meth:`_write`).
         """
         gain, stamp = self._gain, self._gain_seg
-        fixed = isinstance(self.seg_beam[v], FixedFocus)
+        if b - a == 1:  # one TTI (a slot every TTI, NR's indications): no masks
+            if stamp[a] != v:
+                self._write(v, a, b)
+            return a if gain[a] < threshold else -1
         while a < b:
             e = min(b, a + chunk)
             seen = stamp[a:e] == v
             if not seen.any():
-                if fixed:
-                    self._fixed_plan(v).gains_into(self.r[a:e], self.phi[a:e], gain[a:e])
-                else:
-                    gain[a:e] = self._evaluate(v, slice(a, e))
-                stamp[a:e] = v
+                self._write(v, a, e)
             elif not seen.all():
                 idx = np.flatnonzero(~seen) + a
                 gain[idx] = self._evaluate(v, idx)
@@ -179,21 +189,8 @@ class UE:
         return self._gain[a:b]
 
     def gain_at(self, k: int) -> float:
-        """``float(gains(k, k + 1)[0])``: the current beam's gain in one TTI (NR's beam-failure indications).
-
-        The same kernel call on the same one-TTI slice as :meth:`gains`, without the stretch's mask
-        arithmetic (a fixed or a plane-wave beam writes into the cache's slot; the others as ``_fill``).
-        """
-        v = self.version
-        if self._gain_seg[k] != v:
-            beam = self.seg_beam[v]
-            if isinstance(beam, FixedFocus):
-                self._fixed_plan(v).gains_into(self.r[k:k + 1], self.phi[k:k + 1], self._gain[k:k + 1])
-            elif isinstance(beam, PlaneWave):
-                self._plane_plan(v).gains_into(self.r[k:k + 1], self.phi[k:k + 1], self._gain[k:k + 1])
-            else:
-                self._gain[k:k + 1] = self._evaluate(v, slice(k, k + 1))
-            self._gain_seg[k] = v
+        """``float(gains(k, k + 1)[0])``: the current beam's gain in one TTI (NR's beam-failure indications)."""
+        self._fill(self.version, k, k + 1)
         return float(self._gain[k])
 
     def first_outage(self, now: int) -> tuple[int | None, str]:
