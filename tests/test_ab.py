@@ -45,3 +45,12 @@ def test_versions_whose_runs_differ_are_refused():
         ab.compare(Fake("a"), Fake("b"), "adaptive_r0_5m", pairs=2, seeds=[0], duration=0.1)
     r = ab.compare(Fake("a"), Fake("a"), "adaptive_r0_5m", pairs=4, seeds=[0], duration=0.1)
     assert r["ratio_median"] == 1.0 and r["before_us_min"] == 1e5
+
+
+def test_a_case_is_a_label_or_a_scheme_at_a_range(capsys):
+    with pytest.raises(SystemExit):
+        ab.main(["--before", str(ROOT), "--case", "nosuch:25"])
+    assert "SCHEME:R0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        ab.main(["--before", str(ROOT), "--case", "adaptive:-1"])
+    assert "(got 'adaptive:-1')" in capsys.readouterr().err

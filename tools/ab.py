@@ -12,7 +12,8 @@ give the same runs: the per-TTI gains and the slot table are hashed and compared
     python tools/ab.py --before HEAD~1 [--after WORKTREE] --case adaptive_r0_5m [--case ...] [--pairs 15]
 
 ``--before`` / ``--after``: a git revision (exported with ``git archive``) or a folder holding
-``nfsim/``; ``--after`` defaults to this checkout. Cases: tools/slot_floor.py's CASES.
+``nfsim/``; ``--after`` defaults to this checkout. Cases: tools/slot_floor.py's CASES, or ``SCHEME:R0`` (e.g.
+``predictive:25``; 1 s Bezier tracks, the scheme's defaults).
 """
 
 from __future__ import annotations
@@ -35,6 +36,16 @@ sys.path.insert(0, sys.argv[1] + "/tools")
 import nfsim, slot_floor
 from nfsim.sim import engine
 cases = dict(slot_floor.CASES)
+
+
+def case(label):
+    """A CASES label, or SCHEME:R0 (e.g. predictive:25)."""
+    if label in cases:
+        return dict(cases[label])
+    scheme, r0 = label.split(":")
+    return dict(scheme=scheme, r0=float(r0))
+
+
 clock = {"s": 0.0}
 run = engine.CountingEnvironment.run
 def timed(env, *a, **k):
@@ -46,7 +57,7 @@ def timed(env, *a, **k):
 engine.CountingEnvironment.run = timed
 for line in sys.stdin:
     label, seeds, duration = json.loads(line)
-    fields = dict(cases[label])
+    fields = case(label)
     extra = slot_floor.FIXED if fields["scheme"] == "fixed" else {}
     config = nfsim.LinkConfig(**fields, **extra, duration=duration)
     clock["s"] = 0.0
@@ -70,6 +81,20 @@ def _export(rev: str, into: Path) -> Path:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
+
+
+def nfsim_schemes() -> list[str]:
+    sys.path.insert(0, str(ROOT))
+    from nfsim.algorithms.tracking.registry import scheme_names
+
+    return list(scheme_names())
+
+
+def _positive(text: str) -> bool:
+    try:
+        return float(text) > 0
+    except ValueError:
+        return False
 
 
 class Worker:
@@ -117,7 +142,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--before", required=True, help="git revision or folder")
     p.add_argument("--after", default=str(ROOT), help="git revision or folder (default: this checkout)")
-    p.add_argument("--case", action="append", required=True, help="a tools/slot_floor.py case label")
+    p.add_argument("--case", action="append", required=True, help="a tools/slot_floor.py case label or SCHEME:R0")
     p.add_argument("--pairs", type=int, default=15)
     p.add_argument("--seeds", type=int, default=2, help="seeds per measurement (0, 1, ...)")
     p.add_argument("--duration", type=float, default=1.0, help="seconds of each track")
@@ -127,9 +152,12 @@ def main(argv=None) -> int:
     import slot_floor
 
     known = dict(slot_floor.CASES)
+    schemes = nfsim_schemes()
     for label in args.case:
-        if label not in known:
-            p.error(f"--case must be one of {', '.join(known)} (got {label!r})")
+        scheme, _, r0 = label.partition(":")
+        if label not in known and not (scheme in schemes and _positive(r0)):
+            p.error(f"--case must be one of {', '.join(known)} or SCHEME:R0 with a scheme of {', '.join(schemes)} "
+                    f"and R0 > 0 in metres (got {label!r})")
     if args.pairs < 2 or args.seeds < 1 or not 0 < args.duration <= 10:
         p.error(f"--pairs must be >= 2, --seeds >= 1 and --duration in (0, 10] s (got {args.pairs}, {args.seeds}, "
                 f"{args.duration})")
