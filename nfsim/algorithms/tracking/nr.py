@@ -351,7 +351,7 @@ class NRState:
     trigger_csi: bool = False
 
     def replace(self, **changes) -> "NRState":
-        """``dataclasses.replace(self, **changes)`` for a policy's own field values (no __init__: ~4 us less a copy).
+        """``dataclasses.replace(self, **changes)`` for a policy's own field values (no __init__: 2.4 -> 0.8 us a copy).
 
         NRState has no checks to run, so the new state is the old fields, updated, in a new object.
         """
