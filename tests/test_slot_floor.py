@@ -59,7 +59,21 @@ def test_a_slot_is_judged_only_where_the_gains_are_not_most_of_the_event_loop():
 
 
 def test_the_recording_keeps_the_ue_methods_keywords():
-    # NR's beam-failure detection reads one-TTI gains through UE.gains, which passes _fill a keyword
+    import simpy
+
+    from nfsim.algorithms.tracking import FixedFocus
+    from nfsim.sim.ue import UE
+
+    # UE.gains passes _fill a keyword (chunk=): the tagged methods must pass it through
+    ue = UE(simpy.Environment(), 0, nfsim.DMA(), np.full(20, 10.0), np.full(20, 1.2), outage_gain=0.5,
+            request_delay_ttis=1)
+    ue.serve(0, FixedFocus(10.0, 1.2))
+    recorder = slot_floor.Recorder()
+    with recorder:
+        recorder.active = True
+        got = ue.gains(0, 20)
+    assert got.shape == (20,) and {c[0] for c in recorder.calls} == {"gain"}
+    # an NR run: its beam-failure indications read one-TTI gains through UE.gain_at
     recorder, clock, runs = _recorded(nfsim.LinkConfig(scheme="nr", r0=5.0, duration=0.05), [0])
     assert runs[0].slot_columns["trigger"].size > 1 and clock.seconds > 0
     assert any(c[0] == "gain" for c in recorder.calls)
