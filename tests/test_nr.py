@@ -323,3 +323,5 @@ def test_the_state_copy_is_dataclasses_replace():
         assert got is not state and state.next_ssb == 40 and state.refined
     with pytest.raises(dataclasses.FrozenInstanceError):
         state.replace(ssb_best=1).ssb_best = 2
+    with pytest.raises(TypeError, match="ssb_bets"):
+        state.replace(ssb_bets=1)

@@ -353,8 +353,11 @@ class NRState:
     def replace(self, **changes) -> "NRState":
         """``dataclasses.replace(self, **changes)`` for a policy's own field values (no __init__: 2.4 -> 0.8 us a copy).
 
-        NRState has no checks to run, so the new state is the old fields, updated, in a new object.
+        NRState has no checks to run, so the new state is the old fields, updated, in a new object;
+        a name that is not a field is refused, as ``dataclasses.replace`` does.
         """
+        if not changes.keys() <= self.__dict__.keys():
+            raise TypeError(f"NRState has no field(s) {sorted(changes.keys() - self.__dict__.keys())}")
         new = object.__new__(NRState)
         new.__dict__.update(self.__dict__, **changes)
         return new
