@@ -17,6 +17,7 @@ from nfsim.algorithms.tracking.motion import (
     ConstantVelocity,
     Singer,
     _van_loan,
+    carried_probabilities,
     discretise,
     make_imm,
     mode_generator,
@@ -75,6 +76,22 @@ def test_the_mode_chain_is_a_markov_semigroup(chain):
     if chain == "adjacent":  # two levels apart takes two switches: second order in the rate
         p = imm.transition(20)
         assert p[0, 2] < 0.02 * p[0, 1] and p[0, 3] < 0.02 * p[0, 2]
+
+
+@pytest.mark.parametrize("chain", ["adjacent", "uniform"])
+def test_carried_probabilities_are_the_chains_transition_applied(chain):
+    # brute force: expm(G t)^T probs (clipped at 0 and renormalised as the kernel does), for one and many
+    # modes; the kernel carries V^T probs, computed once, through e^{Lambda t}
+    rng = np.random.default_rng(11)
+    for k in (1, 2, 4):
+        imm = make_imm("imm", (1.0, 10.0, 100.0, 1000.0)[:k], tti=TTI, switch_rate=2.0, chain=chain)
+        g = mode_generator(k, 2.0, chain) if k > 1 else np.zeros((1, 1))
+        for t in (0.0, 1e-3, 0.05, 0.7, 30.0):
+            probs = rng.dirichlet(np.ones(k))
+            got = carried_probabilities(imm._evals, imm._evecs, probs, t)
+            want = np.maximum(linalg.expm(g * t).T @ probs, 0.0)
+            np.testing.assert_allclose(got, want / want.sum(), rtol=0, atol=1e-12)
+            assert got.sum() == pytest.approx(1.0, abs=1e-15)
 
 
 # -- filter consistency on planted tracks ------------------------------------------------------------

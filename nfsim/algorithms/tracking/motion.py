@@ -299,20 +299,28 @@ def mode_generator(k: int, switch_rate: float, chain: str = "adjacent") -> np.nd
 def carried_probabilities(evals, evecs, probs, t):  # pragma: no cover - compiled
     """The mode probabilities ``probs`` carried t seconds ahead by the IMM's chain: P(t)^T probs for
     P(t) = V e^{Lambda t} V^T (G symmetric), clipped at 0 and renormalised."""
-    k = probs.shape[0]
-    out = np.empty(k)
-    if k == 1:
+    out = np.empty(probs.shape[0])
+    if probs.shape[0] == 1:
         out[0] = 1.0
         return out
-    w = evecs.T @ probs
+    carried_into(evals, evecs, evecs.T @ probs, t, np.empty(probs.shape[0]), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def carried_into(evals, evecs, spectral, t, w, out):  # pragma: no cover - compiled
+    """:func:`carried_probabilities` into ``out`` (k >= 2) from ``spectral`` = V^T probs, which does not
+    depend on t: a caller that carries one ``probs`` to many t computes it once (``w``: scratch, k)."""
+    k = out.shape[0]
     for j in range(k):
-        w[j] *= math.exp(evals[j] * t)
-    out[:] = evecs @ w
+        w[j] = spectral[j] * math.exp(evals[j] * t)
+    mixed = evecs @ w
     total = 0.0
     for j in range(k):
-        out[j] = max(out[j], 0.0)
+        out[j] = max(mixed[j], 0.0)
         total += out[j]
-    return out / total
+    for j in range(k):  # the same IEEE division per element as ``out / total``
+        out[j] /= total
 
 
 class IMM:

@@ -45,7 +45,7 @@ from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
 from ...physics.closed_forms import depth_closed_form, depth_pair, width_closed, width_closed_form
 from . import calibration
-from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_probabilities, make_imm
+from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, make_imm
 from .protocol import NEVER, Decision, LinearFocus, SearchPlan
 from .registry import register_scheme
 
@@ -191,60 +191,60 @@ def whitened_sigma(x, y, covs, r_lim: float, step: float) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, out):  # pragma: no cover - compiled
-    """:func:`whitened_sigma` of an IMM of constant-velocity modes predicted t seconds ahead (IMM.positions), fused."""
+def _sigma_at(means, covs, spectral, q, tn, evals, evecs, r_lim, step, mu, w, pos):  # pragma: no cover - compiled
+    """:func:`whitened_sigma` of an IMM of constant-velocity modes predicted tn seconds ahead, for
+    ``spectral`` = V^T probs of its mode probabilities (``mu``, ``w``, ``pos``: scratch of k, k, (k, 2))."""
     k = means.shape[0]
-    pos = np.empty((k, 2))
-    for n in range(t.shape[0]):
-        tn = t[n]
-        mu = carried_probabilities(evals, evecs, probs, tn)
-        mx = my = 0.0
-        for j in range(k):
-            pos[j, 0] = means[j, 0] + tn * means[j, 2]
-            pos[j, 1] = means[j, 1] + tn * means[j, 3]
-            mx += mu[j] * pos[j, 0]
-            my += mu[j] * pos[j, 1]
-        pxx = pxy = pyy = 0.0
-        t2, t3 = tn * tn, tn * tn * tn / 3.0
-        for j in range(k):
-            c = covs[j]
-            cxx = c[0, 0] + tn * (c[0, 2] + c[2, 0]) + t2 * c[2, 2] + q[j] * t3
-            cyy = c[1, 1] + tn * (c[1, 3] + c[3, 1]) + t2 * c[3, 3] + q[j] * t3
-            cxy = c[0, 1] + tn * (c[0, 3] + c[2, 1]) + t2 * c[2, 3]
-            dx, dy = pos[j, 0] - mx, pos[j, 1] - my
-            pxx += mu[j] * (cxx + dx * dx)
-            pyy += mu[j] * (cyy + dy * dy)
-            pxy += mu[j] * (cxy + dx * dy)
-        r = math.hypot(mx, my)
-        phi = math.atan2(my, mx)
-        phi = min(max(phi, 0.0), math.pi)
-        a_r = depth_pair(r, r_lim)[0]
-        a_t = 2.0 * r * math.sin(0.5 * min(width_closed(phi, step), math.pi))
-        cs, sn = math.cos(phi), math.sin(phi)
-        prr = cs * cs * pxx + 2 * cs * sn * pxy + sn * sn * pyy
-        ptt = sn * sn * pxx - 2 * cs * sn * pxy + cs * cs * pyy
-        prt = -cs * sn * pxx + (cs * cs - sn * sn) * pxy + cs * sn * pyy
-        wrr, wtt, wrt = prr / (a_r * a_r), ptt / (a_t * a_t), prt / (a_r * a_t)
-        half = 0.5 * (wrr + wtt)
-        lam = half + math.sqrt(max(half * half - (wrr * wtt - wrt * wrt), 0.0))
-        out[n] = math.sqrt(max(lam, 0.0))
+    if k == 1:
+        mu[0] = 1.0
+    else:
+        carried_into(evals, evecs, spectral, tn, w, mu)
+    mx = my = 0.0
+    for j in range(k):
+        pos[j, 0] = means[j, 0] + tn * means[j, 2]
+        pos[j, 1] = means[j, 1] + tn * means[j, 3]
+        mx += mu[j] * pos[j, 0]
+        my += mu[j] * pos[j, 1]
+    pxx = pxy = pyy = 0.0
+    t2, t3 = tn * tn, tn * tn * tn / 3.0
+    for j in range(k):
+        c = covs[j]
+        cxx = c[0, 0] + tn * (c[0, 2] + c[2, 0]) + t2 * c[2, 2] + q[j] * t3
+        cyy = c[1, 1] + tn * (c[1, 3] + c[3, 1]) + t2 * c[3, 3] + q[j] * t3
+        cxy = c[0, 1] + tn * (c[0, 3] + c[2, 1]) + t2 * c[2, 3]
+        dx, dy = pos[j, 0] - mx, pos[j, 1] - my
+        pxx += mu[j] * (cxx + dx * dx)
+        pyy += mu[j] * (cyy + dy * dy)
+        pxy += mu[j] * (cxy + dx * dy)
+    r = math.hypot(mx, my)
+    phi = math.atan2(my, mx)
+    phi = min(max(phi, 0.0), math.pi)
+    a_r = depth_pair(r, r_lim)[0]
+    a_t = 2.0 * r * math.sin(0.5 * min(width_closed(phi, step), math.pi))
+    cs, sn = math.cos(phi), math.sin(phi)
+    prr = cs * cs * pxx + 2 * cs * sn * pxy + sn * sn * pyy
+    ptt = sn * sn * pxx - 2 * cs * sn * pxy + cs * cs * pyy
+    prt = -cs * sn * pxx + (cs * cs - sn * sn) * pxy + cs * sn * pyy
+    wrr, wtt, wrt = prr / (a_r * a_r), ptt / (a_t * a_t), prt / (a_r * a_t)
+    half = 0.5 * (wrr + wtt)
+    lam = half + math.sqrt(max(half * half - (wrr * wtt - wrt * wrt), 0.0))
+    return math.sqrt(max(lam, 0.0))
 
 
 @numba.njit(cache=True, nogil=True)
 def _first_due_cv(means, covs, probs, q, tti, evals, evecs, r_lim, step, k_sigma, ladder):  # pragma: no cover
     """The first n (TTIs) at which k_sigma times the whitened sigma reaches 1: on the ladder, then TTI by TTI
-    between the two rungs that bracket it; the ladder's last rung if none. Returns n - 1 (the last TTI below)."""
-    one = np.empty(1)
-    t = np.empty(1)
+    between the two rungs that bracket it; the ladder's last rung if none. Returns n - 1 (the last TTI below).
+
+    ~100 evaluations a decision at 25 m: the t-independent V^T probs and the scratch arrays are made once."""
+    k = means.shape[0]
+    spectral = evecs.T @ probs
+    mu, w, pos = np.empty(k), np.empty(k), np.empty((k, 2))
     prev = 0
     for i in range(ladder.shape[0]):
-        t[0] = ladder[i] * tti
-        _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, one)
-        if k_sigma * one[0] >= 1.0:
+        if k_sigma * _sigma_at(means, covs, spectral, q, ladder[i] * tti, evals, evecs, r_lim, step, mu, w, pos) >= 1.0:
             for n in range(prev + 1, ladder[i] + 1):
-                t[0] = n * tti
-                _whitened_sigma_cv(means, covs, probs, q, t, evals, evecs, r_lim, step, one)
-                if k_sigma * one[0] >= 1.0:
+                if k_sigma * _sigma_at(means, covs, spectral, q, n * tti, evals, evecs, r_lim, step, mu, w, pos) >= 1.0:
                     return max(1, n - 1)
             return max(1, ladder[i] - 1)
         prev = ladder[i]
