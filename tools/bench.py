@@ -211,17 +211,30 @@ def bench_trajectory(results, quick):
 
 def bench_predictive(results, quick):
     """Wall time per simulated second of the trajectory-aware scheme against Algorithm 2 (issue 12's target at
-    25 m: no more than Algorithm 2), whole Bezier tracks of 8 seeds (2 quick) at 5, 25 and 45 m, best of 3."""
+    25 m: no more than Algorithm 2), whole Bezier tracks of 8 seeds (2 quick) at 5, 25 and 45 m.
+
+    The two schemes run in alternating rounds (A P, then P A, ...; 4 rounds, 2 quick): ``ratio_r0_*`` is the
+    median of the rounds' ratios, so a host that speeds up or slows down during the bench (10-25 % within
+    minutes here) moves both sides of a ratio alike; the per-scheme figures are the best round."""
     if "predictive" not in nfsim.scheme_names():  # the code before issue 12
         return
     seeds = range(2 if quick else 8)
+    rounds = 2 if quick else 4
     out = {}
     for r0 in (5.0, 25.0, 45.0):
-        for scheme in ("adaptive", "predictive"):
-            config = nfsim.LinkConfig(scheme=scheme, r0=r0)
-            duration = sum(nfsim.simulate(config, seed=s).summary["duration_s"] for s in seeds)
-            out[f"{scheme}_r0_{int(r0)}m"] = best(lambda: [nfsim.simulate(config, seed=s) for s in seeds], 3) / duration
-        out[f"ratio_r0_{int(r0)}m"] = out[f"predictive_r0_{int(r0)}m"] / out[f"adaptive_r0_{int(r0)}m"]
+        configs = {scheme: nfsim.LinkConfig(scheme=scheme, r0=r0) for scheme in ("adaptive", "predictive")}
+        duration = {scheme: sum(nfsim.simulate(c, seed=s).summary["duration_s"] for s in seeds)  # also the warm-up
+                    for scheme, c in configs.items()}
+        walls = {scheme: [] for scheme in configs}
+        for i in range(rounds):
+            for scheme in (("adaptive", "predictive") if i % 2 == 0 else ("predictive", "adaptive")):
+                t0 = time.perf_counter()
+                for s in seeds:
+                    nfsim.simulate(configs[scheme], seed=s)
+                walls[scheme].append((time.perf_counter() - t0) / duration[scheme])
+        for scheme, w in walls.items():
+            out[f"{scheme}_r0_{int(r0)}m"] = min(w)
+        out[f"ratio_r0_{int(r0)}m"] = float(np.median(np.divide(walls["predictive"], walls["adaptive"])))
     results["predictive_s_per_simulated_s"] = out
 
 
