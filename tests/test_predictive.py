@@ -28,7 +28,7 @@ from nfsim.algorithms.tracking.predictive import (
     measurement_covariance,
     whitened_sigma,
 )
-from nfsim.algorithms.tracking.protocol import Estimate, Fix
+from nfsim.algorithms.tracking.protocol import Estimate, Fix, LinearFocus
 from nfsim.cli import main
 
 DMA0 = nfsim.DMA()
@@ -243,6 +243,26 @@ def test_the_due_tti_is_the_first_at_which_k_sigma_reaches_the_region():
         over = np.flatnonzero(policy.params.k_sigma * sig >= 1.0)
         expected = max(1, int(ns[over[0]]) - 1) if over.size else policy._max_n
         assert due == expected
+
+
+def test_the_linear_focus_is_numpys_expression_bit_for_bit():
+    # the reference: the numpy expression of the schedule (hold, mid-hold time, clip in front of the array,
+    # polar); the compiled points then numpy's hypot and arctan2 must give the same floats
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        start, every = int(rng.integers(0, 5000)), int(rng.integers(1, 60))
+        beam = LinearFocus(start, float(rng.normal(0, 20)), float(rng.uniform(-1, 40)), float(rng.normal(0, 15)),
+                           float(rng.normal(0, 15)), float(rng.choice([0.5e-3, 0.125e-3, 1e-3])), every)
+        k = start + rng.integers(0, 20000, size=int(rng.integers(1, 300)))
+        held = start + ((k - start) // every) * every
+        t = (held - start + 0.5 * (every - 1)) * beam.tti
+        x = beam.x0 + beam.vx * t
+        y = np.maximum(beam.y0 + beam.vy * t, 1e-9)
+        r, phi = beam.focus_at(k)
+        np.testing.assert_array_equal(r, np.hypot(x, y))
+        np.testing.assert_array_equal(phi, np.arctan2(y, x))
+    r, phi = beam.focus_at(int(k[0]))  # a scalar TTI gives scalars
+    assert np.ndim(r) == 0 and np.ndim(phi) == 0 and r == beam.focus_at(k[:1])[0][0]
 
 
 def test_measurement_covariance_is_the_decision_regions_uniform_error():
