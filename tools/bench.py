@@ -339,16 +339,20 @@ def bench_study(results, quick):
     raw["study"]["batch"] = 4
     scenario = scenario_from_dict(raw, source="bench")
     runs = len(scenario.points()) * len(scenario.schemes) * n
-    out = {}
-    for workers in (1, 2):
-        tmp = tempfile.mkdtemp(prefix="nfsim-bench-")
-        try:
-            t0 = time.perf_counter()
-            run_study(scenario, tmp, workers=workers, progress=False)
-            out[f"workers_{workers}"] = runs / (time.perf_counter() - t0)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    out["ratio"] = out["workers_2"] / out["workers_1"]
+    # two rounds in opposite orders (1 then 2 workers, 2 then 1): a host that drifts during the bench
+    # (10-25 % within minutes) moves the ratio of one sequential pair by as much as the target's margin
+    rates = {1: [], 2: []}
+    for order in ((1, 2),) if quick else ((1, 2), (2, 1)):
+        for workers in order:
+            tmp = tempfile.mkdtemp(prefix="nfsim-bench-")
+            try:
+                t0 = time.perf_counter()
+                run_study(scenario, tmp, workers=workers, progress=False)
+                rates[workers].append(runs / (time.perf_counter() - t0))
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+    out = {"workers_1": max(rates[1]), "workers_2": max(rates[2]),
+           "ratio": float(np.median(np.divide(rates[2], rates[1]))), "rounds": [b / a for a, b in zip(rates[1], rates[2])]}
     results["study_trajectories_per_s"] = out
 
 
