@@ -412,6 +412,22 @@ def main(argv=None) -> int:
             v <= TARGETS["nr_vs_every_tti"] for k, v in results["nr_s_per_simulated_s"].items() if k.startswith("ratio"))
     results["targets_met"] = checks
     results["slot_not_judged"] = not_judged
+    if args.json:  # first: a bench of several minutes is never lost to the printing
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    print_table(results)
+    return 0
+
+
+def _shown(value) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, tuple)):  # e.g. the rounds of a paired measurement
+        return ", ".join(format(v, ".4g") for v in value)
+    return format(value, ".4g")
+
+
+def print_table(results: dict) -> None:
+    """The bench's table of every measured number, then its targets (PASS / MISS / N/A)."""
     rows = [
         ("naive reference [ns / element / TTI]", results["naive_ns_per_element_tti"]),
         ("nfsim kernel [ns / element / TTI]", results["kernel_ns_per_element_tti"]),
@@ -435,20 +451,17 @@ def main(argv=None) -> int:
           for k, v in results.get("predictive_s_per_simulated_s", {}).items()],
         *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"{k[6:]} / every_tti", v)
           for k, v in results.get("nr_s_per_simulated_s", {}).items()],
-        *[(f"study {k} [trajectories / s]" if k != "ratio" else "study 2 / 1 workers", v)
+        *[(f"study {k} [trajectories / s]" if k.startswith("workers") else f"study 2 / 1 workers ({k})", v)
           for k, v in results.get("study_trajectories_per_s", {}).items()],
         ("bench wall time [s]", results["bench_wall_s"]),
     ]
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
-        print(f"{name:<{width}}  {value if isinstance(value, str) else format(value, '.4g')}")
-    for name, ok in checks.items():
+        print(f"{name:<{width}}  {_shown(value)}")
+    for name, ok in results["targets_met"].items():
         print(f"{'PASS' if ok else 'MISS'}  {name}")
-    for label in not_judged:
+    for label in results["slot_not_judged"]:
         print(f"N/A   slot within 1.5x of its compiled floor: {label} (its per-TTI gains are most of the event loop)")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
-    return 0
 
 
 if __name__ == "__main__":
