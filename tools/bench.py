@@ -270,19 +270,36 @@ def bench_cell(results, quick):
     link = nfsim.LinkConfig(r0=25.0, duration=1.0)
     repeats = 1 if quick else 3
     out = {}
+    cells = {}
     for k in (1, 8, 64):
-        cell = CellConfig(link, users=k, layout="same", scheduler="edf")
+        cell = cells[k] = CellConfig(link, users=k, layout="same", scheduler="edf")
         ue_s = sum(len(r.tti_columns["gain"]) for r in simulate_cell(cell, seed=7).runs) * link.tti
         out[f"cell_k{k}"] = best(lambda: simulate_cell(cell, seed=7), repeats) / ue_s
         tracemalloc.start()
         simulate_cell(cell, seed=7)
         out[f"peak_bytes_per_ue_k{k}"] = tracemalloc.get_traced_memory()[1] / k
         tracemalloc.stop()
-    cell = CellConfig(link, users=64, layout="same")
-    alone_s = sum(nfsim.simulate(cfg, seed=ue_seed(7, u)).summary["duration_s"] for u, cfg in enumerate(cell.configs))
-    out["alone_k64"] = best(lambda: [nfsim.simulate(cfg, seed=ue_seed(7, u)) for u, cfg in enumerate(cell.configs)],
-                            repeats) / alone_s
-    out["ratio_k64_vs_alone"] = out["cell_k64"] / out["alone_k64"]
+    configs = CellConfig(link, users=64, layout="same").configs
+    alone_s = sum(nfsim.simulate(cfg, seed=ue_seed(7, u)).summary["duration_s"] for u, cfg in enumerate(configs))
+
+    def cell64():
+        simulate_cell(cells[64], seed=7)
+
+    def alone():
+        for u, cfg in enumerate(configs):
+            nfsim.simulate(cfg, seed=ue_seed(7, u))
+
+    # the target's ratio from rounds of opposite order (cell, alone; alone, cell; ...): the host drifts
+    # 10-25 % within minutes, so a cell timed before its users alone can miss or meet the target by that much
+    times = {cell64: [], alone: []}
+    for i in range(1 if quick else 4):
+        for fn in ((cell64, alone) if i % 2 == 0 else (alone, cell64)):
+            t0 = time.perf_counter()
+            fn()
+            times[fn].append(time.perf_counter() - t0)
+    out["cell_k64"] = min(out["cell_k64"], min(times[cell64]) / ue_s)  # ue_s: the K = 64 cell's, from the loop
+    out["alone_k64"] = min(times[alone]) / alone_s
+    out["ratio_k64_vs_alone"] = float(np.median([(c / ue_s) / (a / alone_s) for c, a in zip(times[cell64], times[alone])]))
     results["cell_s_per_ue_simulated_s"] = out
 
 
