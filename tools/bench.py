@@ -5,7 +5,9 @@ r0 = 5 and 45 m; tools/slot_floor.py), of a simulated second (and the trajectory
 scheme's against Algorithm 2's at 5, 25 and 45 m), and a study's
 throughput with 1 and 2 Dask workers beside the machine's own 1 -> 2 process scaling of the same
 compiled loop, measured in the same run. Prints a table and writes JSON (``--json out.json``).
-Plain timing, best of a few repeats; run it on an otherwise idle machine.
+Plain timing, best of a few repeats; a comparison of two workloads (a scheme against Algorithm 2, a cell
+against its users alone, 2 workers against 1) runs in rounds of alternating order and takes the median of
+the rounds' ratios. Run it on an otherwise idle machine.
 
     python tools/bench.py --json out.json [--quick]
 """
@@ -259,7 +261,9 @@ def bench_cell(results, quick):
     """A cell's cost per UE and simulated second against its users run alone (issue 13: within 1.3x at K = 64),
     and its peak traced memory per UE (flat in K). r0 = 25 m, Algorithm 2, 1 s of motion, the "same" layout
     (so UE u is the same track whatever K), K = 1, 8, 64; "alone" runs each UE of the K = 64 cell by itself
-    (nfsim.sim.streams.ue_seed); best of 3 (1 quick)."""
+    (nfsim.sim.streams.ue_seed). Per K the best of 3 (1 quick); the K = 64 cell and its users alone also in 4
+    rounds of alternating order (1 quick), whose median ratio is ``ratio_k64_vs_alone``: ``cell_k64`` is the best
+    of all its 7 timings and ``alone_k64`` of its 4, so their quotient need not be that ratio."""
     import tracemalloc
 
     if not hasattr(nfsim, "CellConfig"):  # the code before issue 13
@@ -342,6 +346,8 @@ def bench_machine_scaling(results, quick):
 
 
 def bench_study(results, quick):
+    """The paper_r0 study's trajectories per second on 1 and 2 workers, two rounds of opposite order (one
+    quick); ``ratio`` is the median of the rounds' 2 / 1 ratios, ``workers_*`` the best rate of each."""
     from nfsim.study import load_scenario, run_study
 
     root = Path(__file__).resolve().parents[1]
