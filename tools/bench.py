@@ -274,11 +274,11 @@ def bench_cell(results, quick):
     link = nfsim.LinkConfig(r0=25.0, duration=1.0)
     repeats = 1 if quick else 3
     out = {}
-    cells = {}
+    cells, ue_s = {}, {}  # per K: the cell and its UE-seconds
     for k in (1, 8, 64):
         cell = cells[k] = CellConfig(link, users=k, layout="same", scheduler="edf")
-        ue_s = sum(len(r.tti_columns["gain"]) for r in simulate_cell(cell, seed=7).runs) * link.tti
-        out[f"cell_k{k}"] = best(lambda: simulate_cell(cell, seed=7), repeats) / ue_s
+        ue_s[k] = sum(len(r.tti_columns["gain"]) for r in simulate_cell(cell, seed=7).runs) * link.tti
+        out[f"cell_k{k}"] = best(lambda: simulate_cell(cell, seed=7), repeats) / ue_s[k]
         tracemalloc.start()
         simulate_cell(cell, seed=7)
         out[f"peak_bytes_per_ue_k{k}"] = tracemalloc.get_traced_memory()[1] / k
@@ -301,9 +301,10 @@ def bench_cell(results, quick):
             t0 = time.perf_counter()
             fn()
             times[fn].append(time.perf_counter() - t0)
-    out["cell_k64"] = min(out["cell_k64"], min(times[cell64]) / ue_s)  # ue_s: the K = 64 cell's, from the loop
+    out["cell_k64"] = min(out["cell_k64"], min(times[cell64]) / ue_s[64])
     out["alone_k64"] = min(times[alone]) / alone_s
-    out["ratio_k64_vs_alone"] = float(np.median([(c / ue_s) / (a / alone_s) for c, a in zip(times[cell64], times[alone])]))
+    out["ratio_k64_vs_alone"] = float(np.median([(c / ue_s[64]) / (a / alone_s)
+                                                 for c, a in zip(times[cell64], times[alone])]))
     results["cell_s_per_ue_simulated_s"] = out
 
 
