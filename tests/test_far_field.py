@@ -99,6 +99,25 @@ def test_bad_directions_are_refused_in_one_line():
         FarFieldGain(nfsim.DMA(), float("nan"), 0.0)
 
 
+def test_a_trusted_plan_shares_the_arrays_and_gives_the_same_gains_bit_for_bit():
+    # FarFieldGain.trusted (the simulator's plan of a PlaneWave beam) skips the checks and reuses the
+    # per-array constants; its gains must be the validated plan's exactly, its arrays read-only
+    dma = nfsim.DMA(n_microstrips=5, n_elements=37, attenuation=1.5)
+    rng = np.random.default_rng(11)
+    r, phi = rng.uniform(2, 60, 50), rng.uniform(0.4, 2.7, 50)
+    for active in (None, (3, 11), [5, 37]):
+        ux, uz = float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.5, -0.01))
+        checked = FarFieldGain(dma, ux, uz, active)
+        key = None if active is None else tuple(active)
+        trusted = FarFieldGain.trusted(dma, ux, uz, key)
+        assert np.array_equal(checked.gains(r, phi), trusted.gains(r, phi))
+        assert trusted._bx is checked._bx and not trusted._w.flags.writeable
+        assert np.allclose(trusted.gains(r, phi), far_field_gain(dma, r, phi, ux, uz, active), rtol=0, atol=1e-9)
+    # a sub-aperture larger than the array is refused by name, on the trusted path too
+    with pytest.raises(nfsim.NfsimValueError, match=r"'active' strips must be an integer in \[1, 5\] \(got 6\)"):
+        FarFieldGain.trusted(dma, 0.1, -0.2, (6, 3))
+
+
 def test_a_ue_served_by_a_plane_wave_gets_its_exact_gain_per_tti():
     # a scheme whose decisions carry PlaneWave beams: the UE's per-TTI gain is far_field_gain at its true
     # positions (here a UE standing still on the beam's own direction in the far field: the SSB beam's gain)

@@ -166,6 +166,34 @@ def _ff_gains(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma
         out[p] = min((sr * sr + si * si) / norm, 1.0)
 
 
+_PLANE_CONSTANTS: dict = {}
+
+
+def _plane_constants(dma: DMA, active) -> tuple:
+    """The direction-independent arrays of :func:`_ff_gains` and :func:`_ff_bank` for an array and sub-aperture.
+
+    Computed once per (dma, active) and kept read-only: an NR run builds a plan for every beam it
+    serves (two a slot), and these arrays were ~90 % of a plan's construction.
+    """
+    key = (dma, active)
+    c = _PLANE_CONSTANTS.get(key)
+    if c is None:
+        lam = dma.wavelength
+        pos = dma.element_positions
+        arrays = (np.ascontiguousarray(pos[:, 0] / (lam * lam)),
+                  np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam)),
+                  np.ascontiguousarray(pos[:, 0] / lam),
+                  np.ascontiguousarray((pos[:, 2] - array_centre_height(dma)) / lam),
+                  np.ascontiguousarray(dma.amplitude_taper * aperture_mask(dma, active)))  # elements off weigh 0
+        for a in arrays:
+            a.setflags(write=False)
+        c = (1.0 / (lam * lam), *arrays, float(np.sum(dma.amplitude_taper)) ** 2)
+        if len(_PLANE_CONSTANTS) > 64:
+            _PLANE_CONSTANTS.clear()
+        _PLANE_CONSTANTS[key] = c
+    return c
+
+
 class FarFieldGain:
     """The relative gain of one plane-wave beam at many UE positions: a compiled plan (``far_field_gain``'s fast path).
 
@@ -178,17 +206,21 @@ class FarFieldGain:
     def __init__(self, dma: DMA, ux: float, uz: float, active: tuple[int, int] | None = None) -> None:
         check_dma(dma)
         ux, uz = (float(v) for v in _check_direction(ux, uz))
+        aperture_mask(dma, active)  # refuses a bad sub-aperture by name
+        self._setup(dma, ux, uz, None if active is None else (int(active[0]), int(active[1])))
+
+    @classmethod
+    def trusted(cls, dma: DMA, ux: float, uz: float, active: tuple[int, int] | None = None) -> "FarFieldGain":
+        """The plan of a direction already checked (floats with u_x^2 + u_z^2 < 1: a
+        :class:`~nfsim.algorithms.tracking.PlaneWave` beam's), without the checks; ``active`` is
+        still checked against the array the first time it is seen."""
+        self = object.__new__(cls)
+        self._setup(dma, ux, uz, active)
+        return self
+
+    def _setup(self, dma: DMA, ux: float, uz: float, active) -> None:
         self.dma, self.ux, self.uz, self.active = dma, ux, uz, active
-        lam = dma.wavelength
-        pos = dma.element_positions
-        self._inv_lam2 = 1.0 / (lam * lam)
-        self._bx = np.ascontiguousarray(pos[:, 0] / (lam * lam))
-        self._bc = np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam))
-        self._xl = np.ascontiguousarray(pos[:, 0] / lam)
-        self._zl = np.ascontiguousarray((pos[:, 2] - array_centre_height(dma)) / lam)
-        taper = dma.amplitude_taper
-        self._w = np.ascontiguousarray(taper * aperture_mask(dma, active))  # elements switched off weigh 0
-        self._norm = float(np.sum(taper)) ** 2
+        self._inv_lam2, self._bx, self._bc, self._xl, self._zl, self._w, self._norm = _plane_constants(dma, active)
 
     def gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Relative gains at float64 arrays r > 0, phi of one shape (unchecked: the simulator's hot path)."""
@@ -239,9 +271,8 @@ class PlaneWaveBank:
     """
 
     def __init__(self, dma: DMA, active: tuple[int, int] | None = None) -> None:
-        check_dma(dma)
         plan = FarFieldGain(dma, 0.0, -0.5, active)  # its per-element arrays (the direction is not used)
-        self.dma, self.active, self._plan = dma, active, plan
+        self.dma, self.active, self._plan = dma, plan.active, plan
 
     def gains(self, r: float, phi: float, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
         """Relative gains at the UE (r, phi) of the beams towards (ux[b], uz[b]) (float64 arrays, unchecked)."""

@@ -140,7 +140,7 @@ class UE:
         """Segment v's plan (a PlaneWave beam), one per segment."""
         if self._plan is None or self._plan[0] != v:
             beam = self.seg_beam[v]
-            self._plan = (v, FarFieldGain(self.dma, beam.ux, beam.uz, beam.active))
+            self._plan = (v, FarFieldGain.trusted(self.dma, beam.ux, beam.uz, beam.active))  # PlaneWave checked it
         return self._plan[1]
 
     def _write(self, v: int, a: int, e: int) -> None:

@@ -458,11 +458,15 @@ class NRPolicy:
                 self._ssb_sweep = BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time,
                                             resource_elements=SSS_RESOURCE_ELEMENTS, active=cb.active)
             return self._ssb_sweep
-        sweep = self._csi_sweeps.get(state.ssb_best)
+        return self._csi_sweep(state.ssb_best)
+
+    def _csi_sweep(self, best: int) -> BeamSweep:
+        """The P-2 sweep of SSB beam ``best``'s cell (:func:`refinement_directions`), built once per beam."""
+        sweep = self._csi_sweeps.get(best)
         if sweep is None:
-            ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
-            sweep = self._csi_sweeps[state.ssb_best] = BeamSweep(
-                "csi_rs", ux, uz, beam_time=self.csi_beam_time, resource_elements=p.csi_rs_resource_elements,
+            ux, uz = refinement_directions(self.codebook, best, self.csi_rows, self.csi_cols)
+            sweep = self._csi_sweeps[best] = BeamSweep(
+                "csi_rs", ux, uz, beam_time=self.csi_beam_time, resource_elements=self.params.csi_rs_resource_elements,
                 focused=self.near)
         return sweep
 
@@ -499,8 +503,8 @@ class NRPolicy:
                 new = new.replace(ux=float(cb.ux[b]), uz=float(cb.uz[b]), refined=False)
                 beam = PlaneWave(new.ux, new.uz, cb.active)
             return self._decision(new, k, served_from, self.report_ttis, beam, {"nr_beam": float(b)})
-        ux, uz = refinement_directions(cb, state.ssb_best, self.csi_rows, self.csi_cols)
-        new = state.replace(ux=float(ux[b]), uz=float(uz[b]), refined=True, trigger_csi=False)
+        sweep = self._csi_sweep(state.ssb_best)  # the directions the UE measured
+        new = state.replace(ux=float(sweep.ux[b]), uz=float(sweep.uz[b]), refined=True, trigger_csi=False)
         return self._decision(new, k, served_from, self.report_ttis, self._beam(new.ux, new.uz),
                               {"nr_beam": float(state.ssb_best * 100 + b)})
 
