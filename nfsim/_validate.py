@@ -12,7 +12,8 @@ import numbers
 import numpy as np
 
 __all__ = ["NfsimValueError", "NfsimTypeError", "as_float_array", "check_real", "check_scalar", "check_int",
-           "check_fraction", "check_rng", "check_choice", "check_keys", "short_repr"]
+           "check_fraction", "check_rng", "check_choice", "check_keys", "short_repr", "check_input_file",
+           "check_input_folder", "check_output_file", "check_output_folder"]
 
 
 class NfsimValueError(ValueError):
@@ -197,3 +198,148 @@ def check_keys(what: str, given, known) -> None:
     if unknown:
         listed = ", ".join(sorted(known)) or "none"
         raise NfsimTypeError(f"unknown {what} {short_repr(unknown[0])} (known: {listed})")
+
+
+# -- paths: checked before any work, each refusal naming the option (or parameter) and the path ------------------
+def _path(name: str, path) -> str:
+    import os
+
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise NfsimTypeError(f"'{name}' must be a path (got {short_repr(path)})")
+    text = os.fspath(path)
+    if not isinstance(text, str) or not text.strip():
+        _fail(name, "a path", text)
+    if "\0" in text:
+        _fail(name, "a path without NUL characters", text)
+    return text
+
+
+def _bad_path(name: str, rule: str, text: str, why: str):
+    raise NfsimValueError(f"'{name}' must be {rule} (got {short_repr(text)}: {why})")
+
+
+def _name_fits(name: str, text: str) -> None:
+    """Refuse a path the file system cannot hold (a component or the whole name too long)."""
+    import errno
+    import os
+
+    try:
+        os.stat(text)
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            _bad_path(name, "a path the file system accepts", text, exc.strerror or "File name too long")
+
+
+def _exists(p) -> bool:
+    """Path.exists() that turns an unusable name (too long, a component that is a file...) into False."""
+    try:
+        return p.exists()
+    except (OSError, ValueError):
+        return False
+
+
+def _is_dir(p) -> bool:
+    try:
+        return p.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
+def check_input_file(name: str, path):
+    """A file to read: it exists, is a file (not a folder) and can be opened. Returns it as a Path."""
+    import os
+    from pathlib import Path
+
+    text = _path(name, path)
+    p = Path(text)
+    rule = "a readable file"
+    if not _exists(p):
+        _bad_path(name, rule, text, "no such file")
+    if _is_dir(p):
+        _bad_path(name, rule, text, "a folder")
+    if not p.is_file():
+        _bad_path(name, rule, text, "not a regular file")
+    try:
+        with open(p, "rb") as f:
+            f.read(1)
+    except OSError as exc:
+        _bad_path(name, rule, text, exc.strerror or type(exc).__name__)
+    if not os.access(p, os.R_OK):  # pragma: no cover - open() above refuses first
+        _bad_path(name, rule, text, "permission denied")
+    return p
+
+
+def check_input_folder(name: str, path):
+    """A folder to read from: it exists and is a folder. Returns it as a Path."""
+    from pathlib import Path
+
+    text = _path(name, path)
+    p = Path(text)
+    if not _exists(p):
+        _bad_path(name, "an existing folder", text, "no such folder")
+    if not _is_dir(p):
+        _bad_path(name, "a folder", text, "a file")
+    return p
+
+
+def _writable_folder(p) -> str | None:
+    """Why nfsim cannot create files in the existing folder ``p`` (None if it can)."""
+    import os
+
+    if not _is_dir(p):
+        return f"{p} is a file, not a folder"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return f"the folder {p} is not writable"
+    return None
+
+
+def check_output_file(name: str, path, *, suffix: str | None = None):
+    """A file to write: not a folder, in an existing folder that is writable (``suffix``: the ending it needs).
+
+    An existing file is overwritten, so it must be writable too. Returns it as a Path.
+    """
+    import os
+    from pathlib import Path
+
+    text = _path(name, path)
+    _name_fits(name, text)
+    p = Path(text)
+    if _is_dir(p):
+        _bad_path(name, "a file to write", text, "a folder")
+    if suffix is not None and p.suffix.lower() != suffix:
+        _bad_path(name, f"a file name ending in {suffix}", text, f"it does not end in {suffix}")
+    parent = p.parent
+    if not _exists(parent):
+        _bad_path(name, "a file in an existing folder", text, f"there is no folder {parent}")
+    why = _writable_folder(parent)
+    if why is not None:
+        _bad_path(name, "a file in a writable folder", text, why)
+    if _exists(p) and not os.access(p, os.W_OK):
+        _bad_path(name, "a file nfsim can write", text, "the existing file is not writable")
+    return p
+
+
+def check_output_folder(name: str, path):
+    """A folder to write into, created if missing: an existing writable folder, or one whose nearest
+    existing parent is a writable folder. Returns it as a Path."""
+    from pathlib import Path
+
+    text = _path(name, path)
+    _name_fits(name, text)
+    p = Path(text)
+    if _exists(p):
+        if not _is_dir(p):
+            _bad_path(name, "a folder", text, "a file")
+        why = _writable_folder(p)
+        if why is not None:
+            _bad_path(name, "a writable folder", text, why)
+        return p
+    ancestor = p.parent
+    while not _exists(ancestor) and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not _is_dir(ancestor):
+        _bad_path(name, "a folder nfsim can create", text, f"{ancestor} is a file, not a folder")
+    why = _writable_folder(ancestor)
+    if why is not None:
+        _bad_path(name, "a folder nfsim can create", text, why)
+    return p

@@ -4,6 +4,7 @@ beam analysis of a DMA; ``nfsim simulate`` runs one link; ``nfsim view`` replays
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 
 import numpy as np
@@ -66,12 +67,26 @@ def main(argv: list[str] | None = None) -> int:
         argv = ["compare"]
     elif argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["report", *argv]
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_joined_negative_pairs(argv))
     try:
         return args.func(args)
     except (NfsimValueError, NfsimTypeError) as exc:
         print(f"nfsim: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
+
+
+def _joined_negative_pairs(argv: list[str]) -> list[str]:
+    """``--block -1,0.1`` as ``--block=-1,0.1``: argparse takes a value starting with '-' that is not one number for
+    an option and refuses it as "expected one argument"; joined, the value reaches its own check."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] == "--block" and i + 1 < len(argv) and re.fullmatch(r"-[\d.]\S*", argv[i + 1]):
+            out.append(f"--block={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
 
 
 def one_line(text: str) -> str:

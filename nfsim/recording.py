@@ -38,6 +38,7 @@ simulator can hand any finished run to any recorder.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -289,7 +290,8 @@ class RerunRecorder:
     Parameters
     ----------
     path : str or Path
-        The ``.rrd`` file to write (overwritten).
+        The ``.rrd`` file to write (overwritten once the recording is complete: it is written to a
+        temporary file in the same folder first, so the path never holds a half-written recording).
     application_id : str
         Rerun application id (the viewer groups recordings by it).
     """
@@ -305,14 +307,7 @@ class RerunRecorder:
         s = cell.summary
         rec = rr.RecordingStream(self.application_id,
                                  recording_id=f"cell-{s['n_users']}-{s['scheduler']}-seed_{cell.seed}")
-        rec.save(self.path, default_blueprint=_cell_blueprint(s["n_users"]))
-        self._rec, self._rr = rec, rr
-        try:
-            _log_cell(cell, self)
-            rec.flush()
-        finally:
-            rec.disconnect()
-            self._rec = self._rr = None
+        self._write(rr, rec, _cell_blueprint(s["n_users"]), lambda: _log_cell(cell, self))
 
     def record(self, run) -> None:
         import rerun as rr
@@ -320,14 +315,28 @@ class RerunRecorder:
         s = run.summary
         rec = rr.RecordingStream(self.application_id,
                                  recording_id=f"{s['scheme']}-r0_{s['r0_m']:g}-seed_{s['seed']}")
-        rec.save(self.path, default_blueprint=_blueprint(run))
-        self._rec, self._rr = rec, rr
+        self._write(rr, rec, _blueprint(run), lambda: _log_run(run, self))
+
+    def _write(self, rr, rec, blueprint, log) -> None:
+        """Log into a temporary file beside the target and rename it there once complete: the path never holds
+        a half-written recording (an error or Ctrl-C leaves it as it was). Raises OSError if it cannot write."""
+        tmp = self.path.with_name(f".tmp-{self.path.name}-{os.getpid()}")
         try:
-            _log_run(run, self)
-            rec.flush()
-        finally:
-            rec.disconnect()
-            self._rec = self._rr = None
+            try:
+                rec.save(tmp, default_blueprint=blueprint)
+            except RuntimeError as exc:  # rerun's "Failed to create file: ..."
+                raise OSError(f"cannot write the recording {self.path}: {exc}") from None
+            self._rec, self._rr = rec, rr
+            try:
+                log()
+                rec.flush()
+            finally:
+                rec.disconnect()
+                self._rec = self._rr = None
+            os.replace(tmp, self.path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
 
     # the sink interface -------------------------------------------------------------------
     def _index(self, ttis, tti_s):

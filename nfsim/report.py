@@ -6,13 +6,17 @@ import numpy as np
 import pandas as pd
 
 from . import physics as ph
-from ._validate import check_real
+from ._validate import NfsimValueError, check_real, check_scalar
 
-__all__ = ["dma_summary", "range_table", "format_report"]
+__all__ = ["dma_summary", "range_table", "format_report", "REPORT_DISTANCES"]
+
+REPORT_DISTANCES = (5.0, 15.0, 25.0, 35.0, 45.0)  # r0 [m] of the report's table
 
 
 def dma_summary(dma: ph.DMA, kappa: float = 0.5, delta: float = 0.99) -> pd.DataFrame:
     """Scalar properties of the array: sizes, region boundaries, a_kappa, r_lim, eta (Secs. 2-4)."""
+    kappa = check_scalar("kappa", kappa, gt=0.0, lt=1.0)
+    delta = check_scalar("delta", delta, gt=0.0, lt=1.0)  # a_delta is a_kappa at delta: named before it is asked
     rows = [
         ("elements N = Nm x Ne", f"{dma.n_total} = {dma.n_microstrips} x {dma.n_elements}", ""),
         ("aperture D (diagonal)", f"{dma.aperture:.4f}", "m"),
@@ -31,7 +35,7 @@ def dma_summary(dma: ph.DMA, kappa: float = 0.5, delta: float = 0.99) -> pd.Data
     return pd.DataFrame(rows, columns=["quantity", "value", "unit"])
 
 
-def range_table(dma: ph.DMA, r0=(5.0, 15.0, 25.0, 35.0, 45.0), *, phi: float = np.pi / 2, kappa: float = 0.5,
+def range_table(dma: ph.DMA, r0=REPORT_DISTANCES, *, phi: float = np.pi / 2, kappa: float = 0.5,
                 delta: float = 0.99, speed: float = 10.0, tx_power_dbm: float = 5.0,
                 noise_dbm: float = -94.0) -> pd.DataFrame:
     """Per-distance beam analysis: depth of focus, beam width, c_kappa, T_c, S_r,UB and SNR."""
@@ -58,11 +62,27 @@ def range_table(dma: ph.DMA, r0=(5.0, 15.0, 25.0, 35.0, 45.0), *, phi: float = n
 
 def format_report(dma: ph.DMA, *, phi: float = np.pi / 2, kappa: float = 0.5, delta: float = 0.99,
                   speed: float = 10.0) -> str:
-    """The text of ``nfsim report``: the array summary and the per-distance table."""
+    """The text of ``nfsim report``: the array summary and the per-distance table.
+
+    The table's distances are :data:`REPORT_DISTANCES` beyond the array centre's distance from the
+    UE plane, |z0 + (N_e - 1) d_e / 2| (no UE is nearer); those within it are left out, and said so.
+    """
+    offset = abs(dma.centre_offset)
+    distances = tuple(r for r in REPORT_DISTANCES if r > offset)
+    if not distances:
+        raise NfsimValueError(
+            f"'height' + ('elements' - 1) x element spacing / 2, the array centre's distance from the UE plane, must be "
+            f"< {REPORT_DISTANCES[-1]:g} m, the report's farthest r0 (got {offset:.6g} m: height {dma.height:g} m, "
+            f"elements {dma.n_elements}, element spacing {dma.element_spacing:g} m)")
     head = dma_summary(dma, kappa, delta).to_string(index=False)
-    table = range_table(dma, phi=phi, kappa=kappa, delta=delta, speed=speed)
+    table = range_table(dma, distances, phi=phi, kappa=kappa, delta=delta, speed=speed)
     body = table.to_string(index=False, float_format=lambda v: f"{v:.4g}")
+    left_out = [r for r in REPORT_DISTANCES if r not in distances]
+    note = ""
+    if left_out:
+        note = (f"(r0 = {', '.join(f'{r:g}' for r in left_out)} m left out: the array centre is {offset:.4g} m from the "
+                "UE plane, and no UE is nearer)\n")
     return (
         f"{dma}\n\n{head}\n\nBeam analysis at phi = {phi:.4f} rad, kappa = {kappa:g}, delta = {delta:g}, "
-        f"u = {speed:g} m/s\n{body}\n"
+        f"u = {speed:g} m/s\n{body}\n{note}"
     )

@@ -285,7 +285,13 @@ def test_an_unwritable_output_folder_is_one_line(tmp_path, where):
     proc = _nfsim(path, out, "--workers", "0")
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert lines[0].startswith(f"nfsim: error: cannot create the output folder {out}: ")
+    if where == "under_a_file":  # refused before any work, naming the option
+        assert lines[0] == (f"nfsim: error: '--out' must be a folder nfsim can create (got {str(out)!r}: "
+                            f"{tmp_path / 'file'} is a file, not a folder)")
+        assert not (tmp_path / "file" / "out").exists()
+    else:  # root may write to /proc as far as access(2) knows: then mkdir refuses it
+        assert lines[0].startswith((f"nfsim: error: cannot create the output folder {out}: ",
+                                    f"nfsim: error: '--out' must be a folder nfsim can create (got '{out}': ")), lines
 
 
 def _nfsim_with_file_size_limit(limit: int, path, out, *args) -> subprocess.CompletedProcess:

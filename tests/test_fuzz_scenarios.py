@@ -260,6 +260,73 @@ def test_documents_that_used_to_start_a_doomed_study_are_refused(case, monkeypat
     assert check_document(SMALL.replace(old, new).encode(), monkeypatch) == "refused"
 
 
+# accepted, then every task (or every task of one point) failed at run time with a message naming another field
+DOOMED_AT_RUN_TIME = {
+    "speed": ("duration = 0.08", "speed = 1e9", "'speed' must be <= 1.414e+05 m/s at 'tti' = 0.0005 s (got 1000000000.0)"),
+    "swept_speed": ("r0 = [15.0, 35.0]", "speed = [10.0, 1e9]", "[sweep] at speed=1000000000.0: 'speed' must be <= "),
+    "tti": ("duration = 0.08", "tti = 10.0", "'speed' must be <= 7.071 m/s at 'tti' = 10 s (got 10.0)"),
+    "duration": ("duration = 0.08", "duration = 1e-4", "[link] 'duration' must be >= 0.001 s, 3 TTIs of 0.0005 s"),
+    "min_range": ("duration = 0.08", "duration = 0.08\nmin_range = 1000.0",
+                  "'min_range' must be below the scenario point's distance from the array axis"),
+    "circle": ("duration = 0.08", "duration = 0.08\ntrajectory = 'circle'\nspeed = 1000.0",
+               "'speed' x 'track_duration' must be < "),
+    "straight": ("duration = 0.08", "duration = 0.08\ntrajectory = 'straight'\nheading = -1.5\nspeed = 100.0",
+                 "'speed' x 'track_duration' must be < 14.96 m on this heading"),
+    "pilots": ("duration = 0.08", "duration = 0.08\npilots = 1000000",
+               "'pilots' must be <= 80000 (got 1000000): a burst of 1000000 pilots of 1e-06 s lasts 1 s"),
+    "cell": ("duration = 0.08", "speed = 1e6\n[cell]\nusers = 3", "'speed' must be <= 1.334e+05 m/s"),
+    "unused_scheme_table": ("duration = 0.08", "duration = 0.08\n[schemes.nr]\nfilter_coefficient = 10",
+                            "[schemes.nr] 'filter_coefficient' must be one of fc0, fc1,"),
+    "plugin_path": ('name = "small"', 'name = "small"\nplugins = ["/tmp/myschemes.py"]',
+                    "'study.plugins' must be a list of importable module names, e.g. 'mypackage.schemes', not file paths"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DOOMED_AT_RUN_TIME))
+def test_documents_whose_tasks_all_failed_are_refused_naming_the_field(case, monkeypatch):
+    old, new, message = DOOMED_AT_RUN_TIME[case]
+    assert old in SMALL
+    text = SMALL.replace(old, new)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scenario.toml"
+        path.write_text(text)
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path)
+    assert message in str(info.value), str(info.value)
+    assert check_document(text.encode(), monkeypatch) == "refused"
+
+
+# accepted, then ran something else than the file says: a table dropped unseen, one point run twice
+SILENTLY_MISREAD = {
+    "link_scheme_options": ("duration = 0.08", "duration = 0.08\nscheme_options = {nr = {filter_coefficient = 10}}",
+                            "'link.scheme_options' is not allowed here (use a [schemes.<name>] table per scheme)"),
+    "two_spellings": ('"adaptive", "fixed"', '"nr"', "'sweep.nr.filter_coefficient' must be a list without repeats "
+                                                      "(got ['fc3', 3])"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SILENTLY_MISREAD))
+def test_documents_that_ran_something_else_are_refused(case, monkeypatch):
+    old, new, message = SILENTLY_MISREAD[case]
+    text = SMALL.replace(old, new)
+    if case == "two_spellings":
+        text = text.replace("r0 = [15.0, 35.0]", '"nr.filter_coefficient" = ["fc3", 3]')
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scenario.toml"
+        path.write_text(text)
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path)
+    assert message in str(info.value), str(info.value)
+    assert check_document(text.encode(), monkeypatch) == "refused"
+
+
+def test_the_3gpp_name_of_an_nr_field_and_a_byte_order_mark_are_accepted(monkeypatch):
+    text = SMALL.replace('"adaptive", "fixed"', '"nr"').replace("duration = 0.08", "duration = 0.08\n[schemes.nr]\n"
+                                                                                      "filter_coefficient = 'fc3'")
+    assert check_document(text.encode(), monkeypatch) == "accepted"
+    assert check_document("\ufeff".encode() + SMALL.encode(), monkeypatch) == "accepted"  # as some editors save it
+
+
 def test_the_fuzzer_reaches_both_outcomes():
     """Guard against a generator that only ever produces refused (or accepted) documents."""
     if FOUND["accepted"] + FOUND["refused"] < 50:
@@ -297,7 +364,8 @@ def test_refused_documents_in_a_real_process(tmp_path, text):
 LEGAL = {  # unusual but legal values: each document below must load and run to the end
     "study": {"name": st.text(min_size=1, max_size=30).filter(str.isprintable), "seed": st.integers(0, 2**63 - 1),
               "description": st.text(max_size=50)},
-    "link": {"kappa": st.floats(0.05, 0.95), "delta": st.floats(0.9, 0.999), "pilots": st.integers(1, 10**6),
+    # pilots: a burst of N_p pilots of 1 us must end within the 80 ms run (a longer one is refused)
+    "link": {"kappa": st.floats(0.05, 0.95), "delta": st.floats(0.9, 0.999), "pilots": st.integers(1, 50_000),
              "speed": st.floats(2.0, 50.0), "outage_gain": st.floats(0.0, 0.9), "phi0": st.floats(0.5, 2.6),
              "tx_power_dbm": st.floats(-30.0, 40.0), "blockage_rate": st.floats(0.0, 100.0),
              "angular": st.sampled_from(["closed", "exact"]), "grid_rule": st.sampled_from(["covering", "published"]),

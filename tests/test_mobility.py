@@ -109,7 +109,7 @@ def test_straight_track_has_constant_velocity(dma):
     r, phi = tr.polar(0.0)
     assert math.isclose(float(dma.r0_from_r(r)), 25.0) and math.isclose(float(phi), np.pi / 2)
     np.testing.assert_allclose(np.arctan2(np.diff(y), np.diff(x)), 0.3, atol=1e-12)
-    with pytest.raises(ValueError, match="'track_duration' must keep the straight track in front of the array"):
+    with pytest.raises(ValueError, match=r"'speed' x 'track_duration' must be < 4.77 m on this heading, to keep the straight track in front of the array \(y > 0\) \(got 10.0 m/s x 2.0 s"):
         straight_trajectory(dma, 5.0, speed=10.0, duration=2.0, heading=-np.pi / 2)
 
 
@@ -122,7 +122,7 @@ def test_circle_track_keeps_its_range(dma):
     x, y = tr.position(t)
     np.testing.assert_allclose(np.hypot(x, y), r, rtol=1e-12)
     assert math.isclose(tr.length, 10.0) and math.isclose(float(phi[-1] - phi[0]), 10.0 / r[0])
-    with pytest.raises(ValueError, match="'track_duration' must keep the circle inside phi in"):
+    with pytest.raises(ValueError, match=r"'speed' x 'track_duration' must be < 7.493 m from phi0 = 1.571 rad at range 4.77 m, to keep the circle inside phi in \(0, pi\) \(got 10.0 m/s x 2.0 s"):
         circle_trajectory(dma, 5.0, speed=10.0, duration=2.0)
 
 

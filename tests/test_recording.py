@@ -116,6 +116,32 @@ def test_recorders_follow_the_protocol(tmp_path):
     assert len(beam) == 101  # the genie's beam follows the UE in every TTI
 
 
+def test_a_recording_that_fails_midway_leaves_the_path_as_it_was(tmp_path, monkeypatch):
+    import nfsim.recording
+
+    run = simulate(LinkConfig(scheme="genie", duration=0.05), seed=1)
+    path = tmp_path / "run.rrd"
+    path.write_bytes(b"the previous recording")
+
+    def interrupted(run, sink):
+        raise KeyboardInterrupt  # Ctrl-C while the run is being logged
+
+    monkeypatch.setattr(nfsim.recording, "_log_run", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        RerunRecorder(path).record(run)
+    assert path.read_bytes() == b"the previous recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no half-written temporary file either
+    monkeypatch.undo()
+    RerunRecorder(path).record(run)  # complete: replaced at once
+    assert path.read_bytes()[:4] == b"RRF2" and sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_a_recording_that_cannot_be_created_is_an_os_error(tmp_path):
+    run = simulate(LinkConfig(scheme="genie", duration=0.05), seed=1)
+    with pytest.raises(OSError, match="cannot write the recording"):
+        RerunRecorder(tmp_path / "gone" / "run.rrd").record(run)
+
+
 def test_a_predictive_run_records_its_predicted_track_ellipses_and_search_regions(tmp_path, monkeypatch_module):
     path = tmp_path / "predictive.rrd"
     memory = MemoryRecorder()

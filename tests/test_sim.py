@@ -312,6 +312,11 @@ def test_adaptive_keeps_kappa_on_30_bezier_trajectories():
         (dict(trajectory="spiral"), "'trajectory' must be one of bezier, straight, circle (got 'spiral')"),
         (dict(blockages=((0.1, -1.0),)), "'blockages duration' must be > 0 (got -1.0)"),
         (dict(t_fix=0.0), "'t_fix' must be > 0 (got 0.0)"),
+        (dict(duration=1e-4), "'duration' must be >= 0.001 s, 3 TTIs of 0.0005 s (got 0.0001)"),
+        (dict(duration=0.05, tti=0.05), "'duration' must be >= 0.1 s, 3 TTIs of 0.05 s (got 0.05)"),
+        (dict(dma=nfsim.DMA(n_elements=100_000)), "'r0' must be > 250.998 (got 25.0): no UE is nearer the array centre "
+                                                  "than the UE plane is, 250.998 m away (|z0 + (N_e - 1) d_e / 2| with "
+                                                  "z0 = 1 m, N_e = 100000, d_e = 0.005 m)"),
     ],
 )
 def test_bad_config_values_name_field_rule_and_value(kwargs, message):
@@ -327,6 +332,40 @@ def test_config_from_dict_refuses_unknown_keys_and_round_trips():
     assert LinkConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(TypeError, match="unknown LinkConfig field 'r00'"):
         cfg.replace(r00=3)
+
+
+def test_a_run_too_short_names_the_field_that_made_it_so(tmp_path):
+    from nfsim.sim import check_track, sampled_trajectory
+
+    with pytest.raises(ValueError) as info:  # the track's duration is its length / speed
+        simulate(LinkConfig(speed=1e9), seed=1)
+    assert str(info.value) == ("'speed' must be <= 2.405e+04 m/s on this track at 'tti' = 0.0005 s (got 1000000000.0): "
+                               "its 24.05 m would last 2.4e-08 s, less than 3 TTIs")
+    with pytest.raises(ValueError, match=r"^'track_duration' must be >= 0.001 s, 3 TTIs of 0.0005 s \(got 0.0002\)$"):
+        simulate(LinkConfig(trajectory="straight", track_duration=2e-4), seed=1)
+    short = sampled_trajectory([0.0, 2e-4], [0.0, 1.0], [20.0, 20.0])
+    with pytest.raises(ValueError, match=r"^'trajectory' must last at least 0.001 s, 3 TTIs of 0.0005 s \(got a track "
+                                         r"of 0.0002 s\)$"):
+        simulate(LinkConfig(), seed=1, trajectory=short)
+    # before any work, without a draw (the scenario loader checks every point so)
+    with pytest.raises(ValueError, match=r"^'speed' must be <= 1.414e\+05 m/s at 'tti' = 0.0005 s \(got 1000000000.0\)"):
+        check_track(LinkConfig(speed=1e9))
+    with pytest.raises(ValueError, match="'min_range' must be below the scenario point's distance"):
+        check_track(LinkConfig(min_range=1000.0))
+    with pytest.raises(ValueError, match=r"'pilots' must be <= 2000 \(got 1000000\)"):
+        check_track(LinkConfig(trajectory="circle", duration=2e-3, pilots=10**6))
+    check_track(LinkConfig())
+
+
+def test_a_record_that_cannot_be_written_is_refused_before_the_run(tmp_path, monkeypatch):
+    import nfsim.sim.engine as engine
+
+    monkeypatch.setattr(engine, "_run_cell", lambda *a, **k: pytest.fail("the run started"))
+    for bad in (tmp_path / "no" / "run.rrd", tmp_path, tmp_path / "run.txt"):
+        with pytest.raises(ValueError, match=r"^'record' must be "):
+            simulate(LinkConfig(duration=0.05), seed=1, record=bad)
+    with pytest.raises(ValueError, match=r"^'record' must be a file in an existing folder"):
+        simulate(nfsim.CellConfig(LinkConfig(duration=0.05), users=2), seed=1, record=tmp_path / "no" / "c.rrd")
 
 
 def test_run_level_errors():

@@ -9,7 +9,7 @@
 from .base_station import BaseStation, FrontEnd
 from .cell import CELL_FIELDS, UE_FIELDS, CellConfig, CellResult
 from .config import TRAJECTORIES, LinkConfig
-from .engine import make_policy, make_trajectory, run_streams, simulate, simulate_cell
+from .engine import check_track, make_policy, make_trajectory, min_run_duration, run_streams, simulate, simulate_cell
 from .mobility import (
     CircleTrajectory,
     PolylineTrajectory,
@@ -39,6 +39,8 @@ __all__ = [
     "simulate",
     "make_policy",
     "make_trajectory",
+    "check_track",
+    "min_run_duration",
     "run_streams",
     "ue_streams",
     "RunResult",

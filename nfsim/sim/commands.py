@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 import tomllib
 
 import pandas as pd
 
+from .._validate import NfsimTypeError, NfsimValueError, check_output_file
 from ..algorithms.tracking import get_scheme, scheme_names, schemes
 from .cell import CellConfig
 from .config import TRAJECTORIES, LinkConfig
@@ -49,12 +51,35 @@ CELL_COLUMNS = ("share_users_ok", "worst_frac_below_kappa", "mean_gain", "p05_ga
 CELL_SCHEMES = ("adaptive", "predictive")
 
 
+def _scheme_option_fields(scheme: str, options: list) -> dict:
+    """``--option NAME=VALUE`` pairs as LinkConfig keywords: a parameter the scheme reads from a LinkConfig field
+    (``gamma``, ``t_fix``, ...) sets that field, the others go to its ``scheme_options``; a name that is no
+    parameter of the scheme is refused, naming its parameters."""
+    spec = get_scheme(scheme)
+    link_fields = set(LinkConfig.__dataclass_fields__)
+    own, fields_ = {}, {}
+    for name, value in options:
+        if name not in spec.param_names:
+            known = ", ".join(sorted(spec.param_names)) or "none"
+            hint = f"; {_OWN_OPTIONS[name]} is an option of its own" if name in _OWN_OPTIONS else ""
+            raise NfsimTypeError(f"unknown '{scheme}' parameter {name!r} in --option (known: {known}){hint}")
+        (fields_ if name in link_fields else own)[name] = value
+    if own:
+        fields_["scheme_options"] = {scheme: own}
+    return fields_
+
+
+# LinkConfig fields the simulate and compare commands set with options of their own
+_OWN_OPTIONS = {**{n: f"--{n}" for n in ("r0", "kappa", "delta", "pilots", "trajectory", "speed", "duration", "tti")},
+                "blockages": "--block"}
+
+
 def _config(args, scheme: str) -> LinkConfig:
     extra = {}
     if getattr(args, "block", None):
         extra["blockages"] = tuple(args.block)
     if getattr(args, "option", None):
-        extra["scheme_options"] = {scheme: dict(args.option)}
+        extra.update(_scheme_option_fields(scheme, args.option))
     return LinkConfig(scheme=scheme, dma=args.make_dma(args), r0=args.r0, kappa=args.kappa, delta=args.delta,
                       pilots=args.pilots, trajectory=args.trajectory, speed=args.speed, duration=args.duration,
                       tti=args.tti, **extra)
@@ -78,28 +103,50 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _record(path, write) -> int:
+    """Write the recording after the summary is printed: a failure to write keeps the summary and is one line."""
+    from ..recording import RerunRecorder
+
+    try:
+        write(RerunRecorder(path))
+    except OSError as exc:
+        raise NfsimValueError(f"'--record' must be a file nfsim can write (got {str(path)!r}: {exc.strerror or exc}); "
+                              "the summary above is the run's") from None
+    print(f"recording written to {path}")
+    return 0
+
+
+def _late_blockages(args, duration_s: float) -> None:
+    """A --block that starts after the run has ended forced nothing: say so (seconds, not milliseconds)."""
+    for start, length in args.block or ():
+        if start >= duration_s:
+            print(f"nfsim: warning: --block {start:g},{length:g} starts after the run's end at {duration_s:g} s "
+                  "(times are in seconds): it forced no blockage", file=sys.stderr)
+
+
 def _simulate(args) -> int:
     get_scheme(args.scheme)  # an unknown scheme: one line naming the registered ones
+    record = None
+    if args.record is not None:  # before any work: not after a long run
+        record = check_output_file("--record", args.record, suffix=".rrd")
     if args.users != 1:
         cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler)
-        result = simulate_cell(cell, seed=args.seed, record=args.record)
+        result = simulate_cell(cell, seed=args.seed, keep_grids=record is not None)
         print(format_summary(result.summary))
         with pd.option_context("display.width", 220, "display.max_columns", 30, "display.float_format", "{:.4g}".format):
             print(result.users.to_string(index=False))
-        if args.record:
-            print(f"recording written to {args.record}")
-        return 0
-    run = simulate(_config(args, args.scheme), seed=args.seed, record=args.record, keep_grids=bool(args.record))
+        _late_blockages(args, result.summary["duration_s"])
+        return 0 if record is None else _record(args.record, lambda recorder: recorder.record_cell(result))
+    run = simulate(_config(args, args.scheme), seed=args.seed, keep_grids=record is not None)
     print(format_summary(run.summary))
+    _late_blockages(args, run.summary["duration_s"])
     if run.derived:
         d = run.derived
         values = ", ".join(f"{k} = {v:.6g}" for k, v in d.items() if k not in ("source", "seed", "n_slots",
                                                                            "source_wall_time_s"))
         print(f"({values}: derived from the {d['source']} run on the same track and seed {d['seed']}, "
               f"{d['n_slots']} estimation slots; its {d['source_wall_time_s']:.2f} s are included in wall_time_s)")
-    if args.record:
-        print(f"recording written to {args.record}")
-    return 0
+    return 0 if record is None else _record(args.record, lambda recorder: recorder.record(run))
 
 
 def compare_schemes(config: LinkConfig | None = None, seed: int = 1, schemes=None):
@@ -189,8 +236,10 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
     sim.add_argument("--scheme", choices=names, default="adaptive", metavar="SCHEME",
                      help="tracking scheme: " + "; ".join(f"{n}: {get_scheme(n).description}" for n in names))
     sim.add_argument("--option", type=_option, action="append", metavar="NAME=VALUE",
-                     help="a parameter of the scheme beyond the options above (repeatable), e.g. --option step=3")
-    sim.add_argument("--record", default=None, metavar="FILE.rrd", help="write a Rerun recording of the run")
+                     help="a parameter of the scheme beyond the options above (repeatable), e.g. --option gamma=3, "
+                          "--option t_fix=0.02 (fixed), --option filter_coefficient=fc4 (nr)")
+    sim.add_argument("--record", default=None, metavar="FILE.rrd",
+                     help="write a Rerun recording of the run (in an existing folder; the name ends in .rrd)")
     sim.add_argument("--block", type=_pair, action="append", metavar="START,DURATION",
                      help="force a LoS blockage [s] (repeatable)")
     sim.add_argument("--users", type=int, default=1, metavar="K",

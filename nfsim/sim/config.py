@@ -49,7 +49,8 @@ class LinkConfig:
         QoS gain fraction (0.5) and grid resolution (0.99), in (0, 1).
     pilots : int
         N_p, UL pilots per estimation burst (200); each of the S_r analog configurations gets
-        M = floor(N_p / S_r) of them.
+        M = floor(N_p / S_r) of them. A burst of N_p pilots must end within the run
+        (N_p pilot_symbol_time <= its duration): a longer one is refused when the run starts.
     gamma, speed_threshold, radius_margin, speed_margin : float
         gamma (2), u_th (2.5 m/s), e_c (1.5), e_u (0.5) of Alg. 2 (:class:`nfsim.algorithms.tracking.Alg2Params`).
     angular : {"closed", "exact"}
@@ -101,7 +102,9 @@ class LinkConfig:
         length of straight and circular tracks [s].
     duration : float or None
         Simulated time [s], at most the track's: a run ends at min(duration, track duration).
-        None: the whole track.
+        None: the whole track. A run spans at least initial_gap_ttis + 2 TTIs (the two known
+        initial positions and one tracked TTI): a shorter duration is refused, and so is a track
+        that ends sooner (a Bezier track too fast for its length, a short track_duration).
 
     Outages and blockage
     --------------------
@@ -215,6 +218,13 @@ class LinkConfig:
             "blockage_loss_db": dict(ge=0.0),
         }
         for name, bounds in checks.items():
+            if name == "r0" and not isinstance(self.r0, bool) and isinstance(self.r0, numbers.Real) \
+                    and self.r0 == self.r0 and not self.r0 > abs(self.dma.centre_offset):
+                offset = abs(self.dma.centre_offset)
+                raise NfsimValueError(
+                    f"'r0' must be > {offset:g} (got {self.r0!r}): no UE is nearer the array centre than the UE plane is, "
+                    f"{offset:g} m away (|z0 + (N_e - 1) d_e / 2| with z0 = {self.dma.height:g} m, "
+                    f"N_e = {self.dma.n_elements}, d_e = {self.dma.element_spacing:g} m)")
             set_(self, name, check_scalar(name, getattr(self, name), **bounds))
         for name in ("kappa", "delta"):
             set_(self, name, check_scalar(name, getattr(self, name), gt=0.0, lt=1.0))  # a fraction, one number
@@ -230,6 +240,10 @@ class LinkConfig:
             raise NfsimValueError("'direction' must be +1 or -1 (got 0.0)")
         if self.duration is not None:
             set_(self, "duration", check_scalar("duration", self.duration, gt=0.0))
+            shortest = (self.initial_gap_ttis + 1) * self.tti  # the two known positions and one tracked TTI
+            if self.duration < shortest * (1 - 1e-9):
+                raise NfsimValueError(f"'duration' must be >= {shortest:g} s, {self.initial_gap_ttis + 2} TTIs of "
+                                      f"{self.tti:g} s (got {self.duration!r})")
         # the chapter's scheme parameters, whatever the scheme: validated by their own class
         chapter = FixedParams(**{name: getattr(self, name) for name in _CHAPTER_PARAMS})
         for name in _CHAPTER_PARAMS:

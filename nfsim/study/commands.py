@@ -39,11 +39,13 @@ def _run(args) -> int:
 
 
 def _run_study(args) -> int:
+    from .._validate import check_output_folder
     from .cluster import ClientTLS
     from .runner import run_study
     from .scenario import load_scenario
 
     os.environ.setdefault("CI", "1")  # keep any rerun tooling from phoning home
+    check_output_folder("--out", args.out)  # before any work (run_study creates it)
     scenario = load_scenario(args.scenario)
     if args.trajectories is not None or args.seed is not None:
         scenario = scenario.with_overrides(trajectories=args.trajectories, seed=args.seed)
@@ -66,8 +68,11 @@ def _run_study(args) -> int:
 
 
 def _figures(args) -> int:
+    from .._validate import check_input_folder, check_output_folder
     from .figures import draw_figures
 
+    check_input_folder("folder", args.folder)
+    check_output_folder("folder", args.folder)  # the PNGs are written into it
     for path in draw_figures(args.folder):
         print(path)
     return 0
@@ -77,7 +82,8 @@ def add_study_commands(sub) -> None:
     """Register ``run`` and ``figures`` on an argparse sub-parser collection."""
     run = sub.add_parser("run", help="run (or resume) a Monte-Carlo study from a scenario file")
     run.add_argument("scenario", help="scenario TOML file (see scenarios/)")
-    run.add_argument("--out", required=True, help="output folder (parts, summary.csv, aggregate.csv)")
+    run.add_argument("--out", required=True,
+                     help="output folder (parts, summary.csv, aggregate.csv), created with its parents if missing")
     run.add_argument("--trajectories", type=_positive_int, help="trajectories per point (overrides the file)")
     run.add_argument("--seed", type=_positive_int, help="study seed (overrides the file)")
     run.add_argument("--workers", type=_positive_int, help="local Dask workers (default 2; 0 = serial, in-process)")

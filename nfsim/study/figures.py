@@ -35,14 +35,31 @@ def _plt():
     return plt
 
 
+_MANIFEST = {"name": str, "figure": str, "schemes": list, "swept": list}  # what the figures read of study.json
+_COLUMNS = ("scheme", "n_trajectories", "mean_gain", "gain_p05", "gain_p50", "frac_below_kappa")  # every aggregate's
+
+
 def _load(folder: Path):
     try:
-        manifest = json.loads((folder / "study.json").read_text())
+        manifest = json.loads((folder / "study.json").read_text(encoding="utf-8"))
         agg = pd.read_csv(folder / "aggregate.csv")
     except FileNotFoundError as exc:
         raise StudyError(f"{folder} holds no finished study ({Path(exc.filename).name} is missing): run `nfsim run` first") from None
+    except UnicodeDecodeError:
+        raise StudyError(f"{folder}/study.json is not an nfsim study manifest (not UTF-8 text): give the --out folder "
+                         "of `nfsim run`") from None
+    except pd.errors.EmptyDataError:
+        raise StudyError(f"{folder}/aggregate.csv is empty: re-run `nfsim run` on this folder to rewrite it") from None
     except (OSError, ValueError) as exc:
-        raise StudyError(f"cannot read the study in {folder}: {exc}") from None
+        raise StudyError(f"cannot read the study in {folder}: {str(exc).splitlines()[0] if str(exc) else exc!r}") from None
+    bad = [k for k, kind in _MANIFEST.items() if not isinstance(manifest, dict) or not isinstance(manifest.get(k), kind)]
+    if bad:
+        raise StudyError(f"{folder}/study.json is not an nfsim study manifest (no {bad[0]!r} of type "
+                         f"{_MANIFEST[bad[0]].__name__}): give the --out folder of `nfsim run`")
+    missing = [c for c in (*_COLUMNS, *manifest["swept"]) if c not in agg.columns]
+    if missing:
+        raise StudyError(f"{folder}/aggregate.csv is not this study's aggregate (no {missing[0]!r} column): re-run "
+                         "`nfsim run` on this folder to rewrite it")
     return manifest, agg
 
 
@@ -304,12 +321,22 @@ def draw_figures(folder) -> list[Path]:
     need = {"kappa": "kappa", "r0": "r0", "tracking": "r0", "nr": "r0"}.get(kind)
     if need and need not in agg.columns:
         raise StudyError(f"figure {kind!r} needs '{need}' in the study's sweep (swept: {manifest['swept']})")
+    try:
+        figures = makers[kind](agg, manifest, plt)
+    except KeyError as exc:  # a column the study's aggregate always has
+        raise StudyError(f"{folder}/aggregate.csv lacks the column {exc.args[0]!r} figure {kind!r} draws: re-run "
+                         "`nfsim run` on this folder to rewrite it") from None
     paths = []
-    for name, fig in makers[kind](agg, manifest, plt).items():
+    for name, fig in figures.items():
         path = folder / name
         tmp = path.with_name(f".tmp-{name}")
-        fig.savefig(tmp, dpi=110, format="png")
-        tmp.replace(path)
-        plt.close(fig)
+        try:
+            fig.savefig(tmp, dpi=110, format="png")
+            tmp.replace(path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from None
+        finally:
+            plt.close(fig)
         paths.append(path)
     return paths

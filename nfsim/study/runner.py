@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .._validate import check_output_folder
 from .aggregate import aggregate, capacity, derive, summary_table
 from .cluster import ClientTLS, Scheduler
 from .scenario import Scenario
@@ -144,7 +145,8 @@ def run_study(scenario: Scenario, out, *, workers: int | None = 2, scheduler: st
     client's files in ``tls``; ``tcp://`` only on loopback, it warns otherwise).
     ``order="reverse"`` submits tasks in reverse (to show results do not depend on order).
     """
-    # before anything is written: the address and the TLS files (no network yet), or the local memory
+    # before anything is written: the folder, the address and the TLS files (no network yet), or the local memory
+    check_output_folder("out", out)
     target = Scheduler.parse(scheduler, tls) if scheduler is not None else None
     if tls is not None and target is None:
         raise StudyError("TLS files are for a running scheduler (--scheduler tls://HOST:PORT); the local cluster "

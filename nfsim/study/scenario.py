@@ -224,10 +224,14 @@ class Scenario:
 def load_scenario(path) -> Scenario:
     """Read and validate a scenario file; every problem is one :class:`ScenarioError` line."""
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"{path}: a folder, not a scenario file (give a .toml file, e.g. scenarios/paper_r0.toml)")
+    if path.exists() and not path.is_file():  # a FIFO, a device: reading it could block or never end
+        raise ScenarioError(f"{path}: not a regular file (give a .toml file, e.g. scenarios/paper_r0.toml)")
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file not found")
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark (some editors write one) is skipped
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
@@ -262,6 +266,23 @@ def _int(source, key, value, lo, hi=None) -> int:
     return value
 
 
+def _as_params(key: str, values: list, schemes) -> list:
+    """The values of a swept ``<scheme>.<parameter>`` key as its parameter class holds them (NR's "fc3" is 3), so
+    that two spellings of one value are one point; a value the class refuses is kept as it is (refused later)."""
+    from ..algorithms.tracking import get_scheme
+
+    name, dot, param = key.partition(".")
+    if not dot or key.startswith(("dma.", "cell.")) or name not in schemes:
+        return values
+    out = []
+    for value in values:
+        try:
+            out.append(getattr(get_scheme(name).make_params({param: value}), param))
+        except Exception:  # noqa: BLE001 - any refusal (a plugin's class may raise anything): the value as given
+            out.append(value)
+    return out
+
+
 def _grid(source: str, where: str, table: dict, schemes) -> tuple:
     """One grid of swept keys -> values, validated: ((key, values), ...)."""
     from ..algorithms.tracking import get_scheme
@@ -269,7 +290,7 @@ def _grid(source: str, where: str, table: dict, schemes) -> tuple:
     from ..sim import LinkConfig
 
     grid = []
-    link_fields = set(LinkConfig.__dataclass_fields__) - {"scheme", "dma"}
+    link_fields = set(LinkConfig.__dataclass_fields__) - {"scheme", "dma", "scheme_options"}
     dma_fields = set(DMA.__dataclass_fields__)
     for key, values in table.items():
         if key.startswith("cell."):
@@ -285,13 +306,16 @@ def _grid(source: str, where: str, table: dict, schemes) -> tuple:
             own = [p for p in get_scheme(name).param_names if p not in link_fields]
             if param not in own:
                 raise ScenarioError(f"{source}: unknown key '{where}.{key}' (parameters of {name}: {', '.join(own) or 'none'})")
+        elif key == "scheme_options":
+            raise ScenarioError(f"{source}: '{where}.scheme_options' is not swept as a whole: sweep "
+                                "'<scheme>.<parameter>' keys instead")
         elif key not in link_fields:
             raise ScenarioError(f"{source}: unknown key '{where}.{key}' (not a LinkConfig field; DMA fields take 'dma.')")
         if not isinstance(values, list):
             raise _err(source, f"{where}.{key}", "a list of values", values)
         if not values:
             raise _err(source, f"{where}.{key}", "a non-empty list", values)
-        if len(set(_same(values))) != len(values):
+        if len(set(_same(values))) != len(values) or len(set(_same(_as_params(key, values, schemes)))) != len(values):
             raise _err(source, f"{where}.{key}", "a list without repeats", values)
         grid.append((key, tuple(values)))
     return tuple(grid)
@@ -301,7 +325,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     """Validate a parsed scenario mapping (see :func:`load_scenario`)."""
     from ..algorithms.tracking import get_scheme, scheme_names
     from ..physics import DMA
-    from ..sim import LinkConfig, check_run_size
+    from ..sim import LinkConfig, check_run_size, check_track
 
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: the scenario must be a TOML table (got {type(raw).__name__})")
@@ -310,6 +334,9 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     if not isinstance(plugins, list) or not all(isinstance(p, str) and p for p in plugins):
         raise _err(source, "study.plugins", "a list of module names", plugins)
     for module in plugins:
+        if module.endswith(".py") or "/" in module or "\\" in module:
+            raise _err(source, "study.plugins", "a list of importable module names, e.g. 'mypackage.schemes', not "
+                       "file paths (put its folder on PYTHONPATH)", module)
         try:
             import_plugin(module)
         except Exception as exc:  # any failure of the user's module: one line
@@ -358,6 +385,8 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     for key in ("scheme", "dma"):
         if key in link:
             raise ScenarioError(f"{source}: 'link.{key}' is not allowed here (use study.schemes / the [dma] table)")
+    if "scheme_options" in link:  # the [schemes.<name>] tables would replace it unseen
+        raise ScenarioError(f"{source}: 'link.scheme_options' is not allowed here (use a [schemes.<name>] table per scheme)")
     derive = "per_point"
     for table in sorted(_derived_tables() & set(raw)):
         for key in raw[table]:
@@ -410,16 +439,26 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
     n_points = sum(math.prod(len(v) for _, v in grid) for grid in (sweep, *also))
     if n_points > 100_000:
         raise _err(source, "sweep", "at most 100000 points", n_points)
+    for name in scheme_options:  # a table of a scheme the study does not run is validated all the same
+        if name not in schemes:
+            try:
+                scenario.link_config({}, name)
+            except (NfsimValueError, NfsimTypeError) as exc:
+                raise ScenarioError(f"{source}: [schemes.{name}] {exc}") from None
     largest = 0.0
     for point in scenario.points():
         for scheme in scenario.schemes:
             where = ", ".join(f"{k}={short_repr(v)}" for k, v in point.items())
+            at = f"[sweep] at {where}" if where else ("[link]" if scheme not in scheme_options else
+                                                        f"[link] or [schemes.{scheme}]")
             try:
                 config = scenario.link_config(point, scheme)
-                n_users = scenario.cell_config(point, scheme).n_users if cell is not None else 1
+                users = scenario.cell_config(point, scheme).configs if cell is not None else (config,)
+                for user in users:  # the track of each UE: its box, its length (no draw needed)
+                    check_track(user)
             except (NfsimValueError, NfsimTypeError) as exc:
-                raise ScenarioError(f"{source}: [sweep] at {where}: {exc}") from None
-            at = f"[sweep] at {where}" if where else "[link]"
+                raise ScenarioError(f"{source}: {at}: {exc}") from None
+            n_users = len(users)
             spec = get_scheme(scheme)
             try:  # the size of one run, before any work (its memory checked against one run at a time)
                 size = check_run_size(config, n_users=n_users, estimates=spec.estimates, keep_grids=False)

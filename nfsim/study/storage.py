@@ -57,7 +57,8 @@ class StudyDir:
         except OSError as exc:
             raise StudyError(f"cannot create the output folder {self.path}: {exc.strerror}") from None
         self._lock()
-        for stale in [*self.path.glob(".tmp-*"), *self.parts.glob(".tmp-*")]:  # left by a killed run
+        for stale in [*self.path.glob(".tmp-*"), *self.parts.glob(".tmp-*"),
+                      *(self.path / "recordings").glob(".tmp-*")]:  # left by a killed run
             stale.unlink(missing_ok=True)
         existing = self.path / "study.json"
         if existing.exists():
