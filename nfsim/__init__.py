@@ -4,7 +4,7 @@ The public surface is re-exported here; see README.md. Layers import one way onl
 cli -> study -> sim -> algorithms -> physics.
 """
 
-from . import _simd  # noqa: F401  (before numba is imported: vector width of the compiled loops)
+from . import _numba_env  # noqa: F401  (before numba is imported: its cache folder and vector width)
 from ._validate import NfsimTypeError, NfsimValueError
 from .algorithms import *  # noqa: F401,F403  (Alg. 1 grid, Alg. 2 hybrid sweep)
 from .algorithms import __all__ as _algorithms_all

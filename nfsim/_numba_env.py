@@ -1,19 +1,66 @@
-"""Let LLVM use full-width (512-bit) vectors in nfsim's compiled loops on CPUs with AVX-512.
+"""numba's environment, set before any nfsim module imports numba: its on-disk cache and its vector width.
 
-LLVM tunes recent Intel cores to prefer 256-bit vectors (the "prefer-256-bit" tuning flag), so
-numba's loops use ymm registers even where zmm exist. nfsim's hot loops (sqrt, then a
-sin/cos polynomial, then sums, over the N elements) run ~25 % faster with zmm here
-(docs/performance.md, tools/bench.py). numba reads NUMBA_CPU_FEATURES once, when it is first
-imported, and keys its on-disk cache on it, so this runs before any nfsim module imports numba.
-Nothing changes if the user set NUMBA_CPU_FEATURES, if numba was imported before nfsim, if
-NFSIM_PREFER_256_BIT is set, or if the CPU lacks AVX-512F. The results are the same to rounding
-(a wider vector sums in another order).
+**The cache.** numba keys a cached kernel on its own source file only: a kernel whose callee in
+another module changed (say ``closed_forms.width_closed`` inlined into ``builders.grid_kernel``)
+is loaded from the cache with the old callee inside. So, unless the user set
+``NUMBA_CACHE_DIR``, nfsim's kernels are cached under ``$XDG_CACHE_HOME/nfsim/numba/<key>``
+(``~/.cache`` by default), the key a hash of every nfsim source file and the Python, numpy and
+numba versions: any change to nfsim gets a fresh cache, and processes of one installation (Dask
+workers, tests in subprocesses) share theirs. The eight newest caches are kept. If the folder
+cannot be created, numba's own default (``__pycache__`` beside the sources) is left alone.
+
+**The vector width.** LLVM tunes recent Intel cores to prefer 256-bit vectors ("prefer-256-bit"),
+so numba's loops use ymm registers even where zmm exist; nfsim's element loops run ~25 % faster
+with zmm (docs/performance.md). On CPUs with AVX-512F this turns that tuning off, unless the user
+set ``NUMBA_CPU_FEATURES`` or ``NFSIM_PREFER_256_BIT``, or numba was imported before nfsim. The
+width changes no number: nfsim's loops reduce in a fixed order whatever the width
+(docs/architecture.md, "Numbers that do not depend on the machine").
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 import sys
+from pathlib import Path
+
+_KEEP = 8  # caches of other versions kept beside the current one
+
+
+def _source_key() -> str:
+    """A hash of nfsim's sources (names and bytes) and of the versions numba's code depends on."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    try:
+        from importlib.metadata import version
+
+        for dist in ("numpy", "numba", "llvmlite"):
+            h.update(f"{dist}={version(dist)}".encode())
+    except Exception:  # pragma: no cover - metadata missing: the sources alone
+        pass
+    h.update(sys.version.encode())
+    return h.hexdigest()[:16]
+
+
+def _set_cache_dir() -> None:
+    if "NUMBA_CACHE_DIR" in os.environ or "numba" in sys.modules:
+        return
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nfsim" / "numba"
+    try:
+        target = base / _source_key()
+        target.mkdir(parents=True, exist_ok=True)
+        if not os.access(target, os.W_OK):
+            return
+        others = sorted((p for p in base.iterdir() if p.is_dir() and p != target), key=lambda p: p.stat().st_mtime)
+        for old in others[:max(0, len(others) - _KEEP)]:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError:
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(target)
 
 
 def _prefer_full_width() -> None:
@@ -29,4 +76,5 @@ def _prefer_full_width() -> None:
         os.environ["NUMBA_CPU_FEATURES"] = features + ",-prefer-256-bit"
 
 
+_set_cache_dir()
 _prefer_full_width()

@@ -1,7 +1,7 @@
 """Slow Python references of the compiled fast paths (the oracles the tests compare them with, bit for bit).
 
 Each function here is the straightforward Python or numpy form of a compiled kernel in nfsim; the
-kernels are transcribed operation for operation (IEEE float64, libm trig, no fastmath), so the two
+kernels are transcribed operation for operation (IEEE float64, nfsim.physics.fmath's elementary functions, no fastmath), so the two
 must agree exactly. They live here, not in the package: the package keeps one formula per place.
 """
 
@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from nfsim.physics import fmath as fm
 
 COS_TOL = 1e-12
 
@@ -26,22 +28,22 @@ def depth_numpy(r, r_lim):
 def width_numpy(phi, step):
     phi = np.asarray(phi, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        width = np.abs(step / np.sin(phi))
-    return np.where(np.sin(phi) == 0, np.inf, width)
+        width = np.abs(step / fm.vsin(phi))
+    return np.where(fm.vsin(phi) == 0, np.inf, width)
 
 
 def coherence_python(r: float, phi: float, r_lim: float, step: float, angular: str = "closed") -> float:
     """The tracker's c_kappa before issue 11: floats, numpy's sin (and arccos for the exact limits)."""
     minus = r * r / (r_lim + r)
     if angular == "closed":
-        sn = float(np.sin(phi))
+        sn = float(fm.vsin(phi))
         width = math.inf if sn == 0 else abs(step / sn)
     else:
-        c = np.cos(np.asarray(phi, dtype=float))
-        plus = np.where(c - step >= -1.0, np.arccos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
-        lower = np.where(c + step <= 1.0, phi - np.arccos(np.clip(c + step, -1.0, 1.0)), phi)
+        c = fm.vcos(np.asarray(phi, dtype=float))
+        plus = np.where(c - step >= -1.0, fm.vacos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
+        lower = np.where(c + step <= 1.0, phi - fm.vacos(np.clip(c + step, -1.0, 1.0)), phi)
         width = float(np.minimum(np.maximum(lower, 0.0), np.maximum(plus, 0.0)))
-    chord = 2 * r * float(np.sin(0.5 * min(width, np.pi)))
+    chord = 2 * r * float(fm.vsin(0.5 * min(width, np.pi)))
     return min(minus, abs(chord))
 
 
@@ -78,19 +80,19 @@ class AxisReference:
             half = min(self.s, np.pi / 2)
             self.lo_valid, self.hi_valid = half, np.pi - half
         elif kind == "exact":
-            lo = math.acos(1.0 - self.s) if self.s < 1.0 else np.pi / 2
+            lo = fm.acos(1.0 - self.s) if self.s < 1.0 else np.pi / 2
             self.lo_valid, self.hi_valid = lo, np.pi - lo
         else:
             lo = np.pi / 2
             if self.s < np.pi / 2:
-                lo = solve_increasing(lambda p: p - self.s / math.sin(p), 0.0, 1e-300, np.pi / 2)
+                lo = solve_increasing(lambda p: p - self.s / fm.sin(p), 0.0, 1e-300, np.pi / 2)
             self.lo_valid, self.hi_valid = lo, np.pi - lo
 
     def upper(self, phi: float) -> float:
         if self.kind == "exact":
-            c = math.cos(phi) - self.s
-            return np.pi if c <= -1.0 + COS_TOL else math.acos(c)
-        half = self.s if self.kind == "uniform" else self.s / max(math.sin(phi), 1e-300)
+            c = fm.cos(phi) - self.s
+            return np.pi if c <= -1.0 + COS_TOL else fm.acos(c)
+        half = self.s if self.kind == "uniform" else self.s / max(fm.sin(phi), 1e-300)
         return min(phi + half, np.pi)
 
     def clip(self, phi: float) -> float:
@@ -102,18 +104,18 @@ class AxisReference:
             return self.clip(self.upper(temp)) if temp < np.pi else self.hi_valid
         if self.kind == "uniform":
             return self.clip(phi + 2 * self.s)
-        temp = phi + self.s / math.sin(phi)
+        temp = phi + self.s / fm.sin(phi)
         if temp >= np.pi:
             return self.hi_valid
-        return self.clip(temp + self.s / math.sin(temp))
+        return self.clip(temp + self.s / fm.sin(temp))
 
     def next_contiguous(self, edge: float) -> float:
         if self.kind == "exact":
-            c = math.cos(edge) - self.s
-            return self.hi_valid if c <= -1.0 + self.s else self.clip(math.acos(c))
+            c = fm.cos(edge) - self.s
+            return self.hi_valid if c <= -1.0 + self.s else self.clip(fm.acos(c))
         if self.kind == "uniform":
             return self.clip(edge + self.s)
-        f = lambda p: p - self.s / math.sin(p)  # noqa: E731
+        f = lambda p: p - self.s / fm.sin(p)  # noqa: E731
         if edge >= f(self.hi_valid):
             return self.hi_valid
         if edge <= 0.0:
@@ -146,7 +148,7 @@ def level_extent(ranges, range_regions, r_hat, radius, r_floor, selection) -> np
         r = np.asarray(r, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             arg = (r * r + r_hat * r_hat - radius * radius) / (2 * r * r_hat)
-        return np.arccos(np.clip(np.where(r > 0, arg, -1.0), -1.0, 1.0))
+        return fm.vacos(np.clip(np.where(r > 0, arg, -1.0), -1.0, 1.0))
 
     if selection == "arc":
         return arc(ranges)
@@ -154,7 +156,7 @@ def level_extent(ranges, range_regions, r_hat, radius, r_floor, selection) -> np
     hi = np.maximum(np.minimum(range_regions[:, 1], r_hat + radius), lo)
     r_star = np.minimum(np.maximum(math.sqrt(max(r_hat * r_hat - radius * radius, 0.0)), lo), hi)
     arg = (r_star * r_star + r_hat * r_hat - radius * radius) / (2 * r_star * r_hat)
-    return np.arccos(np.minimum(np.maximum(arg, -1.0), 1.0))
+    return fm.vacos(np.minimum(np.maximum(arg, -1.0), 1.0))
 
 
 def kept_sets(grid) -> tuple:

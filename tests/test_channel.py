@@ -117,3 +117,15 @@ def test_channel_sums_los_and_scatterers(dma):
         nfsim.channel(dma, 8.0, 1.0, [(8.3, 1.05)])
     with pytest.raises(TypeError, match="'rng'"):
         nfsim.scatterer_channel(dma, 8.0, 1.0, 8.3, 1.05, rng=3)
+
+
+def test_phasors_are_the_exact_phasor_within_4e_12_and_reduce_cycles_exactly():
+    # the kernels' phasor polynomial against 30-digit values, over raw phases of up to 10^4 cycles (a 45 m path)
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 30
+    rng = np.random.default_rng(21)
+    cycles = np.concatenate([rng.uniform(-0.5, 0.5, 3000), rng.uniform(-1e4, 1e4, 3000), [0.0, 0.5, -0.5, 0.25, 1e4]])
+    z = nfsim.phasors(cycles)
+    ref = np.array([complex(mp.cos(2 * mp.pi * mp.mpf(float(c))), -mp.sin(2 * mp.pi * mp.mpf(float(c)))) for c in cycles])
+    assert np.max(np.abs(z - ref)) < 4e-12
+    assert nfsim.phasors(np.array([0.0]))[0] == 1.0  # the focus itself: no phase, no error

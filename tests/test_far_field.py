@@ -111,7 +111,7 @@ def test_a_trusted_plan_shares_the_arrays_and_gives_the_same_gains_bit_for_bit()
         key = None if active is None else tuple(active)
         trusted = FarFieldGain.trusted(dma, ux, uz, key)
         assert np.array_equal(checked.gains(r, phi), trusted.gains(r, phi))
-        assert trusted._bx is checked._bx and not trusted._w.flags.writeable
+        assert trusted._xl is checked._xl and not trusted._w.flags.writeable
         assert np.allclose(trusted.gains(r, phi), far_field_gain(dma, r, phi, ux, uz, active), rtol=0, atol=1e-9)
     # a sub-aperture larger than the array is refused by name, on the trusted path too
     with pytest.raises(nfsim.NfsimValueError, match=r"'active' strips must be an integer in \[1, 5\] \(got 6\)"):

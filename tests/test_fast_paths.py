@@ -21,7 +21,6 @@ from nfsim.algorithms.codebook import SweepCodebook, digital_combiner
 from nfsim.algorithms.grid import azimuths as azimuth_mod
 from nfsim.algorithms.grid.levels import dynamic_levels
 from nfsim.algorithms.tracking import AdaptivePolicy, Estimate, Fix, predict_velocity, velocity_weights
-from nfsim.algorithms.tracking.alg2 import _weights
 from nfsim.physics import closed_forms
 from nfsim import NfsimValueError
 
@@ -214,7 +213,8 @@ def test_fused_sweep_matches_the_stored_combiners_and_the_sweep_plan_is_sweep():
         y2 = stored.noiseless(h[None, :])[0]  # a batch: the stored Qbar (einsum)
         np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-11 * np.max(np.abs(y2)))
         s1, s2 = fused.scan(y2), stored.scan(y2[None])[0]
-        np.testing.assert_allclose(s1, s2, rtol=1e-12)
+        # rounding is relative to the sum's terms, not to a score that nearly cancels: bound it by the largest score
+        np.testing.assert_allclose(s1, s2, rtol=1e-12, atol=1e-12 * np.max(s2))
         # the scan's digital combiner is digital_combiner's: two strips expose the phase between them
         two = np.zeros_like(y2)
         two[:, 3], two[:, 5] = 1.0, 1j
@@ -234,9 +234,13 @@ def test_fused_sweep_matches_the_stored_combiners_and_the_sweep_plan_is_sweep():
 
 # -- the tracker's step ---------------------------------------------------------------------------------------
 def test_policy_fast_paths_equal_the_public_functions():
+    # predict_velocity's recurrences are the closed-form weights' weighted mean, to rounding
+    rng = np.random.default_rng(4)
     for gamma in (1.05, 2.0, 3.7):
-        for n in (1, 2, 7, 255, 256, 257, 1200, 3000):
-            np.testing.assert_array_equal(_weights(n, gamma), velocity_weights(n, gamma))
+        for n in (1, 2, 7, 255, 1200, 3000):
+            speeds = rng.uniform(0.0, 30.0, n)
+            np.testing.assert_allclose(predict_velocity(speeds, gamma, 1e-9), velocity_weights(n, gamma) @ speeds,
+                                       rtol=1e-13)
     # a tracker over many slots predicts what predict_velocity gives for the whole history
     pol = AdaptivePolicy(DMA0)
     state = pol.start(Fix(10.0, 1.0, 0), Fix(10.001, 1.0, 1)).state
@@ -411,10 +415,13 @@ def test_prefetched_streams_serve_the_generators_own_numbers_in_order():
         assert ahead.uniform() == direct.uniform()
         assert ahead.uniform(0.0, 2 * math.pi) == direct.uniform(0.0, 2 * math.pi)
         assert ahead.uniform(-np.pi, np.pi) == direct.uniform(-np.pi, np.pi)
+    # the normals: the Box-Muller pairs of nfsim.physics.draws, the same stream whatever the block sizes
+    from nfsim.physics.draws import standard_normals
+
     direct, ahead = np.random.default_rng(12), Prefetched(np.random.default_rng(12), "normal", first=8, largest=256)
-    for s_r in [1, 3, 7, 2, 40, 5] * 20:  # shapes larger than a block, too
+    for s_r in [1, 3, 7, 2, 40, 5] * 20:  # shapes larger than a block, too (even sizes: whole pairs)
         got = ahead.standard_normal((s_r, 40, 2))
-        np.testing.assert_array_equal(got, direct.standard_normal((s_r, 40, 2)))
+        np.testing.assert_array_equal(got, standard_normals(direct, (s_r, 40, 2)))
         assert got.shape == (s_r, 40, 2) and got.flags.c_contiguous
     with pytest.raises(TypeError, match="serves standard normals"):
         ahead.uniform()

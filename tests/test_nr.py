@@ -30,7 +30,13 @@ from nfsim.physics import (DMA, FarFieldGain, PlaneWaveBank, aperture_mask, dire
 def test_every_3gpp_field_outside_its_set_is_refused_naming_it_the_set_and_the_value(name, allowed, bad):
     for value in allowed:  # every allowed value is accepted
         assert getattr(NRParams(**{name: value}), name) == value
-    message = f"'{name}' must be one of {', '.join(str(v) for v in allowed)} (got {bad!r})"
+    if name in nrmod.ENUMERATED_NAMES:  # listed by the names TS 38.331 gives them
+        prefix, field = nrmod.ENUMERATED_NAMES[name]
+        default = NRParams.__dataclass_fields__[name].default
+        message = (f"'{name}' must be one of {', '.join(f'{prefix}{v}' for v in allowed)} (TS 38.331 {field}) or its "
+                   f"number, e.g. {default} for {prefix}{default} (got {bad!r})")
+    else:
+        message = f"'{name}' must be one of {', '.join(str(v) for v in allowed)} (got {bad!r})"
     with pytest.raises(ValueError) as info:
         NRParams(**{name: bad})
     assert str(info.value) == message
@@ -40,6 +46,42 @@ def test_every_3gpp_field_outside_its_set_is_refused_naming_it_the_set_and_the_v
         assert str(info.value) == message
     with pytest.raises(ValueError, match=f"'{name}' must be one of"):
         NRParams(**{name: True})  # a bool is not a count
+
+
+@pytest.mark.parametrize("name, text, number", [
+    ("filter_coefficient", "fc3", 3), ("filter_coefficient", "fc19", 19), ("filter_coefficient", "fc0", 0),
+    ("ssb_periodicity_ms", "ms20", 20), ("ssb_periodicity_ms", "ms160", 160),
+    ("subcarrier_spacing_khz", "kHz240", 240), ("csi_rs_periodicity_slots", "slots40", 40),
+    ("beam_failure_instance_max_count", "n3", 3), ("beam_failure_detection_timer", "pbfd10", 10),
+])
+def test_a_3gpp_enumerated_field_takes_its_ts_38_331_name(name, text, number):
+    assert getattr(NRParams(**{name: text}), name) == number
+    config = nfsim.LinkConfig(scheme="nr", scheme_options={"nr": {name: text}})
+    assert getattr(config.params, name) == number
+
+
+def test_a_3gpp_name_outside_the_enumerated_set_is_refused_with_the_names():
+    with pytest.raises(ValueError) as info:
+        NRParams(filter_coefficient="fc10")  # TS 38.331 has no fc10 (fc9, fc11, ...)
+    assert str(info.value) == ("'filter_coefficient' must be one of fc0, fc1, fc2, fc3, fc4, fc5, fc6, fc7, fc8, fc9, "
+                               "fc11, fc13, fc15, fc17, fc19 (TS 38.331 FilterCoefficient) or its number, e.g. 4 for "
+                               "fc4 (got 'fc10')")
+    for bad in ("ms", "pbfd", "20", "ms 20", "fc-1", True):
+        with pytest.raises(ValueError, match="must be one of"):
+            NRParams(ssb_periodicity_ms=bad)
+    with pytest.raises(ValueError, match=r"'ssb_beams' must be one of 4, 8, 64 \(got 'L64'\)"):
+        NRParams(ssb_beams="L64")  # L_max is no ENUMERATED of TS 38.331: numbers only
+
+
+def test_the_command_line_takes_the_3gpp_name(capsys):
+    from nfsim.cli import main
+
+    assert main(["simulate", "--scheme", "nr", "--r0", "100", "--duration", "0.03", "--option",
+                 "filter_coefficient=fc3", "--option", "ssb_periodicity_ms=ms5"]) == 0
+    assert "mean_gain" in capsys.readouterr().out
+    assert main(["simulate", "--scheme", "nr", "--duration", "0.03", "--option", "filter_coefficient=fc10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'filter_coefficient' must be one of fc0, fc1," in err[0] and "(got 'fc10')" in err[0]
 
 
 def test_the_other_nr_parameters_are_validated_by_name():
@@ -172,8 +214,11 @@ def test_at_r0_far_beyond_r_rd_nr_keeps_the_genies_gain_within_the_computed_quan
     ux, uz = cb.ux[beam] + 0.13 * cb.dx, cb.uz[beam] + 0.21 * cb.dz
     r, phi = (float(v) for v in plane_point(dma, ux, uz))
     assert r > 10 * dma.rayleigh_distance
-    nr = nfsim.simulate(_still(dma, r, phi, scheme="nr", scheme_options={"nr": {"csi_rs_resources": 8}}), seed=4)
-    genie = nfsim.simulate(_still(dma, r, phi, scheme="genie"), seed=4)
+    # 30 dB above the default DL power (an SNR of ~47 dB): the UE's RSRP comparison then picks the best CSI-RS
+    # beam whatever the noise draw (0 wrong picks in 100 seeds; at the default ~17 dB, 5 in 40)
+    nr = nfsim.simulate(_still(dma, r, phi, scheme="nr", scheme_options={"nr": {"csi_rs_resources": 8}},
+                               dl_power_dbm=35.0), seed=4)
+    genie = nfsim.simulate(_still(dma, r, phi, scheme="genie", dl_power_dbm=35.0), seed=4)
     first = nr.slots[nr.slots.grid_kind == "csi_rs"].applied_tti.iloc[0]
     g_nr = nr.tti.gain.to_numpy()[first:]
     g_genie = genie.tti.gain.to_numpy()[first:]

@@ -19,6 +19,8 @@ from nfsim.algorithms.tracking.motion import (
     _van_loan,
     carried_probabilities,
     discretise,
+    expm,
+    jacobi_eigh,
     make_imm,
     mode_generator,
 )
@@ -54,6 +56,33 @@ def test_singer_discretisation_is_the_integral_of_its_noise():
                                     epsrel=1e-11)
         np.testing.assert_allclose(f, linalg.expm(a * dt), rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(q, ref, rtol=1e-8, atol=1e-14 * np.abs(ref).max())
+
+
+def test_the_jacobi_eigendecomposition_is_lapacks_up_to_rounding():
+    # the IMM's chain is decomposed by explicit Jacobi rotations (LAPACK's bits vary by CPU); against numpy's eigh
+    rng = np.random.default_rng(5)
+    cases = [mode_generator(k, rate, chain) for k in (2, 3, 4, 6) for rate in (0.5, 2.0, 40.0)
+             for chain in ("adjacent", "uniform")]
+    cases += [(lambda m: m + m.T)(rng.standard_normal((k, k))) for k in (1, 2, 5, 8)]
+    cases += [np.diag([3.0, 1.0, 2.0]), np.zeros((3, 3))]
+    for a in cases:
+        vals, vecs = jacobi_eigh(np.ascontiguousarray(a))
+        ref = np.linalg.eigvalsh(a)
+        scale = max(1.0, float(np.abs(a).max()))
+        np.testing.assert_allclose(vals, ref, rtol=0, atol=1e-13 * scale)
+        assert np.all(np.diff(vals) >= 0)
+        np.testing.assert_allclose(vecs @ np.diag(vals) @ vecs.T, a, rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(vecs.T @ vecs, np.eye(a.shape[0]), rtol=0, atol=1e-14)
+
+
+def test_the_matrix_exponential_is_scipys_up_to_rounding():
+    # scaling and squaring with a Taylor polynomial, explicit loops: against scipy's Pade expm
+    rng = np.random.default_rng(6)
+    mats = [rng.standard_normal((d, d)) * s for d in (1, 2, 4, 6, 12) for s in (1e-3, 0.3, 1.0, 5.0)]
+    mats += [np.zeros((3, 3)), np.diag([-40.0, 0.0, 2.0]), np.array([[0.0, 1.0], [-1.0, 0.0]]) * 30]
+    for m in mats:
+        got, ref = expm(np.ascontiguousarray(m)), linalg.expm(m)
+        np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-13 * max(1.0, float(np.abs(ref).max())))
 
 
 def test_singer_acceleration_is_stationary_at_its_rms():
@@ -246,8 +275,10 @@ def test_the_due_tti_is_the_first_at_which_k_sigma_reaches_the_region():
 
 
 def test_the_linear_focus_is_numpys_expression_bit_for_bit():
-    # the reference: the numpy expression of the schedule (hold, mid-hold time, clip in front of the array,
-    # polar); the compiled points then numpy's hypot and arctan2 must give the same floats
+    # the reference: the numpy expression of the schedule (hold, mid-hold time, clip in front of the array),
+    # then the polar form by fmath's hypot and atan2: the compiled schedule must give the same floats
+    from nfsim.physics.fmath import vatan2, vhypot
+
     rng = np.random.default_rng(21)
     for _ in range(200):
         start, every = int(rng.integers(0, 5000)), int(rng.integers(1, 60))
@@ -259,8 +290,8 @@ def test_the_linear_focus_is_numpys_expression_bit_for_bit():
         x = beam.x0 + beam.vx * t
         y = np.maximum(beam.y0 + beam.vy * t, 1e-9)
         r, phi = beam.focus_at(k)
-        np.testing.assert_array_equal(r, np.hypot(x, y))
-        np.testing.assert_array_equal(phi, np.arctan2(y, x))
+        np.testing.assert_array_equal(r, vhypot(x, y))
+        np.testing.assert_array_equal(phi, vatan2(y, x))
     r, phi = beam.focus_at(int(k[0]))  # a scalar TTI gives scalars
     assert np.ndim(r) == 0 and np.ndim(phi) == 0 and r == beam.focus_at(k[:1])[0][0]
 

@@ -26,7 +26,8 @@ def test_the_recording_replays_to_the_run_and_counts_one_sweep_per_slot():
     sweeps = [c for c in recorder.calls if c[1].py_func.__name__ == "_nb_slot"]
     assert slots > 5 and len(sweeps) == slots and all(c[0] == "slot" for c in sweeps)
     gains = [c for c in recorder.calls if c[0] == "gain"]
-    assert gains and {c[1].py_func.__name__ for c in gains} <= {"_fixed_gains", "_focus_cycles"}
+    # the beam's plan (its focus's cos and cycles) and its gains
+    assert gains and {c[1].py_func.__name__ for c in gains} <= {"gains_kernel", "focus_cycles", "cos"}
     for tag, dispatcher, args, result in recorder.calls:
         again = slot_floor._copy(args)
         got = dispatcher(*again)
@@ -38,7 +39,7 @@ def test_the_recording_replays_to_the_run_and_counts_one_sweep_per_slot():
     # the sweeps' best points are the run's estimates, in order
     est = np.concatenate([r.slot_columns["r_hat_m"][r.slot_columns["trigger"] != "initial"] for r in runs])
     for (_, _, args, best), r_hat in zip(sweeps, est, strict=True):
-        ranges, level = args[0], args[14]
+        ranges, level = args[0], args[17]
         assert ranges[level[best]] == r_hat
     assert clock.seconds > 0
     # unwrapped afterwards: the module attributes are the dispatchers again
@@ -78,7 +79,7 @@ def test_the_recording_keeps_the_ue_methods_keywords():
     assert runs[0].slot_columns["trigger"].size > 1 and clock.seconds > 0
     assert any(c[0] == "gain" for c in recorder.calls)
     # the beam's per-TTI gains are all tagged as gains, wherever the UE reads them (UE.gain_at's one-TTI reads too)
-    assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ in ("_ff_gains", "_fixed_gains"))
+    assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ == "gains_kernel")
 
 
 def test_a_kernel_compiled_while_recording_compiles_and_works_after():

@@ -6,7 +6,7 @@
 Rules, each a contract a test plants a violation of (tests/test_layers.py):
 
 1. **Layers.** Every module belongs to a layer; a layer imports only the layers listed in
-   :data:`ALLOWED` (the package root ``nfsim/__init__.py`` and the shared ``_validate``/``_simd``
+   :data:`ALLOWED` (the package root ``nfsim/__init__.py`` and the shared ``_validate``/``_numba_env``
    modules are open to all). Lazy imports inside functions count too.
 2. **Heavy packages** (simpy, pandas, dask, rerun, matplotlib...) are imported only by the
    layers of :data:`HEAVY`.
@@ -15,7 +15,7 @@ Rules, each a contract a test plants a violation of (tests/test_layers.py):
    ``_name`` attribute (anywhere in an attribute chain, or by ``getattr(x, "_name")``) of a module,
    class or function imported from another nfsim module, of a call to one (``Plan(...)._x``), or
    of a name assigned from such a call (``plan = Plan(...); plan._x``). (The package's shared
-   ``_validate`` and ``_simd`` modules are imported by name; their names are public.) An object
+   ``_validate`` and ``_numba_env`` modules are imported by name; their names are public.) An object
    reached otherwise (a function's argument) has no type here: that case stays with review.
 
 Relative imports are resolved against the importing file's package, including module-less ones
@@ -42,7 +42,7 @@ ALLOWED = {
     "study": {"physics", "algorithms", "sim", "recording"},
     "cli": {"physics", "algorithms", "sim", "recording", "report", "study", "viewer"},
 }
-SHARED = {"_validate", "_simd", "validation"}  # shared modules, open to every layer
+SHARED = {"_validate", "_numba_env", "validation"}  # shared modules, open to every layer
 # third-party package -> the layers that may import it
 HEAVY = {
     "simpy": {"sim", "study", "cli"},

@@ -291,7 +291,7 @@ def breakdown(config: nfsim.LinkConfig, seeds) -> dict:
              (modules["nfsim.algorithms.grid.builders"].GridPlan, "trusted"), (policy_cls, "plan"),
              (policy_cls, "update"), (base_station.Tracker, "log"), (ue.UE, "first_outage"), (ue.UE, "_evaluate"),
              (ue.UE, "_fill"), (ue.UE, "gain_at"), (ue.UE, "serve"), (modules["nfsim.algorithms.codebook"], "_nb_slot"),
-             (modules["nfsim.algorithms.grid.builders"], "grid_kernel"), (modules["nfsim.physics.beam_gain"], "_fixed_gains")]
+             (modules["nfsim.algorithms.grid.builders"], "grid_kernel"), (modules["nfsim.physics.beam_gain"], "gains_kernel")]
     acc: dict = {}
     restore = []
 

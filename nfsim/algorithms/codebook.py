@@ -51,7 +51,9 @@ import numba
 
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_real, check_rng, check_scalar
 from ..physics import DMA, check_dma, dbm_to_watt, element_distances, phasors
-from ..physics.phasor import cis2pi
+from ..physics.draws import standard_normals
+from ..physics.fmath import acos as _acos, cos as _cos, fma, log as _log, vcos, vexp as _vexp, vsin
+from ..physics.phasor import cis2pi, reduce_cycles
 from .grid import PolarGrid
 
 __all__ = ["analog_combiner", "digital_combiner", "SweepCodebook", "SweepPlan", "refine_offgrid", "COMBINERS"]
@@ -102,24 +104,24 @@ def analog_combiner(dma: DMA, r, *, combiner: str = "centred", phi_centre=None) 
     phi_c = _phi_centre(combiner, phi_centre)
     if phi_c is not None:
         r, phi_c = np.broadcast_arrays(r, phi_c)
-    rho = np.arange(dma.n_elements) * dma.element_spacing
-    taper = 0.5 * np.exp(-dma.attenuation * rho)
+    _, _, taper, off_re, off_im, _, _, _, _, _ = _constants(dma)
     # P_m q = e^{-(alpha + j beta) rho} (j + e^{-j(kF - beta rho)}) / 2
     #       = e^{-alpha rho} (j e^{-j beta rho} + e^{-jkF}) / 2: one phasor per entry, ~3e4 rad
-    # phases reduced in cycles by the fast kernel.
-    offset = taper * 1j * np.exp(-1j * dma.microstrip_wavenumber * rho)
-    out = phasors(_analog_phase(dma, r, combiner, phi_c) / (2 * np.pi))
-    out *= taper
-    out += offset
+    # phases reduced in cycles by the fast kernel; the real and imaginary parts combined one by one
+    # (no complex products: numpy's may be compiled into fused multiply-adds on some platforms)
+    ph = phasors(_analog_phase(dma, r, combiner, phi_c) / (2 * np.pi))
+    out = np.empty(ph.shape, dtype=np.complex128)
+    out.real = ph.real * taper + off_re
+    out.imag = ph.imag * taper + off_im
     return out.reshape(out.shape[:-2] + (dma.n_total,))
 
 
 def _strip_centre_distances(dma: DMA, r, phi) -> np.ndarray:
     """Exact distance from (r, phi) to the centre of every strip, [x_i, 0, z0 + (N_e - 1) d_e / 2], (..., N_m)."""
     r = np.asarray(r, dtype=float)[..., None]
-    c = np.cos(np.asarray(phi, dtype=float))[..., None]
+    c = vcos(np.asarray(phi, dtype=float))[..., None]
     x = dma.strip_offsets
-    return np.sqrt(r * r - 2 * r * c * x + x * x + dma.centre_offset**2)
+    return np.sqrt(r * r - 2 * r * c * x + x * x + dma.centre_offset * dma.centre_offset)
 
 
 def digital_combiner(dma: DMA, r, phi, *, combiner: str = "centred", phi_centre=None) -> np.ndarray:
@@ -139,8 +141,11 @@ def digital_combiner(dma: DMA, r, phi, *, combiner: str = "centred", phi_centre=
         # exp(jk delta) = exp(-2 pi j (-delta / lambda)): the phasor polynomial (~1e-11), as the fused scan
         return phasors(-delta_path / dma.wavelength)
     x = dma.strip_offsets
-    c = np.cos(phi)[..., None]
-    return np.exp(1j * dma.wavenumber * (x * c + x * x * c * c / (2 * r[..., None])))
+    c = vcos(phi)[..., None]
+    phase = dma.wavenumber * (x * c + x * x * c * c / (2 * r[..., None]))
+    out = np.empty(phase.shape, dtype=np.complex128)
+    out.real, out.imag = vcos(phase), vsin(phase)
+    return out
 
 
 class SweepCodebook:
@@ -192,7 +197,7 @@ class SweepCodebook:
         qbar = analog_combiner(dma, grid.ranges, combiner=combiner, phi_centre=phi_c)
         qbar = qbar.reshape(grid.S_r, dma.n_microstrips, dma.n_elements)
         # diag(Qbar_r^H Qbar_r): the combined noise power per RF chain (sigma^2 = 1)
-        self._noise_power = np.sum(np.abs(qbar) ** 2, axis=-1)
+        self._noise_power = np.sum(qbar.real * qbar.real + qbar.imag * qbar.imag, axis=-1)
         pts = grid.points
         v = digital_combiner(dma, pts[:, 0], pts[:, 1], combiner=combiner, phi_centre=phi_c)
         self._v_conj = np.conj(v)
@@ -204,7 +209,10 @@ class SweepCodebook:
             return _fused_levels(self.dma, self.grid, h)
         self._combiners()
         nm, ne = self._qbar_conj.shape[1:]
-        return np.einsum("sin,...in->...si", self._qbar_conj, h.reshape(h.shape[:-1] + (nm, ne))), self._noise_power
+        flat = np.ascontiguousarray(h.reshape((-1, nm, ne)), dtype=np.complex128)
+        out = np.empty((flat.shape[0], self._qbar_conj.shape[0], nm), dtype=np.complex128)
+        _nb_project(self._qbar_conj, flat, out)
+        return out.reshape(h.shape[:-1] + out.shape[1:]), self._noise_power
 
     @property
     def S_r(self) -> int:
@@ -251,7 +259,7 @@ class SweepCodebook:
             self._combiners()
             nm, ne = self._qbar_conj.shape[1:]
             shape = y.shape[:-2] + (self.S_r, m, nm, ne, 2)
-            w = rng.standard_normal(shape) * np.sqrt(sigma2 / 2.0)
+            w = _normals(rng, shape) * np.sqrt(sigma2 / 2.0)
             n_b = w[..., 0] + 1j * w[..., 1]
             combined = np.einsum("sin,...smin->...smi", self._qbar_conj, n_b)
             return y + combined.mean(axis=-2)
@@ -263,7 +271,10 @@ class SweepCodebook:
             return _fused_scan(self.dma, self.grid, ybar)
         self._combiners()
         per_point = ybar[..., self._level_of_point, :]  # (..., K, N_m)
-        return np.abs(np.sum(self._v_conj * per_point, axis=-1)) ** 2
+        flat = np.ascontiguousarray(per_point.reshape((-1,) + per_point.shape[-2:]), dtype=np.complex128)
+        out = np.empty(flat.shape[:2])
+        _nb_stored_scan(self._v_conj, flat, out)
+        return out.reshape(per_point.shape[:-1])
 
     def best_per_level(self, scores) -> tuple[np.ndarray, np.ndarray]:
         """Per level the largest score and the index of its point (-1 for a level that keeps no azimuth)."""
@@ -303,10 +314,18 @@ class SweepCodebook:
 # --------------------------------------------------------------------------------------------------
 # Fused kernels of the "centred" law for one channel (the simulator's slot: one burst per grid)
 # --------------------------------------------------------------------------------------------------
+def _normals(rng, shape) -> np.ndarray:
+    """Standard normals of ``shape``: :func:`nfsim.physics.draws.standard_normals` of a Generator, or the next
+    normals of the simulator's prefetched noise stream (the same Box-Muller transform)."""
+    if isinstance(rng, np.random.Generator):
+        return standard_normals(rng, shape)
+    return rng.standard_normal(shape)
+
+
 def _add_noise(y: np.ndarray, noise_power: np.ndarray, sigma2: float, m: int, rng: np.random.Generator) -> np.ndarray:
     """y + CN(0, sigma^2 diag(Qbar^H Qbar) / M), drawn as in :meth:`SweepCodebook.received` ("direct")."""
     scale = np.sqrt(sigma2 * noise_power / (2.0 * m))
-    w = rng.standard_normal(y.shape + (2,))
+    w = _normals(rng, y.shape + (2,))
     return y + scale * (w[..., 0] + 1j * w[..., 1])
 
 
@@ -314,14 +333,21 @@ _DMA_CONSTANTS: dict = {}
 
 
 def _constants(dma: DMA) -> tuple:
-    """Per-array constants of the fused kernels (x_i, h_n^2, taper, Lorentzian offset, centre height^2)."""
+    """Per-array constants of the fused kernels: x_i, h_n^2, the taper, the Lorentzian offset (real, imaginary),
+    the offset's level-independent power terms u = 2 taper offset (real, imaginary) and
+    c_p = sum_n taper^2 + |offset|^2, k, and the centre height^2."""
     c = _DMA_CONSTANTS.get(dma)
     if c is None:
         rho = np.arange(dma.n_elements) * dma.element_spacing
-        taper = 0.5 * np.exp(-dma.attenuation * rho)
-        offset = taper * 1j * np.exp(-1j * dma.microstrip_wavenumber * rho)  # as in analog_combiner
-        c = (dma.strip_offsets, dma.element_heights**2, taper, np.ascontiguousarray(offset.real),
-             np.ascontiguousarray(offset.imag), dma.wavenumber, dma.centre_offset**2)
+        taper = 0.5 * _vexp(-dma.attenuation * rho)
+        # offset = taper j e^{-j beta rho} (as in analog_combiner): j (cos - j sin) = sin + j cos
+        beta_rho = dma.microstrip_wavenumber * rho
+        sn, cs = vsin(beta_rho), vcos(beta_rho)
+        off_re, off_im = np.ascontiguousarray(taper * sn), np.ascontiguousarray(taper * cs)
+        u_r, u_i = np.empty(dma.n_elements), np.empty(dma.n_elements)
+        c_p = _offset_terms(taper, off_re, off_im, u_r, u_i)
+        c = (dma.strip_offsets, dma.element_heights**2, taper, off_re, off_im, u_r, u_i, c_p, dma.wavenumber,
+             dma.centre_offset * dma.centre_offset)
         if len(_DMA_CONSTANTS) > 64:
             _DMA_CONSTANTS.clear()
         _DMA_CONSTANTS[dma] = c
@@ -330,92 +356,113 @@ def _constants(dma: DMA) -> tuple:
 
 def _fused_levels(dma: DMA, grid: PolarGrid, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(Qbar_{r_s}^H h, diag(Qbar_{r_s}^H Qbar_{r_s})), shapes (S_r, N_m), for the centred law and h (N,)."""
-    x, h2, taper, off_re, off_im, k, _ = _constants(dma)
+    x, h2, taper, off_re, off_im, u_r, u_i, c_p, k, _ = _constants(dma)
     nm, ne = dma.n_microstrips, dma.n_elements
     hh = h.reshape(nm, ne)
     proj = np.empty((grid.S_r, nm), dtype=complex)
     power = np.empty((grid.S_r, nm))
-    _nb_levels(grid.ranges, math.cos(grid.centre[1]), x, h2, k / (2 * np.pi), taper, off_re, off_im, hh, proj, power)
+    _nb_levels(grid.ranges, _cos(grid.centre[1]), x, h2, k / (2 * np.pi), taper, off_re, off_im, u_r, u_i, c_p, hh,
+               proj, power)
     return proj, power
 
 
 def _fused_scan(dma: DMA, grid: PolarGrid, ybar: np.ndarray) -> np.ndarray:
     """|v_phi^H ybar_{r_s}|^2 for every kept point (centred law, one burst), shape (K,)."""
-    x, _, _, _, _, _, co2 = _constants(dma)
+    x, co2 = _constants(dma)[0], _constants(dma)[-1]
     scores = np.empty(grid.n_points)
     pts = grid.points
-    _nb_scan(grid.ranges, pts[:, 1], grid.level_index, grid.centre[1], x, co2, dma.wavelength,
+    _nb_scan(grid.ranges, np.ascontiguousarray(pts[:, 1]), grid.level_index, grid.centre[1], x, co2, dma.wavelength,
              np.ascontiguousarray(ybar, dtype=complex), scores)
     return scores
 
 
-def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, proj, power):
-    """Per level s and strip i: sum_n conj(q) h and sum_n |q|^2 with q = taper e^{-jk d} + offset.
-
-    d = |(r_s, phi_c) - e_{i,n}| exactly; the phasor is the polynomial of
-    :func:`nfsim.physics.kernel.phasors` (same reduction, same coefficients), inlined so the loop
-    over the N_e elements of a strip vectorises with its three sums. The level-independent
-    parts are taken out of that loop, once per burst: sum_n conj(q) h = sum_n e^{jk d} (taper h)
-    + sum_n conj(offset) h and |q|^2 = taper^2 + |offset|^2 + 2 taper Re(e^{-jk d} conj(offset)),
-    which leaves six multiply-adds per element and level (within ~1e-12 of the direct sums).
-    """
-    n_m, ne = h.shape
-    th_r = np.empty((n_m, ne))
-    th_i = np.empty((n_m, ne))
-    c_r = np.zeros(n_m)
-    c_i = np.zeros(n_m)
-    for i in range(n_m):
-        for n in range(ne):
-            hr, hi = h[i, n].real, h[i, n].imag
-            th_r[i, n] = taper[n] * hr
-            th_i[i, n] = taper[n] * hi
-            # conj(offset) h
-            c_r[i] += off_re[n] * hr + off_im[n] * hi
-            c_i[i] += off_re[n] * hi - off_im[n] * hr
-    u_r = np.empty(ne)
-    u_i = np.empty(ne)
+def _offset_terms(taper, off_re, off_im, u_r, u_i):
+    """u = 2 taper offset per element (real and imaginary parts) and c_p = sum_n taper_n^2 + |offset_n|^2 (in n order)."""
     c_p = 0.0
-    for n in range(ne):
+    for n in range(taper.shape[0]):
         u_r[n] = 2.0 * taper[n] * off_re[n]
         u_i[n] = 2.0 * taper[n] * off_im[n]
-        c_p += taper[n] * taper[n] + off_re[n] * off_re[n] + off_im[n] * off_im[n]
-    for s in range(ranges.shape[0]):
-        r = ranges[s]
-        for i in range(x.shape[0]):
-            a = r * r - 2.0 * r * cos_c * x[i] + x[i] * x[i]
-            tr_, ti_ = th_r[i], th_i[i]
-            acc_r = 0.0
-            acc_i = 0.0
-            acc_p = 0.0
-            for n in range(ne):
-                cyc = np.sqrt(a + h2[n]) * cycles_per_m
-                cyc -= np.floor(cyc + 0.5)
-                re, im = cis2pi(cyc)
-                # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
-                acc_r += re * tr_[n] - im * ti_[n]
-                acc_i += re * ti_[n] + im * tr_[n]
-                acc_p += re * u_r[n] - im * u_i[n]
-            proj[s, i] = complex(acc_r + c_r[i], acc_i + c_i[i])
-            power[s, i] = acc_p + c_p
+        c_p += fma(taper[n], taper[n], fma(off_re[n], off_re[n], off_im[n] * off_im[n]))
+    return c_p
+
+
+def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p, h, proj, power):
+    """Per level s and strip i: sum_n conj(q) h and sum_n |q|^2 with q = taper e^{-jk d} + offset.
+
+    d = |(r_s, phi_c) - e_{i,n}| exactly; the phasor is :func:`nfsim.physics.phasor.cis2pi`. The
+    level-independent parts are taken out of the element loop, once per burst: sum_n conj(q) h =
+    sum_n e^{jk d} (taper h) + sum_n conj(offset) h and |q|^2 = taper^2 + |offset|^2 +
+    2 taper Re(e^{-jk d} conj(offset)), which leaves six fused multiply-adds per element and
+    level. Every sum runs over n in order, for each (level, strip) pair on its own: the inner loop
+    runs over the S_r N_m pairs (each with its own sums), so it vectorises without reassociating
+    anything, at any vector width.
+    """
+    n_m, ne = h.shape
+    n_s = ranges.shape[0]
+    n_p = n_m * n_s
+    # per element, strip by strip (the strips side by side: the loop over i vectorises, each sum in n order)
+    th_r = np.empty((ne, n_m))
+    th_i = np.empty((ne, n_m))
+    c_r = np.zeros(n_m)
+    c_i = np.zeros(n_m)
+    for n in range(ne):
+        t_n, o_r, o_i = taper[n], off_re[n], off_im[n]
+        for i in range(n_m):
+            hr, hi = h[i, n].real, h[i, n].imag
+            th_r[n, i] = t_n * hr
+            th_i[n, i] = t_n * hi
+            # conj(offset) h = (o_r hr + o_i hi) + j (o_r hi - o_i hr)
+            c_r[i] = fma(o_i, hi, fma(o_r, hr, c_r[i]))
+            c_i[i] = fma(-o_i, hr, fma(o_r, hi, c_i[i]))
+    # pair p = i n_s + s: its squared distance without h_n^2, and its three sums
+    a = np.empty(n_p)
+    for i in range(n_m):
+        xi = x[i]
+        for s in range(n_s):
+            r = ranges[s]
+            a[i * n_s + s] = fma(r, r, fma(-2.0 * r * cos_c, xi, xi * xi))
+    acc_r = np.zeros(n_p)
+    acc_i = np.zeros(n_p)
+    acc_p = np.zeros(n_p)
+    tr = np.empty(n_p)
+    ti = np.empty(n_p)
+    for n in range(ne):
+        h2n, ur, ui = h2[n], u_r[n], u_i[n]
+        for i in range(n_m):
+            vr, vi = th_r[n, i], th_i[n, i]
+            for s in range(n_s):
+                tr[i * n_s + s] = vr
+                ti[i * n_s + s] = vi
+        for p in range(n_p):
+            re, im = cis2pi(reduce_cycles(math.sqrt(a[p] + h2n) * cycles_per_m))
+            # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
+            acc_r[p] = fma(-im, ti[p], fma(re, tr[p], acc_r[p]))
+            acc_i[p] = fma(im, tr[p], fma(re, ti[p], acc_i[p]))
+            acc_p[p] = fma(-im, ui, fma(re, ur, acc_p[p]))
+    for i in range(n_m):
+        for s in range(n_s):
+            p = i * n_s + s
+            proj[s, i] = complex(acc_r[p] + c_r[i], acc_i[p] + c_i[i])
+            power[s, i] = acc_p[p] + c_p
 
 
 def _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores):
     """|sum_i conj(v_i) ybar_{s,i}|^2 per point, [v]_i = e^{jk(D_i(r_s, phi_c) - D_i(r_s, phi))}.
 
-    Compiled without fastmath: the distances and the cycles -(D_c - D) / lambda are those of
-    :func:`digital_combiner` bit for bit, the phasor is its polynomial (no libm sin/cos). Strip
-    by strip, one loop over all points (each with its own sums, in the order i = 0..N_m-1): no
-    reduction crosses points, so it vectorises without reassociating anything.
+    The distances and the cycles -(D_c - D) / lambda are those of :func:`digital_combiner`'s
+    arithmetic, the phasor is its polynomial. Strip by strip, one loop over all points (each
+    with its own sums, in the order i = 0..N_m-1): no reduction crosses points, so it vectorises
+    without reassociating anything.
     """
     n_m = x.shape[0]
     n_p = phis.shape[0]
     n_s = ranges.shape[0]
-    c_c = math.cos(phi_c)
+    c_c = _cos(phi_c)
     rr = np.empty(n_p)
     cos_p = np.empty(n_p)
     for p in range(n_p):
         rr[p] = ranges[level[p]]
-        cos_p[p] = math.cos(phis[p])
+        cos_p[p] = _cos(phis[p])
     dc_level = np.empty(n_s)
     dc = np.empty(n_p)
     yr = np.empty(n_p)
@@ -435,21 +482,48 @@ def _nb_scan(ranges, phis, level, phi_c, x, co2, lam, ybar, scores):
         for p in range(n_p):
             r = rr[p]
             cyc = -(dc[p] - math.sqrt(r * r - 2 * r * cos_p[p] * xi + xi * xi + co2)) / lam
-            cyc -= np.floor(cyc + 0.5)
-            vr, im = cis2pi(cyc)
+            vr, im = cis2pi(reduce_cycles(cyc))
             vi = -im  # v = exp(-2 pi j cyc)
             # conj(v) y = (vr - j vi)(yr + j yi)
-            acc_r[p] += vr * yr[p] + vi * yi[p]
-            acc_i[p] += vr * yi[p] - vi * yr[p]
+            acc_r[p] = fma(vi, yi[p], fma(vr, yr[p], acc_r[p]))
+            acc_i[p] = fma(-vi, yr[p], fma(vr, yi[p], acc_i[p]))
     for p in range(n_p):
-        scores[p] = math.hypot(acc_r[p], acc_i[p]) ** 2
+        scores[p] = fma(acc_r[p], acc_r[p], acc_i[p] * acc_i[p])
+
+
+def _nb_project(qc, h, out):
+    """out[b, s, i] = sum_n qc[s, i, n] h[b, i, n] (the stored combiners' projections), each sum in n order and
+    each complex product as its four real products: (a + jb)(c + jd) = (ac - bd) + j(ad + bc)."""
+    for b in range(h.shape[0]):
+        for s in range(qc.shape[0]):
+            for i in range(qc.shape[1]):
+                acc_r = 0.0
+                acc_i = 0.0
+                for n in range(qc.shape[2]):
+                    q, v = qc[s, i, n], h[b, i, n]
+                    acc_r += q.real * v.real - q.imag * v.imag
+                    acc_i += q.real * v.imag + q.imag * v.real
+                out[b, s, i] = complex(acc_r, acc_i)
+
+
+def _nb_stored_scan(vc, y, out):
+    """out[b, k] = |sum_i vc[k, i] y[b, k, i]|^2 (the stored digital combiners' scan), each sum in i order."""
+    for b in range(y.shape[0]):
+        for k in range(vc.shape[0]):
+            acc_r = 0.0
+            acc_i = 0.0
+            for i in range(vc.shape[1]):
+                q, v = vc[k, i], y[b, k, i]
+                acc_r += q.real * v.real - q.imag * v.imag
+                acc_i += q.real * v.imag + q.imag * v.real
+            out[b, k] = acc_r * acc_r + acc_i * acc_i
 
 
 def _nb_received(proj, x_u, power, sigma2, m, w, out):
     """out = proj x_u + sqrt(sigma2 power / (2 m)) (w_0 + j w_1): :func:`_add_noise` for one burst.
 
-    Without fastmath, the float64 operations numpy does for ``y * x_u + scale * (w0 + 1j w1)``
-    (the zero imaginary parts it multiplies in change no value), in one pass.
+    The float64 operations numpy does for ``y * x_u + scale * (w0 + 1j w1)`` (the zero imaginary
+    parts it multiplies in change no value), in one pass, each product and sum rounded on its own.
     """
     for s in range(proj.shape[0]):
         for i in range(proj.shape[1]):
@@ -493,8 +567,8 @@ def _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, 
     return _nb_best(scores, starts, sizes)
 
 
-def _nb_slot(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, x_u, sigma2, m, w, phis, level, sizes,
-             phi_c, co2, lam, scores):
+def _nb_slot(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p, h, x_u, sigma2, m, w, phis,
+             level, sizes, phi_c, co2, lam, scores):
     """One slot's sweep in one call: the level projections (:func:`_nb_levels`), then :func:`_nb_locate_tail`.
 
     ``w``: the noise draw (S_r x N_m x 2 standard normals), drawn by the caller before the call
@@ -503,16 +577,20 @@ def _nb_slot(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, x_u, 
     n_m = h.shape[0]
     proj = np.empty((ranges.shape[0], n_m), dtype=np.complex128)
     power = np.empty((ranges.shape[0], n_m))
-    _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, h, proj, power)
+    _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p, h, proj, power)
     return _nb_locate_tail(proj, power, x_u, sigma2, m, w, ranges, phis, level, sizes, phi_c, x, co2, lam, scores)
 
 
-_nb_levels = numba.njit(fastmath=True, cache=True, nogil=True)(_nb_levels)
-_nb_scan = numba.njit(cache=True, nogil=True)(_nb_scan)
-_nb_best = numba.njit(cache=True, nogil=True)(_nb_best)
-_nb_received = numba.njit(cache=True, nogil=True, error_model="numpy")(_nb_received)
-_nb_locate_tail = numba.njit(cache=True, nogil=True)(_nb_locate_tail)
-_nb_slot = numba.njit(cache=True, nogil=True)(_nb_slot)
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_offset_terms = _jit(_offset_terms)
+_nb_project = _jit(_nb_project)
+_nb_stored_scan = _jit(_nb_stored_scan)
+_nb_levels = _jit(_nb_levels)
+_nb_scan = _jit(_nb_scan)
+_nb_best = _jit(_nb_best)
+_nb_received = _jit(_nb_received)
+_nb_locate_tail = _jit(_nb_locate_tail)
+_nb_slot = _jit(_nb_slot)
 
 
 class SweepPlan:
@@ -539,9 +617,9 @@ class SweepPlan:
         # within LinkConfig's bounds: 10^(dBm/10) stays finite
         self.x_u = float(np.sqrt(float(dbm_to_watt(check_scalar("tx_power_dbm", tx_power_dbm, ge=-500.0, le=500.0)))))
         self.sigma2 = float(dbm_to_watt(check_scalar("noise_dbm", noise_dbm, ge=-500.0, le=500.0)))
-        x, h2, taper, off_re, off_im, k, co2 = _constants(self.dma)
+        x, h2, taper, off_re, off_im, u_r, u_i, c_p, k, co2 = _constants(self.dma)
         # _fused_levels' arguments, once per plan (the same expressions)
-        self._kernel_constants = (x, h2, k / (2 * np.pi), taper, off_re, off_im)
+        self._kernel_constants = (x, h2, k / (2 * np.pi), taper, off_re, off_im, u_r, u_i, c_p)
         self._tail_constants = (co2, self.dma.wavelength)
         self._strips = (self.dma.n_microstrips, self.dma.n_elements)
 
@@ -576,14 +654,15 @@ class SweepPlan:
         s_r = ranges.shape[0]
         m = self.pilots // s_r
         n_m, n_e = self._strips
-        x, h2, cycles_per_m, taper, off_re, off_im = self._kernel_constants
+        x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p = self._kernel_constants
         co2, lam = self._tail_constants
         # the draw of SweepCodebook.received (noise="direct"): S_r x N_m x 2 standard normals
-        w = rng.standard_normal((s_r, n_m, 2))
+        w = _normals(rng, (s_r, n_m, 2))
         scores = np.empty(level.shape[0])
         phi_c = grid.centre[1]
-        best = _nb_slot(ranges, math.cos(phi_c), x, h2, cycles_per_m, taper, off_re, off_im, channel.reshape(n_m, n_e),
-                        self.x_u, self.sigma2, m, w, pts[:, 1], level, grid.level_sizes, phi_c, co2, lam, scores)
+        best = _nb_slot(ranges, _cos(phi_c), x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p,
+                        channel.reshape(n_m, n_e), self.x_u, self.sigma2, m, w, pts[:, 1], level, grid.level_sizes, phi_c,
+                        co2, lam, scores)
         if refine:
             r_hat, phi_hat = refine_offgrid(grid, scores, best)
             return r_hat, phi_hat, m * s_r
@@ -620,11 +699,11 @@ def _refine(scores, best, level, azimuth_index, sizes, ranges, phis):  # pragma:
     if best - 1 >= starts[s] and best + 1 < starts[s] + sizes[s]:
         if scores[best - 1] > 0.0 and scores[best + 1] > 0.0:
             # cos falls with phi: abscissas cos(phi_{j+1}) < cos(phi_j) < cos(phi_{j-1})
-            c0, c1, c2 = math.cos(phis[best + 1]), math.cos(phis[best]), math.cos(phis[best - 1])
-            u = _vertex(c0, c1, c2, math.log(scores[best + 1]), math.log(scores[best]), math.log(scores[best - 1]))
+            c0, c1, c2 = _cos(phis[best + 1]), _cos(phis[best]), _cos(phis[best - 1])
+            u = _vertex(c0, c1, c2, _log(scores[best + 1]), _log(scores[best]), _log(scores[best - 1]))
             if u == u:
                 lo, hi = 0.5 * (c0 + c1), 0.5 * (c1 + c2)
-                phi = math.acos(min(max(u, lo), hi, 1.0))
+                phi = _acos(min(max(u, lo), hi, 1.0))
     r = r0
     if 0 < s < n_s - 1 and sizes[s + 1] > 0 and sizes[s - 1] > 0:
         k_up = starts[s + 1] + (j - azimuth_index[starts[s + 1]])  # larger level: larger range, smaller 1/r
@@ -632,7 +711,7 @@ def _refine(scores, best, level, azimuth_index, sizes, ranges, phis):  # pragma:
         if (starts[s + 1] <= k_up < starts[s + 1] + sizes[s + 1] and starts[s - 1] <= k_dn < starts[s - 1] + sizes[s - 1]
                 and scores[k_up] > 0.0 and scores[k_dn] > 0.0):
             w0, w1, w2 = 1.0 / ranges[s + 1], 1.0 / ranges[s], 1.0 / ranges[s - 1]
-            v = _vertex(w0, w1, w2, math.log(scores[k_up]), math.log(scores[best]), math.log(scores[k_dn]))
+            v = _vertex(w0, w1, w2, _log(scores[k_up]), _log(scores[best]), _log(scores[k_dn]))
             if v == v:
                 lo, hi = 0.5 * (w0 + w1), 0.5 * (w1 + w2)
                 r = 1.0 / min(max(v, lo), hi)

@@ -15,6 +15,7 @@ from scipy import optimize
 from .._validate import check_choice, check_fraction, check_int, check_real
 from .closed_forms import exact_limits, width_closed_form
 from .dma import DMA, check_dma
+from .fmath import vcos, vsin
 
 __all__ = [
     "array_factor",
@@ -39,9 +40,9 @@ def array_factor(x, n_microstrips: int, *, form: str = "dirichlet") -> np.ndarra
     check_choice("form", form, FORMS)
     with np.errstate(invalid="ignore", divide="ignore"):
         if form == "dirichlet":
-            val = np.abs(np.sin(x)) / np.abs(n_microstrips * np.sin(x / n_microstrips))
+            val = np.abs(vsin(x)) / np.abs(n_microstrips * vsin(x / n_microstrips))
         else:
-            val = np.abs(np.sin(x)) / x
+            val = np.abs(vsin(x)) / x
     return np.where(x == 0, 1.0, val)
 
 
@@ -50,7 +51,7 @@ def azimuth_mismatch(dma: DMA, phi, delta_phi) -> np.ndarray:
     check_dma(dma)
     phi = check_real("phi", phi)
     delta_phi = check_real("delta_phi", delta_phi)
-    return dma.n_microstrips * np.pi * dma.microstrip_spacing / dma.wavelength * (np.cos(phi) - np.cos(phi + delta_phi))
+    return dma.n_microstrips * np.pi * dma.microstrip_spacing / dma.wavelength * (vcos(phi) - vcos(phi + delta_phi))
 
 
 @lru_cache(maxsize=4096)
@@ -59,7 +60,8 @@ def _zeta_kappa(n_microstrips: int, kappa: float, form: str) -> float:
         return np.inf  # one strip: no azimuth resolution at all, L == 1
 
     def f(x):
-        return float(array_factor(x, n_microstrips, form=form)) ** 2 - kappa
+        a = float(array_factor(x, n_microstrips, form=form))
+        return a * a - kappa
 
     # L falls monotonically from 1 at 0 to its first zero at pi (both forms). In float64 L(pi) is
     # ~1e-16, not 0: a kappa below L(pi)^2 ~ 1e-32 has its root at pi to within rounding.

@@ -21,119 +21,317 @@ r > 0 (e.g. the samples of a validated track); ``__call__`` validates and broadc
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from .._validate import NfsimValueError, check_choice, check_real, check_scalar
 from .dma import DMA, check_dma
-from .phasor import cis2pi
+from .fmath import cos as _cos, fma
+from .phasor import cis2pi, reduce_cycles
 
-__all__ = ["BeamGain", "MovingBeamGain", "BACKENDS"]
+__all__ = ["BeamGain", "MovingBeamGain", "BACKENDS", "GainArrays", "gain_arrays", "gains_kernel", "bank_kernel",
+           "focus_cycles", "plane_beam"]
 
 BACKENDS = ("numba", "numpy")
 _TWO_PI = 2.0 * np.pi
 
 
-@numba.njit(fastmath=True, cache=True, nogil=True)
-def _fixed_gains(r, phi, inv_lam2, bx, bc, beam, w, norm, out):  # pragma: no cover - compiled by numba
-    """min(|sum_n w_n e^{j 2 pi (d_n/lambda - d_hat_n/lambda)}|^2 / norm, 1) per point (r, phi), float64.
-
-    (d/lambda)^2 = a + b x_n + c_n with a = r^2 / lambda^2 and b = -2 r cos(phi) (per point, in
-    the loop: no temporaries); ``beam`` holds d_hat_n / lambda of the fixed focus.
-    """
-    n = bx.shape[0]
-    for p in range(r.shape[0]):
-        ap = r[p] * r[p] * inv_lam2
-        bp = -2.0 * r[p] * math.cos(phi[p])
-        sr = 0.0
-        si = 0.0
-        for i in range(n):
-            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - beam[i]  # rounding at an element: no NaN
-            cyc -= np.floor(cyc + 0.5)
-            re, im = cis2pi(cyc)
-            sr += w[i] * re
-            si += w[i] * im
-        g = (sr * sr + si * si) / norm
-        out[p] = g if g < 1.0 else 1.0
-
-
-@numba.njit(fastmath=True, cache=True, nogil=True)
-def _moving_gains(r, phi, r_hat, phi_hat, inv_lam2, bx, bc, w, norm, out):  # pragma: no cover - compiled
-    """:func:`_fixed_gains` with the focus (r_hat[p], phi_hat[p]) of each point.
-
-    The focus distances d_hat_n / lambda are recomputed only when the focus changes from one
-    point to the next: a beam refocused every few TTIs costs about a fixed beam's loop, one
-    refocused every TTI about twice that.
-    """
-    n = bx.shape[0]
-    beam = np.empty(n)
-    prev_r, prev_phi = np.nan, np.nan
-    for p in range(r.shape[0]):
-        if r_hat[p] != prev_r or phi_hat[p] != prev_phi:
-            prev_r, prev_phi = r_hat[p], phi_hat[p]
-            ah = prev_r * prev_r * inv_lam2
-            bh = -2.0 * prev_r * math.cos(prev_phi)
-            for i in range(n):
-                beam[i] = np.sqrt(max(ah + bh * bx[i] + bc[i], 0.0))
-        ap = r[p] * r[p] * inv_lam2
-        bp = -2.0 * r[p] * math.cos(phi[p])
-        sr = 0.0
-        si = 0.0
-        for i in range(n):
-            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) - beam[i]
-            cyc -= np.floor(cyc + 0.5)
-            re, im = cis2pi(cyc)
-            sr += w[i] * re
-            si += w[i] * im
-        g = (sr * sr + si * si) / norm
-        out[p] = g if g < 1.0 else 1.0
+# --------------------------------------------------------------------------------------------------
+# The compiled gain loops. Every sum over the N elements runs in one fixed order, whatever the
+# CPU's vector width: element i goes to lane i % 8 (sequentially within its lane), and the eight
+# lanes are added as ((0 + 1) + (2 + 3)) + ((4 + 5) + (6 + 7)). Two layouts compute exactly that:
+# for one or a few positions, the element loop writes the phasors to scratch arrays and a second
+# loop sums them into eight named lanes; for many positions, the inner loop runs over a block of
+# positions (each with its own eight lanes), so it vectorises without reassociating anything.
+# No fastmath: every multiply-add is an explicit fma (docs/architecture.md).
+# --------------------------------------------------------------------------------------------------
+_LANES = 8
+_BLOCK = 128  # positions per block of the many-position layout (its accumulators stay in L1)
+_FEW = 4  # fewer positions than this take the one-position layout (the same bits either way)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _focus_cycles(r2, coef, x, xx, hh, lam, out):  # pragma: no cover - compiled by numba
-    """out = sqrt(max(((r^2 - coef x) + x^2) + h^2, 0)) / lambda: the focus distances in cycles.
+def _lane_total(l0, l1, l2, l3, l4, l5, l6, l7):  # pragma: no cover - compiled
+    """The eight lanes of a sum, added in the fixed order."""
+    return ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7))
 
-    No fastmath: IEEE operations in numpy's order, so the cycles are those of the numpy expression.
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _clipped(sr, si, norm):  # pragma: no cover - compiled
+    """min(|s|^2 / norm, 1): the relative gain of a weighted phasor sum s."""
+    g = (sr * sr + si * si) / norm
+    return g if g < 1.0 else 1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _bases(r, cos_phi, inv_lam2, xs, xx, out):  # pragma: no cover - compiled
+    """Per strip j, (d / lambda)^2 - h_n^2 / lambda^2 = r^2 / lambda^2 - 2 r cos(phi) x_j / lambda^2 + x_j^2 / lambda^2."""
+    ap = r * r * inv_lam2
+    bp = -2.0 * r * cos_phi
+    for j in range(xs.shape[0]):
+        out[j] = fma(bp, xs[j], ap) + xx[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cycles(base, hh):  # pragma: no cover - compiled
+    """d / lambda from a strip's base and an element's h_n^2 / lambda^2 (rounding at an element: no NaN)."""
+    v = base + hh
+    return math.sqrt(v if v > 0.0 else 0.0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def focus_cycles(r, cos_phi, inv_lam2, xs, xx, hh, out):  # pragma: no cover - compiled by numba
+    """out[j N_e + n] = d_{j,n} / lambda from the focus (r, phi): the same arithmetic as the gain loops'."""
+    ne = hh.shape[0]
+    base = np.empty(xs.shape[0])
+    _bases(r, cos_phi, inv_lam2, xs, xx, base)
+    for j in range(xs.shape[0]):
+        bj = base[j]
+        for n in range(ne):
+            out[j * ne + n] = _cycles(bj, hh[n])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _one_sum(re_, im_, w):  # pragma: no cover - compiled
+    """(sum_i w_i re_i, sum_i w_i im_i) in the eight-lane order, from the scratch arrays of one position."""
+    n = re_.shape[0]
+    n8 = n - n % _LANES
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+    i0 = i1 = i2 = i3 = i4 = i5 = i6 = i7 = 0.0
+    for i in range(0, n8, _LANES):
+        r0 = fma(w[i], re_[i], r0)
+        r1 = fma(w[i + 1], re_[i + 1], r1)
+        r2 = fma(w[i + 2], re_[i + 2], r2)
+        r3 = fma(w[i + 3], re_[i + 3], r3)
+        r4 = fma(w[i + 4], re_[i + 4], r4)
+        r5 = fma(w[i + 5], re_[i + 5], r5)
+        r6 = fma(w[i + 6], re_[i + 6], r6)
+        r7 = fma(w[i + 7], re_[i + 7], r7)
+        i0 = fma(w[i], im_[i], i0)
+        i1 = fma(w[i + 1], im_[i + 1], i1)
+        i2 = fma(w[i + 2], im_[i + 2], i2)
+        i3 = fma(w[i + 3], im_[i + 3], i3)
+        i4 = fma(w[i + 4], im_[i + 4], i4)
+        i5 = fma(w[i + 5], im_[i + 5], i5)
+        i6 = fma(w[i + 6], im_[i + 6], i6)
+        i7 = fma(w[i + 7], im_[i + 7], i7)
+    tail = n - n8  # elements n8.. go to lanes 0..tail-1 (n8 is a multiple of 8)
+    if tail > 0:
+        r0 = fma(w[n8], re_[n8], r0)
+        i0 = fma(w[n8], im_[n8], i0)
+    if tail > 1:
+        r1 = fma(w[n8 + 1], re_[n8 + 1], r1)
+        i1 = fma(w[n8 + 1], im_[n8 + 1], i1)
+    if tail > 2:
+        r2 = fma(w[n8 + 2], re_[n8 + 2], r2)
+        i2 = fma(w[n8 + 2], im_[n8 + 2], i2)
+    if tail > 3:
+        r3 = fma(w[n8 + 3], re_[n8 + 3], r3)
+        i3 = fma(w[n8 + 3], im_[n8 + 3], i3)
+    if tail > 4:
+        r4 = fma(w[n8 + 4], re_[n8 + 4], r4)
+        i4 = fma(w[n8 + 4], im_[n8 + 4], i4)
+    if tail > 5:
+        r5 = fma(w[n8 + 5], re_[n8 + 5], r5)
+        i5 = fma(w[n8 + 5], im_[n8 + 5], i5)
+    if tail > 6:
+        r6 = fma(w[n8 + 6], re_[n8 + 6], r6)
+        i6 = fma(w[n8 + 6], im_[n8 + 6], i6)
+    return _lane_total(r0, r1, r2, r3, r4, r5, r6, r7), _lane_total(i0, i1, i2, i3, i4, i5, i6, i7)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_sums(acc, q):  # pragma: no cover - compiled
+    """(sum re, sum im) of position q of a block: its eight lanes in rows 0-7 and 8-15 of ``acc``."""
+    sr = _lane_total(acc[0, q], acc[1, q], acc[2, q], acc[3, q], acc[4, q], acc[5, q], acc[6, q], acc[7, q])
+    si = _lane_total(acc[8, q], acc[9, q], acc[10, q], acc[11, q], acc[12, q], acc[13, q], acc[14, q], acc[15, q])
+    return sr, si
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def gains_kernel(r, phi, r_hat, phi_hat, beam, moving, inv_lam2, xs, xx, hh, w, norm, out):  # pragma: no cover
+    """out[p] = min(|sum_i w_i e^{j 2 pi (d_i(p) / lambda - b_i)}|^2 / norm, 1), the eight-lane sums.
+
+    ``moving`` False: b_i = ``beam[i]`` (a fixed focus's cycles, or minus a plane wave's phase
+    :func:`nfsim.physics.far_field`); True: b_i = d_i(focus p) / lambda, the focus
+    (r_hat[p], phi_hat[p]) of each position (``beam`` unused).
     """
-    for n in range(x.shape[0]):
-        v = ((r2 - coef * x[n]) + xx[n]) + hh[n]
-        out[n] = math.sqrt(v if v > 0.0 else 0.0) / lam
+    npts = r.shape[0]
+    nm = xs.shape[0]
+    ne = hh.shape[0]
+    if npts < _FEW:
+        re_ = np.empty(nm * ne)
+        im_ = np.empty(nm * ne)
+        base = np.empty(nm)
+        bhat = np.empty(nm)
+        for p in range(npts):
+            _bases(r[p], _cos(phi[p]), inv_lam2, xs, xx, base)
+            if moving:
+                _bases(r_hat[p], _cos(phi_hat[p]), inv_lam2, xs, xx, bhat)
+            for j in range(nm):
+                bj = base[j]
+                bh = bhat[j]
+                for n in range(ne):
+                    i = j * ne + n
+                    b = _cycles(bh, hh[n]) if moving else beam[i]
+                    re, im = cis2pi(reduce_cycles(_cycles(bj, hh[n]) - b))
+                    re_[i] = re
+                    im_[i] = im
+            sr, si = _one_sum(re_, im_, w)
+            out[p] = _clipped(sr, si, norm)
+        return
+    base = np.empty((nm, _BLOCK))
+    bhat = np.empty((nm, _BLOCK))
+    acc = np.empty((2 * _LANES, _BLOCK))
+    col = np.empty(nm)
+    for start in range(0, npts, _BLOCK):
+        m = min(_BLOCK, npts - start)
+        for q in range(m):
+            _bases(r[start + q], _cos(phi[start + q]), inv_lam2, xs, xx, col)
+            for j in range(nm):
+                base[j, q] = col[j]
+            if moving:
+                _bases(r_hat[start + q], _cos(phi_hat[start + q]), inv_lam2, xs, xx, col)
+                for j in range(nm):
+                    bhat[j, q] = col[j]
+        for k in range(2 * _LANES):
+            for q in range(m):
+                acc[k, q] = 0.0
+        for j in range(nm):
+            bj = base[j]
+            bh = bhat[j]
+            for n in range(ne):
+                i = j * ne + n
+                hn = hh[n]
+                wi = w[i]
+                bi = beam[i]
+                ar = acc[i % _LANES]
+                ai = acc[_LANES + i % _LANES]
+                if moving:
+                    for q in range(m):
+                        re, im = cis2pi(reduce_cycles(_cycles(bj[q], hn) - _cycles(bh[q], hn)))
+                        ar[q] = fma(wi, re, ar[q])
+                        ai[q] = fma(wi, im, ai[q])
+                else:
+                    for q in range(m):
+                        re, im = cis2pi(reduce_cycles(_cycles(bj[q], hn) - bi))
+                        ar[q] = fma(wi, re, ar[q])
+                        ai[q] = fma(wi, im, ai[q])
+        for q in range(m):
+            sr, si = _block_sums(acc, q)
+            out[start + q] = _clipped(sr, si, norm)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, norm, out):  # pragma: no cover - compiled
+    """out[b] = min(|sum_i w_i e^{j 2 pi (d_i / lambda + u_x,b x_i + u_z,b z_i)}|^2 / norm, 1): many plane waves, one UE.
+
+    The same arithmetic and the same eight-lane sums as :func:`gains_kernel` with the beam
+    -(u_x,b x_i + u_z,b z_i) (``x_i``, ``z_i`` in wavelengths): a beam of the bank and the same
+    beam's :class:`nfsim.FarFieldGain` give the same bits.
+    """
+    nb = ux.shape[0]
+    nm = xs.shape[0]
+    ne = hh.shape[0]
+    n = nm * ne
+    base = np.empty(nm)
+    _bases(r, _cos(phi), inv_lam2, xs, xx, base)
+    d = np.empty(n)
+    for j in range(nm):
+        bj = base[j]
+        for e in range(ne):
+            d[j * ne + e] = _cycles(bj, hh[e])
+    if nb < _FEW:
+        re_ = np.empty(n)
+        im_ = np.empty(n)
+        for b in range(nb):
+            ub, vb = ux[b], uz[b]
+            for i in range(n):
+                re, im = cis2pi(reduce_cycles(d[i] - -fma(ub, xl[i], vb * zl[i])))
+                re_[i] = re
+                im_[i] = im
+            sr, si = _one_sum(re_, im_, w)
+            out[b] = _clipped(sr, si, norm)
+        return
+    acc = np.empty((2 * _LANES, _BLOCK))
+    for start in range(0, nb, _BLOCK):
+        m = min(_BLOCK, nb - start)
+        u = ux[start:start + m]
+        v = uz[start:start + m]
+        for k in range(2 * _LANES):
+            for q in range(m):
+                acc[k, q] = 0.0
+        for i in range(n):
+            di, xi, zi, wi = d[i], xl[i], zl[i], w[i]
+            ar = acc[i % _LANES]
+            ai = acc[_LANES + i % _LANES]
+            for q in range(m):
+                re, im = cis2pi(reduce_cycles(di - -fma(u[q], xi, v[q] * zi)))
+                ar[q] = fma(wi, re, ar[q])
+                ai[q] = fma(wi, im, ai[q])
+        for q in range(m):
+            sr, si = _block_sums(acc, q)
+            out[start + q] = _clipped(sr, si, norm)
+
+
+class GainArrays(NamedTuple):
+    """The focus-independent arrays of one array's gain loops (read-only), from :func:`gain_arrays`."""
+
+    inv_lam2: float  # 1 / lambda^2
+    xs: np.ndarray  # x_j / lambda^2 per strip j
+    xx: np.ndarray  # x_j^2 / lambda^2 per strip
+    hh: np.ndarray  # h_n^2 / lambda^2 per element n of a strip
+    w: np.ndarray  # the float64 weights (the microstrip taper; ones for a lossless array)
+    norm: float  # (sum w)^2
+    basis: np.ndarray  # the numpy back-end's (3, N) distance basis: [1, x, x^2 + h^2] / lambda^2
+    w32: np.ndarray | None  # the numpy back-end's float32 weights (None: lossless)
 
 
 _CONSTANTS: dict = {}
+_LAST: tuple = (None, None)  # (the array of the latest call, its arrays), rebound as one object
+_NO_BEAM = np.empty(0)
 
 
-_LAST: tuple = (None, None)  # (the array of the latest call, its constants), rebound as one object
-
-
-def _constants(dma: DMA) -> tuple:
-    """The focus-independent arrays of one array (x, x^2, h^2, the distance basis, weights, norm), built once."""
+def gain_arrays(dma: DMA) -> GainArrays:
+    """The :class:`GainArrays` of an array, built once per array (every beam of a run shares them)."""
     global _LAST
     last = _LAST  # one read: another thread may rebind it meanwhile
     if last[0] is dma:  # the usual call (every beam of a run): no hash, and no field-by-field equality with
         return last[1]  # an equal array of an earlier run (a study builds one per task)
     c = _CONSTANTS.get(dma)
     if c is None:
-        x = np.repeat(dma.strip_offsets, dma.n_elements)
-        h = np.tile(dma.element_heights, dma.n_microstrips)
-        inv_lam2 = 1.0 / dma.wavelength**2
-        # (d / lambda)^2 = [r^2, -2 r cos(phi), 1] . [1, x, x^2 + h^2] / lambda^2: one small matmul
-        # per block builds the squared distances of many points at once (in cycles^2).
+        inv_lam2 = 1.0 / (dma.wavelength * dma.wavelength)
+        xj = np.ascontiguousarray(dma.strip_offsets, dtype=np.float64)
+        hn = np.ascontiguousarray(dma.element_heights, dtype=np.float64)
+        xs, xx, hh = xj * inv_lam2, xj * xj * inv_lam2, hn * hn * inv_lam2
+        x = np.repeat(xj, dma.n_elements)
+        h = np.tile(hn, dma.n_microstrips)
+        # the numpy back-end: (d / lambda)^2 = [r^2, -2 r cos(phi), 1] . [1, x, x^2 + h^2] / lambda^2, one matmul
         basis = np.stack([np.full_like(x, inv_lam2), x * inv_lam2, (x * x + h * h) * inv_lam2])
         if dma.attenuation > 0:
-            w, norm, w64 = dma.amplitude_taper.astype(np.float32), float(np.sum(dma.amplitude_taper)) ** 2, \
-                dma.amplitude_taper
+            w64 = np.ascontiguousarray(dma.amplitude_taper, dtype=np.float64)
+            total = float(np.sum(w64))
+            norm, w32 = total * total, w64.astype(np.float32)
         else:
-            w, norm, w64 = None, float(dma.n_total) ** 2, np.ones(dma.n_total)
-        x.setflags(write=False)
-        basis.setflags(write=False)
-        c = (x, x * x, h * h, basis, w, norm, w64)
+            w64, norm, w32 = np.ones(dma.n_total), float(dma.n_total * dma.n_total), None
+        for a in (xs, xx, hh, w64, basis):
+            a.setflags(write=False)
+        c = GainArrays(inv_lam2, xs, xx, hh, w64, norm, basis, w32)
         if len(_CONSTANTS) > 64:
             _CONSTANTS.clear()
         _CONSTANTS[dma] = c
     _LAST = (dma, c)
     return c
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def plane_beam(ux, uz, xl, zl, out):  # pragma: no cover - compiled by numba
+    """out[i] = -(u_x x_i + u_z z_i) (``x_i``, ``z_i`` in wavelengths): a plane wave's beam for :func:`gains_kernel`,
+    by :func:`bank_kernel`'s arithmetic."""
+    for i in range(xl.shape[0]):
+        out[i] = -fma(ux, xl[i], uz * zl[i])
 
 
 def _positions(r, phi) -> tuple[np.ndarray, np.ndarray]:
@@ -185,26 +383,25 @@ class BeamGain:
 
     def _setup(self, dma: DMA, r_hat: float, phi_hat: float, backend: str, block_elements: int) -> None:
         self.backend, self.dma, self.focus = backend, dma, (r_hat, phi_hat)
-        x, xx, hh, self._basis, self._w, self._norm, self._w64 = _constants(dma)
-        # sqrt(max(r^2 - 2 r cos(phi) x + x^2 + h^2, 0)) / lambda, the terms added in this order
-        self._beam_cycles = np.empty(x.size)
-        _focus_cycles(r_hat * r_hat, float(2.0 * r_hat * np.cos(phi_hat)), x, xx, hh, dma.wavelength,
-                      self._beam_cycles)
+        (self._inv_lam2, self._xs, self._xx, self._hh, self._w64, self._norm, self._basis,
+         self._w) = gain_arrays(dma)
+        # d_hat / lambda per element, by the gain loops' own arithmetic: at the focus the phase is exactly 0
+        self._beam_cycles = np.empty(dma.n_total)
+        focus_cycles(r_hat, _cos(phi_hat), self._inv_lam2, self._xs, self._xx, self._hh, self._beam_cycles)
         self._block = max(1, block_elements // dma.n_total)
 
     def gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """The fast path (numba): relative gains at trusted positions, 1-D float64 arrays r > 0 and phi."""
         r, phi = _positions(r, phi)
         out = np.empty(r.size)
-        _fixed_gains(r, phi, self._basis[0, 0], self._basis[1], self._basis[2], self._beam_cycles, self._w64,
-                     self._norm, out)
+        self.gains_into(r, phi, out)
         return out
 
     def gains_into(self, r: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
         """:meth:`gains` written into ``out``: trusted 1-D C-contiguous float64 arrays of one length
         (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
-        _fixed_gains(r, phi, self._basis[0, 0], self._basis[1], self._basis[2], self._beam_cycles, self._w64,
-                     self._norm, out)
+        gains_kernel(r, phi, r, phi, self._beam_cycles, False, self._inv_lam2, self._xs, self._xx, self._hh,
+                     self._w64, self._norm, out)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (validated, broadcast together), in [0, 1]."""
@@ -274,7 +471,7 @@ class MovingBeamGain:
 
     def __init__(self, dma: DMA) -> None:
         self.dma = check_dma(dma)
-        _, _, _, self._basis, _, self._norm, self._w64 = _constants(dma)
+        self._inv_lam2, self._xs, self._xx, self._hh, self._w64, self._norm, _, _ = gain_arrays(dma)
 
     def gains(self, r: np.ndarray, phi: np.ndarray, r_hat: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
         """The fast path: 1-D float64 arrays of one length, trusted positions (r > 0); the foci are checked.
@@ -291,8 +488,8 @@ class MovingBeamGain:
             raise NfsimValueError(f"'r_hat' and 'phi_hat' must be finite with r_hat > 0 (got ({r_hat[bad]!r}, "
                                   f"{phi_hat[bad]!r}) at position {bad})")
         out = np.empty(r.size)
-        _moving_gains(r, phi, r_hat, phi_hat, self._basis[0, 0], self._basis[1], self._basis[2], self._w64,
-                      self._norm, out)
+        gains_kernel(r, phi, r_hat, phi_hat, _NO_BEAM, True, self._inv_lam2, self._xs, self._xx, self._hh,
+                     self._w64, self._norm, out)
         return out
 
     def __call__(self, r, phi, r_hat, phi_hat) -> np.ndarray:

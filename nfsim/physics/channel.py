@@ -15,7 +15,8 @@ import numpy as np
 from .._validate import (NfsimTypeError, NfsimValueError, as_float_array, check_choice, check_int, check_real, check_rng,
                          check_scalar, short_repr)
 from .dma import DMA, check_dma
-from .phasor import cis2pi, phasors
+from .fmath import fma, hypot as _hypot, sincos as _sincos_sc, vcos
+from .phasor import cis2pi, phasors, reduce_cycles
 
 __all__ = [
     "element_distances",
@@ -49,7 +50,7 @@ def _squared_distances(dma: DMA, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
     x = dma.strip_offsets  # (Nm,)
     h2 = dma.element_heights**2  # (Ne,)
     r = r[..., None, None]
-    c = np.cos(phi)[..., None, None]
+    c = vcos(phi)[..., None, None]
     # (r cos phi - x)^2 + r^2 sin^2 phi + h^2 = r^2 - 2 r cos(phi) x + x^2 + h^2
     d2 = (r * r - 2.0 * r * c * x[:, None] + (x * x)[:, None]) + h2
     # at an element (z0 in the UE plane's span) the expansion can round to -1e-22: no NaN from sqrt
@@ -237,7 +238,8 @@ def optimal_gain(dma: DMA, *, power: float = 1.0) -> float:
     """G_opt = 0.25 (P_b / N) (sum_n e^{-alpha rho})^2; lossless: 0.25 P_b N_m N_e (Sec. 3.1)."""
     check_dma(dma)
     power = check_scalar("power", power, gt=0.0)
-    return 0.25 * power / dma.n_total * float(np.sum(dma.amplitude_taper)) ** 2
+    total = float(np.sum(dma.amplitude_taper))
+    return 0.25 * power / dma.n_total * (total * total)
 
 
 def relative_gain(dma: DMA, r, phi, r_hat, phi_hat) -> np.ndarray:
@@ -277,41 +279,43 @@ def relative_gain(dma: DMA, r, phi, r_hat, phi_hat) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------
 # The burst channel of one simulated slot: h_LoS + one scatterer, in one compiled pass
 # --------------------------------------------------------------------------------------------------
-@numba.njit(fastmath=True, cache=True, nogil=True, error_model="numpy")
-def _burst_into(r, phi, sr, sphi, d, w, los_amp, x, h2, lam, out):  # pragma: no cover - compiled by numba
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _burst_into(r, phi, sr, sphi, w, los_amp, x, h2, lam, out):  # pragma: no cover - compiled by numba
     """out = los_amp h_LoS(r, phi) + g h_LoS(sr, sphi), g = e^{-jw} e^{-jk d} lambda / (4 pi d), in one pass.
 
+    Returns d, the UE-scatterer distance (the caller refuses d = 0: ``out`` is then not used).
     Per element and position: the exact distance (as :func:`los_channel`), the phasor
-    polynomial of :func:`nfsim.physics.phasor.phasors` and lambda / (4 pi d); d > 0 is the
-    UE-scatterer distance.
+    polynomial of :func:`nfsim.physics.phasor.phasors` and lambda / (4 pi d). No fastmath.
     """
-    k = 2.0 * np.pi / lam
+    sp, cp = _sincos_sc(phi)
+    sq, cq = _sincos_sc(sphi)
+    d = _hypot(r * cp - sr * cq, r * sp - sr * sq)
     c4 = lam / (4 * np.pi)
     a = c4 / d
-    g = complex(math.cos(w), -math.sin(w)) * complex(math.cos(k * d), -math.sin(k * d)) * a
-    c, cs = math.cos(phi), math.cos(sphi)
     inv_lam = 1.0 / lam
+    # e^{-jw} e^{-jk d}: w / (2 pi) is in [-1/2, 1/2] cycles, k d = 2 pi d / lambda
+    gw_r, gw_i = cis2pi(w * (0.5 / np.pi))
+    gd_r, gd_i = cis2pi(reduce_cycles(d * inv_lam))
+    g_r = a * fma(gw_r, gd_r, -(gw_i * gd_i))  # (gw_r - j gw_i)(gd_r - j gd_i) = (gw_r gd_r - gw_i gd_i) - j (...)
+    g_i = -a * fma(gw_r, gd_i, gw_i * gd_r)
     cu_amp = los_amp * c4
     ne = h2.shape[0]
     for i in range(x.shape[0]):
         xi = x[i]
-        base = r * r - 2.0 * r * c * xi + xi * xi
-        base_s = sr * sr - 2.0 * sr * cs * xi + xi * xi
+        base = fma(r, r, fma(-2.0 * r * cp, xi, xi * xi))
+        base_s = fma(sr, sr, fma(-2.0 * sr * cq, xi, xi * xi))
         for n in range(ne):
             du = math.sqrt(base + h2[n])
             ds = math.sqrt(base_s + h2[n])
-            cu = du * inv_lam
-            cu -= np.floor(cu + 0.5)
-            ru, iu = cis2pi(cu)
+            ru, iu = cis2pi(reduce_cycles(du * inv_lam))
             au = cu_amp / du
-            cs_ = ds * inv_lam
-            cs_ -= np.floor(cs_ + 0.5)
-            rs, is_ = cis2pi(cs_)
+            rs, is_ = cis2pi(reduce_cycles(ds * inv_lam))
             as_ = c4 / ds
             # e^{-j 2 pi c} = re - j im; g (rs - j is) as_
-            gr = as_ * (g.real * rs + g.imag * is_)
-            gi = as_ * (g.imag * rs - g.real * is_)
-            out[i * ne + n] = complex(au * ru + gr, -au * iu + gi)
+            gr = as_ * fma(g_r, rs, g_i * is_)
+            gi = as_ * fma(g_i, rs, -(g_r * is_))
+            out[i * ne + n] = complex(fma(au, ru, gr), fma(-au, iu, gi))
+    return d
 
 
 class BurstChannel:
@@ -362,10 +366,9 @@ class BurstChannel:
                 amp: float = 1.0) -> np.ndarray:
         """:meth:`__call__` for floats within its bounds (the simulator's burst: a validated track and a
         scatterer drawn in front of the array), LoS amplitude ``amp``; still refuses a scatterer on the UE."""
-        d = math.hypot(r * math.cos(phi) - sr * math.cos(sphi), r * math.sin(phi) - sr * math.sin(sphi))
+        w = rng.uniform(-np.pi, np.pi)  # the draw of scatterer_channel (one draw, refused or not)
+        out = np.empty(self.dma.n_total, dtype=np.complex128)
+        d = _burst_into(r, phi, sr, sphi, w, amp, self._x, self._h2, self.dma.wavelength, out)
         if not d > 0:
             raise NfsimValueError("'scatterer_r' must place the scatterer away from the UE (got distance 0)")
-        w = rng.uniform(-np.pi, np.pi)  # the draw of scatterer_channel
-        out = np.empty(self.dma.n_total, dtype=np.complex128)
-        _burst_into(r, phi, sr, sphi, d, w, amp, self._x, self._h2, self.dma.wavelength, out)
         return out

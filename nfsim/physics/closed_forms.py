@@ -26,10 +26,12 @@ import math
 import numba
 import numpy as np
 
+from .fmath import sin as _sin, vacos, vcos
+
 __all__ = ["depth_pair", "width_closed", "coherence_from", "depth_closed_form", "range_regions", "width_closed_form",
            "exact_limits", "coherence_closed", "coherence_closed_form"]
 
-_inline = numba.njit(inline="always", cache=True, error_model="numpy")
+_inline = numba.njit(cache=True, nogil=True, error_model="numpy")  # small: LLVM inlines it
 _kernel = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
@@ -42,7 +44,7 @@ def depth_pair(r, r_lim):  # pragma: no cover - compiled
 @_inline
 def width_closed(phi, step):  # pragma: no cover - compiled
     """Delta(phi) of eq. (Dphi): |step / sin(phi)|, inf where sin(phi) is 0 (the array's sides)."""
-    sn = math.sin(phi)
+    sn = _sin(phi)
     return math.inf if sn == 0.0 else abs(step / sn)
 
 
@@ -69,7 +71,7 @@ def _width_kernel(phi, step, out):  # pragma: no cover - compiled
 @_inline
 def coherence_from(r, minus, width):  # pragma: no cover - compiled
     """c_kappa = min{Delta^-, |2 r sin(min(Delta_phi, pi) / 2)|}: the depth limit or the chord of the beam width."""
-    chord = 2.0 * r * math.sin(0.5 * min(width, math.pi))
+    chord = 2.0 * r * _sin(0.5 * min(width, math.pi))
     return min(minus, abs(chord))
 
 
@@ -146,9 +148,9 @@ def exact_limits(phi, step) -> tuple[np.ndarray, np.ndarray]:
     ``phi`` in [0, pi] and ``step`` broadcast.
     """
     phi, step = np.broadcast_arrays(np.asarray(phi, dtype=np.float64), np.asarray(step, dtype=np.float64))
-    c = np.cos(phi)
-    plus = np.where(c - step >= -1.0, np.arccos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
-    minus = np.where(c + step <= 1.0, phi - np.arccos(np.clip(c + step, -1.0, 1.0)), phi)
+    c = vcos(phi)
+    plus = np.where(c - step >= -1.0, vacos(np.clip(c - step, -1.0, 1.0)) - phi, np.pi - phi)
+    minus = np.where(c + step <= 1.0, phi - vacos(np.clip(c + step, -1.0, 1.0)), phi)
     return np.maximum(minus, 0.0), np.maximum(plus, 0.0)
 
 

@@ -13,8 +13,10 @@ w(z) = exp(-z^2) erfc(-j z), the numerically stable form of erfi, and normalised
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
+import numba
 import numpy as np
 from scipy import optimize, special
 
@@ -22,6 +24,7 @@ from .._validate import NfsimValueError, check_fraction, check_real, check_scala
 from .channel import relative_gain
 from .closed_forms import depth_closed_form
 from .dma import DMA, check_dma
+from .fmath import cos as _cos, exp as _exp, expm1 as _expm1, hypot as _hypot, sincospi as _sincospi
 
 __all__ = [
     "range_correlation",
@@ -150,36 +153,115 @@ def mismatch_argument(dma: DMA, r, delta_r) -> np.ndarray:
     return np.sqrt(2 * np.abs(x) / (r * r + r * x)) * dma.strip_length / np.sqrt(dma.wavelength)
 
 
+_GL_POINTS = 16  # Gauss-Legendre nodes per panel of the quadrature behind a_kappa
+_GL_PHASE = 3.0  # the most phase [rad] a panel's chirp may turn (16 nodes integrate it to ~1e-20)
+
+
+def _gauss_legendre(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The m Gauss-Legendre nodes and weights on [-1, 1]: Newton's method on the three-term recurrence of P_m
+    (plain Python floats: the same bits on every machine; run once)."""
+    nodes, weights = [], []
+    for i in range(m):
+        x = float(_cos(math.pi * (i + 0.75) / (m + 0.5)))
+        dp = 1.0
+        for _ in range(100):
+            p0, p1 = 1.0, x
+            for k in range(2, m + 1):
+                p0, p1 = p1, ((2 * k - 1) * x * p1 - (k - 1) * p0) / k
+            dp = m * (x * p1 - p0) / (x * x - 1.0)
+            dx = p1 / dp
+            x -= dx
+            if abs(dx) <= 1e-16:
+                break
+        nodes.append(x)
+        weights.append(2.0 / ((1.0 - x * x) * dp * dp))
+    return np.array(nodes), np.array(weights)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _correlation_quadrature(xs, q, w, u0, u1, nodes, weights, out):  # pragma: no cover - compiled by numba
+    """I(x) of :func:`_correlation` by composite Gauss-Legendre quadrature of the chirp, one x at a time.
+
+    The integrand e^{-w u} e^{j pi/2 (x (u + q))^2} on [u0, u1] is split into panels that each turn
+    at most ``_GL_PHASE`` radians (its phase's slope is pi x^2 (u + q)) and decay by at most as many
+    e-folds, normalised by the taper's integral on the same nodes; the phase is taken in
+    half-cycles by :func:`nfsim.physics.fmath.sincospi`. IEEE operations only: the same bits on every
+    machine, unlike a Fresnel integral from a C library (a_kappa fixes r_lim,kappa, which every
+    grid and coherence time of a run use).
+    """
+    m = nodes.shape[0]
+    for k in range(xs.shape[0]):
+        x = xs[k]
+        # each panel turns at most _GL_PHASE radians of chirp and spans at most _GL_PHASE e-folds of the taper
+        slope = max(np.pi * x * x * max(abs(u0 + q), abs(u1 + q)), w)
+        panels = 1 + int(slope * (u1 - u0) / _GL_PHASE)
+        h = (u1 - u0) / panels
+        sr = 0.0
+        si = 0.0
+        norm = 0.0  # the taper's integral by the same nodes: I(0) = 1 to rounding
+        for pnl in range(panels):
+            mid = u0 + (pnl + 0.5) * h
+            for i in range(m):
+                u = mid + 0.5 * h * nodes[i]
+                t = x * (u + q)
+                sn, cs = _sincospi(0.5 * t * t)
+                a = 0.5 * h * weights[i] * (1.0 if w == 0.0 else _exp(-w * u))
+                sr += a * cs
+                si += a * sn
+                norm += a
+        out[k] = _hypot(sr, si) / norm
+
+
+_NODES = None
+
+
+def _correlation_exact(x, q: float, w: float, u0: float = 0.0, u1: float = 1.0) -> np.ndarray:
+    """I(x) by :func:`_correlation_quadrature` (the machine-independent form, clipped to 1 like range_correlation)."""
+    global _NODES
+    if _NODES is None:
+        _NODES = _gauss_legendre(_GL_POINTS)
+    xs = np.ascontiguousarray(np.atleast_1d(np.asarray(x, dtype=np.float64)))
+    out = np.empty(xs.size)
+    _correlation_quadrature(xs, float(q), float(0.0 if w < 1e-12 else w), float(u0), float(u1), *_NODES, out)
+    return np.minimum(out, 1.0)
+
+
 @lru_cache(maxsize=4096)
 def _a_kappa(q: float, w: float, kappa: float) -> float:
-    """The root, or NaN where the bounded scan cannot reach it (cached too: a refusal is not rescanned)."""
-    def corr(x):
-        return _correlation(np.atleast_1d(x), q, w)
+    """The root, or NaN where the bounded scan cannot reach it (cached too: a refusal is not rescanned).
 
-    target = np.sqrt(kappa)
+    The correlation comes from :func:`_correlation_exact` (machine-independent quadrature; the
+    Fresnel-integral form of :func:`range_correlation` agrees with it to ~1e-15, tests/test_depth.py).
+    """
+    def corr(x):
+        return _correlation_exact(x, q, w)
+    target = float(np.sqrt(kappa))
     # Step the scan finer than the chirp's oscillation in x (phase pi/2 x^2 (1+|q|)^2) so the
     # first crossing of I = sqrt(kappa) is never stepped over.
-    spread = (1.0 + abs(q)) ** 2
+    spread = (1.0 + abs(q)) * (1.0 + abs(q))
     # Beyond x_max even the largest possible |integral| (< 2.2, the Cornu spiral's chord) is too
     # small: I(x) <= 2.2 / (x norm).
-    norm = 1.0 if w == 0.0 else -np.expm1(-w) / w
+    norm = 1.0 if w == 0.0 else -float(_expm1(-w)) / w
     x_max = 2.2 / (norm * target) + 1.0
     lo = 0.0
-    # ~0.1-0.25 s of Fresnel integrals (kappa = 1e-4 still solves at z0/L = -1/2); only tiny kappa on
-    # tall chirps get near it. A lossy correlation (Faddeeva function) costs ~4 lossless ones: its
-    # scan is shorter, so a refusal takes about as long.
-    budget = 2048 * 1000
-    cost = 2048 if w == 0.0 else 4 * 2048
+    # The quadrature costs ~16 nodes per 3 rad of chirp, ~x^2 at x: the scan walks in blocks of 64 points,
+    # stopping at the first crossing, and its budget counts nodes (a tiny kappa on a tall chirp is refused).
+    budget = 1.5e7  # ~0.2 s of nodes
     while lo < x_max and budget > 0:
-        budget -= cost
         step = 0.02 / (1.0 + lo * spread)
         grid = lo + step * np.arange(1, 2049)
-        vals = np.asarray(corr(grid))
-        below = np.nonzero(vals <= target)[0]
-        if below.size:
-            j = below[0]
-            a, b = (lo if j == 0 else grid[j - 1]), grid[j]
-            return float(optimize.brentq(lambda v: float(np.asarray(corr(np.array([v])))[0]) - target, a, b, xtol=1e-14))
+        for start in range(0, grid.size, 64):
+            block = grid[start:start + 64]
+            slope = max(np.pi * block[-1] * block[-1] * (1.0 + 2.0 * abs(q)), w)
+            budget -= block.size * _GL_POINTS * (2.0 + slope / _GL_PHASE)
+            vals = corr(block)
+            below = np.nonzero(vals <= target)[0]
+            if below.size:
+                j = start + below[0]
+                a, b = (lo if j == 0 else grid[j - 1]), grid[j]
+                return float(optimize.brentq(lambda v: float(corr(v)[0]) - target, a, b, xtol=1e-14))
+            if budget <= 0:
+                break
         lo = grid[-1]
     return float("nan")
 

@@ -14,6 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from .._validate import NfsimTypeError, check_int, check_keys, check_real, check_scalar
+from .fmath import hypot as _hypot, pow as _pow, vexp, vhypot
 
 __all__ = ["DMA", "check_dma"]
 
@@ -120,7 +121,7 @@ class DMA:
     @property
     def aperture(self) -> float:
         """D, the largest dimension of the aperture: its diagonal [m] (about 0.996 m by default)."""
-        return float(np.hypot(self.strip_length, self.width))
+        return float(_hypot(self.strip_length, self.width))
 
     @property
     def wavenumber(self) -> float:
@@ -135,12 +136,13 @@ class DMA:
     @property
     def rayleigh_distance(self) -> float:
         """r_RD = 2 D^2 / lambda [m] (Sec. 2.2)."""
-        return 2 * self.aperture**2 / self.wavelength
+        return 2 * (self.aperture * self.aperture) / self.wavelength
 
     @property
     def fresnel_distance(self) -> float:
         """r_FD = 0.62 sqrt(D^3 / lambda) [m] (Sec. 2.2)."""
-        return 0.62 * np.sqrt(self.aperture**3 / self.wavelength)
+        d = self.aperture
+        return 0.62 * float(np.sqrt(d * d * d / self.wavelength))
 
     @property
     def centre_offset(self) -> float:
@@ -150,8 +152,9 @@ class DMA:
     @property
     def approx_range(self) -> float:
         """r_appr = (2 L_z0^4 / lambda)^(1/3), eq. (r_bound): Fresnel approximation holds for r >= r_appr."""
-        l_z0_sq = (self.strip_length + self.height) ** 2 + 0.25 * self.width**2
-        return float((2 * l_z0_sq**2 / self.wavelength) ** (1 / 3))
+        top = self.strip_length + self.height
+        l_z0_sq = top * top + 0.25 * (self.width * self.width)
+        return float(_pow(2 * (l_z0_sq * l_z0_sq) / self.wavelength, 1.0 / 3.0))
 
     @property
     def approx_distance(self) -> float:
@@ -161,18 +164,18 @@ class DMA:
     @property
     def focus_constant(self) -> float:
         """2 d_e^2 (N_e - 1)^2 / lambda, the constant of eq. (Dr) and of r_lim,kappa [m]."""
-        return 2 * self.strip_length**2 / self.wavelength
+        return 2 * (self.strip_length * self.strip_length) / self.wavelength
 
     # -- coordinates ----------------------------------------------------------------------------
     def r0_from_r(self, r):
         """r0 = sqrt(r^2 + (z0 + (N_e - 1) d_e / 2)^2): polar range -> distance from the centre."""
         r = check_real("r", r, ge=0.0)
-        return np.hypot(r, self.centre_offset)
+        return vhypot(r, self.centre_offset)
 
     def r_from_r0(self, r0):
         """Inverse of :meth:`r0_from_r`; r0 must exceed the centre's height |z0 + (N_e - 1) d_e / 2|."""
         r0 = check_real("r0", r0, gt=abs(self.centre_offset))
-        return np.sqrt(r0**2 - self.centre_offset**2)
+        return np.sqrt(r0 * r0 - self.centre_offset * self.centre_offset)
 
     @cached_property
     def strip_offsets(self) -> np.ndarray:
@@ -199,7 +202,7 @@ class DMA:
     @cached_property
     def amplitude_taper(self) -> np.ndarray:
         """exp(-alpha rho_{i,n}): the microstrip loss on each element's amplitude, shape (N,)."""
-        return np.exp(-self.attenuation * self.feed_distance)
+        return vexp(-self.attenuation * self.feed_distance)
 
 
 def check_dma(dma, name: str = "dma") -> "DMA":

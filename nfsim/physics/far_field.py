@@ -20,15 +20,13 @@ chapter's focused ones (Sec. 3.1): theta = angle(a_ff) + beta rho, so the beam i
 
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
+from .beam_gain import bank_kernel, gain_arrays, gains_kernel, plane_beam
 from .channel import element_distances
 from .dma import DMA, check_dma
-from .phasor import cis2pi
+from .fmath import vacos, vcos
 
 __all__ = ["array_centre_height", "direction_cosines", "plane_point", "aperture_mask", "far_field_vector",
            "far_field_gain", "plane_wave_weights", "FarFieldGain", "PlaneWaveBank"]
@@ -49,7 +47,7 @@ def direction_cosines(dma: DMA, r, phi) -> tuple[np.ndarray, np.ndarray]:
     phi = check_real("phi", phi)
     zc = array_centre_height(dma)
     big_r = np.sqrt(r * r + zc * zc)
-    return r * np.cos(phi) / big_r, -zc / big_r
+    return r * vcos(phi) / big_r, -zc / big_r
 
 
 def plane_point(dma: DMA, ux, uz) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +63,7 @@ def plane_point(dma: DMA, ux, uz) -> tuple[np.ndarray, np.ndarray]:
     zc = array_centre_height(dma)
     big_r = zc / -uz
     r = np.sqrt(np.maximum(big_r * big_r - zc * zc, 0.0))
-    phi = np.arccos(np.clip(ux * big_r / np.maximum(r, 1e-300), -1.0, 1.0))
+    phi = vacos(np.clip(ux * big_r / np.maximum(r, 1e-300), -1.0, 1.0))
     return r, phi
 
 
@@ -148,46 +146,29 @@ def far_field_gain(dma: DMA, r, phi, ux, uz, active: tuple[int, int] | None = No
     return np.minimum(np.abs(total) ** 2 / np.sum(w) ** 2, 1.0)
 
 
-@numba.njit(fastmath=True, cache=True, nogil=True)
-def _ff_gains(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
-    """out[p] = |sum_i w_i e^{j 2 pi (d_i(p) + u_x x_i + u_z z_i) / lambda}|^2 / norm (one beam, many UEs)."""
-    n = bx.shape[0]
-    for p in range(r.shape[0]):
-        ap = r[p] * r[p] * inv_lam2
-        bp = -2.0 * r[p] * math.cos(phi[p])
-        sr = 0.0
-        si = 0.0
-        for i in range(n):
-            cyc = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0)) + ux * xl[i] + uz * zl[i]
-            cyc -= np.floor(cyc + 0.5)
-            re, im = cis2pi(cyc)
-            sr += w[i] * re
-            si += w[i] * im
-        out[p] = min((sr * sr + si * si) / norm, 1.0)
-
-
 _PLANE_CONSTANTS: dict = {}
 
 
 def _plane_constants(dma: DMA, active) -> tuple:
-    """The direction-independent arrays of :func:`_ff_gains` and :func:`_ff_bank` for an array and sub-aperture.
+    """The direction-independent arrays of a plane-wave beam for an array and sub-aperture: the element
+    coordinates in wavelengths (x_i / lambda, (z_i - z_c) / lambda), the weights (elements off weigh 0) and the
+    full array's norm (sum w)^2.
 
     Computed once per (dma, active) and kept read-only: an NR run builds a plan for every beam it
-    serves (two a slot), and these arrays were ~90 % of a plan's construction.
+    serves (two a slot).
     """
     key = (dma, active)
     c = _PLANE_CONSTANTS.get(key)
     if c is None:
         lam = dma.wavelength
         pos = dma.element_positions
-        arrays = (np.ascontiguousarray(pos[:, 0] / (lam * lam)),
-                  np.ascontiguousarray((pos[:, 0] ** 2 + pos[:, 2] ** 2) / (lam * lam)),
-                  np.ascontiguousarray(pos[:, 0] / lam),
+        arrays = (np.ascontiguousarray(pos[:, 0] / lam),
                   np.ascontiguousarray((pos[:, 2] - array_centre_height(dma)) / lam),
-                  np.ascontiguousarray(dma.amplitude_taper * aperture_mask(dma, active)))  # elements off weigh 0
-        for a in arrays:
-            a.setflags(write=False)
-        c = (1.0 / (lam * lam), *arrays, float(np.sum(dma.amplitude_taper)) ** 2)
+                  np.ascontiguousarray(dma.amplitude_taper * aperture_mask(dma, active)))
+        for arr in arrays:
+            arr.setflags(write=False)
+        total = float(np.sum(dma.amplitude_taper))
+        c = (*arrays, total * total)
         if len(_PLANE_CONSTANTS) > 64:
             _PLANE_CONSTANTS.clear()
         _PLANE_CONSTANTS[key] = c
@@ -220,7 +201,10 @@ class FarFieldGain:
 
     def _setup(self, dma: DMA, ux: float, uz: float, active) -> None:
         self.dma, self.ux, self.uz, self.active = dma, ux, uz, active
-        self._inv_lam2, self._bx, self._bc, self._xl, self._zl, self._w, self._norm = _plane_constants(dma, active)
+        self._arrays = gain_arrays(dma)
+        self._xl, self._zl, self._w, self._norm = _plane_constants(dma, active)
+        self._beam = np.empty(self._xl.size)  # -(u_x x_i + u_z z_i) / lambda: the phase the gain loop subtracts
+        plane_beam(ux, uz, self._xl, self._zl, self._beam)
 
     def gains(self, r: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Relative gains at float64 arrays r > 0, phi of one shape (unchecked: the simulator's hot path)."""
@@ -233,34 +217,13 @@ class FarFieldGain:
     def gains_into(self, r: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
         """:meth:`gains` written into ``out``: trusted 1-D C-contiguous float64 arrays of one length
         (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
-        _ff_gains(r, phi, self.ux, self.uz, self._inv_lam2, self._bx, self._bc, self._xl, self._zl,
-                  self._w, self._norm, out)
+        a = self._arrays
+        gains_kernel(r, phi, r, phi, self._beam, False, a.inv_lam2, a.xs, a.xx, a.hh, self._w, self._norm, out)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at (r, phi) (validated, broadcast together)."""
         r, phi = np.broadcast_arrays(check_real("r", r, gt=0.0), check_real("phi", phi))
         return self.gains(r.ravel(), phi.ravel()).reshape(r.shape)
-
-
-@numba.njit(fastmath=True, cache=True, nogil=True)
-def _ff_bank(r, phi, ux, uz, inv_lam2, bx, bc, xl, zl, w, norm, out):  # pragma: no cover - compiled
-    """out[b] = |sum_i w_i e^{j 2 pi (d_i + u_x,b x_i + u_z,b z_i) / lambda}|^2 / norm (many beams, one UE)."""
-    n = bx.shape[0]
-    ap = r * r * inv_lam2
-    bp = -2.0 * r * math.cos(phi)
-    dl = np.empty(n)
-    for i in range(n):
-        dl[i] = np.sqrt(max(ap + bp * bx[i] + bc[i], 0.0))
-    for b in range(ux.shape[0]):
-        sr = 0.0
-        si = 0.0
-        for i in range(n):
-            cyc = dl[i] + ux[b] * xl[i] + uz[b] * zl[i]
-            cyc -= np.floor(cyc + 0.5)
-            re, im = cis2pi(cyc)
-            sr += w[i] * re
-            si += w[i] * im
-        out[b] = min((sr * sr + si * si) / norm, 1.0)
 
 
 class PlaneWaveBank:
@@ -280,5 +243,6 @@ class PlaneWaveBank:
         ux = np.ascontiguousarray(ux, dtype=np.float64)
         uz = np.ascontiguousarray(uz, dtype=np.float64)
         out = np.empty(ux.size)
-        _ff_bank(float(r), float(phi), ux, uz, p._inv_lam2, p._bx, p._bc, p._xl, p._zl, p._w, p._norm, out)
+        a = p._arrays
+        bank_kernel(float(r), float(phi), ux, uz, a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w, p._norm, out)
         return out

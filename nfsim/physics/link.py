@@ -6,20 +6,22 @@ import numpy as np
 
 from .._validate import check_real
 from .dma import DMA, check_dma
+from .fmath import vlog10, vpow
 
 __all__ = ["path_loss", "snr_db", "dbm_to_watt"]
 
 
 def dbm_to_watt(value_dbm):
     """Power in dBm -> watts."""
-    return 10.0 ** ((check_real("power_dbm", value_dbm) - 30.0) / 10.0)
+    return vpow(10.0, (check_real("power_dbm", value_dbm) - 30.0) / 10.0)
 
 
 def path_loss(dma: DMA, r0) -> np.ndarray:
     """PL = (lambda / (4 pi r0))^2, Sec. 5, with r0 the distance from the array centre [linear]."""
     check_dma(dma)
     r0 = check_real("r0", r0, gt=0.0)
-    return (dma.wavelength / (4 * np.pi * r0)) ** 2
+    a = dma.wavelength / (4 * np.pi * r0)
+    return a * a
 
 
 def snr_db(dma: DMA, r0, *, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0) -> np.ndarray:
@@ -27,4 +29,4 @@ def snr_db(dma: DMA, r0, *, tx_power_dbm: float = 5.0, noise_dbm: float = -94.0)
     check_dma(dma)
     tx = check_real("tx_power_dbm", tx_power_dbm)
     noise = check_real("noise_dbm", noise_dbm)
-    return tx - noise + 10 * np.log10(path_loss(dma, r0))
+    return tx - noise + 10 * vlog10(path_loss(dma, r0))

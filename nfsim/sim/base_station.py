@@ -27,6 +27,8 @@ import simpy
 from ..algorithms import GridPlan, SweepPlan, sweep
 from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
+from ..physics.draws import standard_normals
+from ..physics.fmath import atan2 as _atan2, hypot as _hypot, pow as _pow, sincos as _sincos, vlog10
 from .schedulers import get_scheduler
 from .slot_log import SlotLog
 from .streams import Prefetched
@@ -82,7 +84,7 @@ class Estimator:
         # the slot's draws served from blocks drawn ahead (the same numbers; streams.Prefetched): the
         # scatterer stream draws only uniforms, the noise stream only normals unless sweep() draws it
         self.rng_scatterer = Prefetched(streams["scatterer"], "uniform")
-        self.blocked_amplitude = 10.0 ** (-config.blockage_loss_db / 20.0)
+        self.blocked_amplitude = _pow(10.0, -config.blockage_loss_db / 20.0)
         self.sweep_kwargs = dict(pilots=config.pilots, tx_power_dbm=config.tx_power_dbm, noise_dbm=config.noise_dbm)
         if config.combiner is not None:
             self.sweep_kwargs["combiner"] = config.combiner
@@ -104,7 +106,7 @@ class Estimator:
             cfg = self.config
             r0 = cfg.dma.r0_from_r(self.ue.r)
             self._snr_base = (snr_db(cfg.dma, r0, tx_power_dbm=cfg.dl_power_dbm, noise_dbm=cfg.noise_dbm)
-                              + 10 * np.log10(optimal_gain(cfg.dma)))
+                              + 10 * float(vlog10(optimal_gain(cfg.dma))))
         return self._snr_base
 
     def beam_sweep(self, plan: BeamSweep, k: int, los: bool) -> SlotOutcome:
@@ -133,10 +135,11 @@ class Estimator:
                     bank = self._banks[plan.active] = PlaneWaveBank(dma, plan.active)
                 g = bank.gains(r_t, phi_t, plan.ux, plan.uz)
             if not los:
-                g = g * 10.0 ** (-cfg.blockage_loss_db / 10.0)
-            snr = 10.0 ** (self.snr_base_db[k] / 10.0) * g
-            noise = self.rng_noise.standard_normal((2, n)) * math.sqrt(0.5 / plan.resource_elements)
-            rsrp = (np.sqrt(snr) + noise[0]) ** 2 + noise[1] ** 2
+                g = g * _pow(10.0, -cfg.blockage_loss_db / 10.0)
+            snr = _pow(10.0, float(self.snr_base_db[k]) / 10.0) * g
+            noise = self._normals((2, n)) * math.sqrt(0.5 / plan.resource_elements)
+            a = np.sqrt(snr) + noise[0]
+            rsrp = a * a + noise[1] * noise[1]
             best = int(np.argmax(rsrp))
             air = n * plan.beam_time + plan.extra_time
         r_all, phi_all, points = self._plane_points(plan)
@@ -144,6 +147,11 @@ class Estimator:
             self.grids.append(points)
         return SlotOutcome(float(r_all[best]), float(phi_all[best]), n, n, 0, float(air), float("nan"), points,
                            (float("nan"), float("nan")), best, rsrp)
+
+    def _normals(self, shape) -> np.ndarray:
+        """Standard normals from the noise stream (prefetched, or the Generator itself beside the public sweep)."""
+        rng = self.rng_noise
+        return standard_normals(rng, shape) if isinstance(rng, np.random.Generator) else rng.standard_normal(shape)
 
     def _plane_points(self, plan: BeamSweep) -> tuple:
         """The UE-plane points of a sweep's directions (r, phi, stacked), read-only, once per plan object
@@ -178,14 +186,15 @@ class Estimator:
 
     def _scatterer(self, plan, radius) -> tuple[float, float]:
         """A point uniform in the disc C(p_hat, radius), redrawn until it lies in front of the array (y > 0)."""
-        xc, yc = plan.r_hat * math.cos(plan.phi_hat), plan.r_hat * math.sin(plan.phi_hat)
+        sp, cp = _sincos(plan.phi_hat)
+        xc, yc = plan.r_hat * cp, plan.r_hat * sp
         rng = self.rng_scatterer
         while True:
             rho = radius * math.sqrt(rng.uniform())
-            ang = rng.uniform(0.0, 2 * math.pi)
-            x, y = xc + rho * math.cos(ang), yc + rho * math.sin(ang)
+            sa, ca = _sincos(rng.uniform(0.0, 2 * math.pi))
+            x, y = xc + rho * ca, yc + rho * sa
             if y > 0:
-                return math.hypot(x, y), math.atan2(y, x)
+                return _hypot(x, y), _atan2(y, x)
 
     def __call__(self, plan, k: int, los: bool) -> tuple[SlotOutcome, object]:
         """The slot's outcome and the grid it swept (None for a :class:`BeamSweep`)."""

@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_scalar, short_repr
+from ..physics.fmath import vlog2, vpow
 from .config import LinkConfig
 from .schedulers import scheduler_names
 from .size import MAX_USERS
@@ -245,7 +246,7 @@ def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int)
         s = run.summary
         mine = bursts["ue"] == u
         late, queue = bursts["lateness_ttis"][mine], bursts["queue_ttis"][mine]
-        rate = np.log2(1.0 + 10.0 ** (np.asarray(run.tti_columns["snr_db"]) / 10.0))
+        rate = vlog2(1.0 + vpow(10.0, np.asarray(run.tti_columns["snr_db"]) / 10.0))
         share = cell.share(u)
         rows.append(dict(
             ue=u, scheme=cfg.scheme, r0_m=cfg.r0, phi0_rad=cfg.phi0, share=share, mean_gain=s["mean_gain"],

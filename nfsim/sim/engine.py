@@ -29,18 +29,20 @@ import time
 import numpy as np
 import simpy
 
-from .._validate import NfsimTypeError, NfsimValueError
+from .._validate import NfsimTypeError, NfsimValueError, check_output_file
 from ..algorithms.tracking import get_scheme
+from ..physics.draws import exponentials
 from .base_station import BaseStation, Estimator
 from .cell import CellConfig, CellResult, burst_columns, cell_tables
 from .config import LinkConfig
-from .mobility import Trajectory, bezier_trajectory, circle_trajectory, straight_trajectory
+from .mobility import Trajectory, bezier_control_box, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
 from .size import check_run_size
 from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
 
-__all__ = ["simulate", "simulate_cell", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment"]
+__all__ = ["simulate", "simulate_cell", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment",
+           "check_track", "min_run_duration"]
 
 
 class CountingEnvironment(simpy.Environment):
@@ -68,6 +70,68 @@ def make_trajectory(config: LinkConfig, rng: np.random.Generator) -> Trajectory:
                              phi0=config.phi0, direction=config.direction)
 
 
+def min_run_duration(config: LinkConfig) -> float:
+    """The shortest run [s]: initial_gap_ttis + 2 TTIs (the two known initial positions and one tracked TTI)."""
+    return (config.initial_gap_ttis + 1) * config.tti
+
+
+def _too_short(config: LinkConfig, trajectory: Trajectory, *, custom: bool, ue: int | None = None) -> NfsimValueError:
+    """The refusal of a run shorter than :func:`min_run_duration`, naming the field that made it so."""
+    need, tti = config.initial_gap_ttis + 2, config.tti
+    shortest = min_run_duration(config)
+    whose = "" if ue is None else f" (the track of UE {ue})"
+    if config.duration is not None and config.duration <= trajectory.duration:
+        return NfsimValueError(f"'duration' must be >= {shortest:g} s, {need} TTIs of {tti:g} s (got {config.duration!r})")
+    if custom:
+        return NfsimValueError(f"'trajectory' must last at least {shortest:g} s, {need} TTIs of {tti:g} s (got a track "
+                               f"of {trajectory.duration:.3g} s{whose})")
+    if config.trajectory == "bezier":  # its duration is its length / speed
+        return NfsimValueError(
+            f"'speed' must be <= {trajectory.length / shortest:.4g} m/s on this track at 'tti' = {tti:g} s (got "
+            f"{config.speed!r}): its {trajectory.length:.4g} m would last {trajectory.duration:.3g} s, less than "
+            f"{need} TTIs{whose}")
+    return NfsimValueError(f"'track_duration' must be >= {shortest:g} s, {need} TTIs of {tti:g} s (got "
+                           f"{config.track_duration!r}{whose})")
+
+
+def _check_burst(config: LinkConfig, duration: float, whose: str = "") -> None:
+    """Refuse a pilot burst that could not end within the run (it would hold the front end to the end, uncounted)."""
+    air = config.pilots * config.pilot_symbol_time
+    if air > duration:
+        raise NfsimValueError(
+            f"'pilots' must be <= {int(duration / config.pilot_symbol_time)} (got {config.pilots}): a burst of "
+            f"{config.pilots} pilots of {config.pilot_symbol_time:g} s lasts {air:.4g} s, longer than the run's "
+            f"{duration:.4g} s{whose}")
+
+
+def check_track(config: LinkConfig) -> None:
+    """Refuse, before any work, a track that :func:`make_trajectory` would refuse or that is too short to run.
+
+    Straight and circular tracks are built (no randomness); a Bezier track's control box is checked
+    and its duration bounded above by its control polygon's length, (n_control - 1) legs of at most
+    the box's diagonal, over ``speed``: a speed at which even that is shorter than
+    :func:`min_run_duration` is refused by name. (A drawn track shorter than that bound can still
+    be too short; :func:`simulate` then refuses it, naming the speed and the track's length.)
+    """
+    shortest = min_run_duration(config)
+    if config.trajectory != "bezier":
+        track = make_trajectory(config, np.random.default_rng(0))  # no draw: the rng is unused
+        if track.duration < shortest * (1 - 1e-9):
+            raise _too_short(config, track, custom=False)
+        _check_burst(config, track.duration if config.duration is None else min(config.duration, track.duration))
+        return
+    _, _, half = bezier_control_box(config.dma, config.r0, spread=config.spread, min_range=config.min_range,
+                                    phi_c=config.phi0)
+    longest = (config.n_control - 1) * 2.0 * math.sqrt(2.0) * half
+    if longest / config.speed < shortest * (1 - 1e-9):  # whatever the draw (a short 'duration' is LinkConfig's refusal)
+        raise NfsimValueError(
+            f"'speed' must be <= {longest / shortest:.4g} m/s at 'tti' = {config.tti:g} s (got {config.speed!r}): a "
+            f"Bezier track in its {2 * half:.3g} m box is at most {longest:.4g} m long and would last less than "
+            f"{config.initial_gap_ttis + 2} TTIs")
+    bound = longest / config.speed  # the run lasts at most this long
+    _check_burst(config, bound if config.duration is None else min(config.duration, bound))
+
+
 def make_policy(config: LinkConfig):
     """The policy of the config's scheme, from the registry (:mod:`nfsim.algorithms.tracking.registry`)."""
     return get_scheme(config.scheme).policy(config, config.params)
@@ -78,14 +142,17 @@ def _blockage_intervals(config: LinkConfig, rng: np.random.Generator, n_tti: int
     spans = [(s, s + d) for s, d in config.blockages]
     if config.blockage_rate > 0:
         horizon = n_tti * config.tti
-        t = rng.exponential(1.0 / config.blockage_rate)
+        t = exponentials(rng, 1.0 / config.blockage_rate)
         while t < horizon:
-            spans.append((t, t + rng.exponential(config.blockage_mean_duration)))
-            t += rng.exponential(1.0 / config.blockage_rate)
+            spans.append((t, t + exponentials(rng, config.blockage_mean_duration)))
+            t += exponentials(rng, 1.0 / config.blockage_rate)
     ticks = []
     for s, e in spans:
-        a = max(1, int(round(s / config.tti)))  # TTI 0 is the known initial position
-        b = max(a + 1, int(round(e / config.tti)))
+        start, end = s / config.tti, e / config.tti  # either may be huge (or inf: 1e308 s + 1 s) for a forced one
+        if not start < n_tti:
+            continue  # after the run
+        a = max(1, int(round(start)))  # TTI 0 is the known initial position
+        b = max(a + 1, int(round(min(end, float(n_tti)))))
         if a < n_tti:
             ticks.append([a, min(b, n_tti)])
     ticks.sort()
@@ -179,6 +246,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         Use this track instead of the one ``config`` describes (e.g. :func:`sampled_trajectory`).
     record : str or path, optional
         Write a Rerun recording of the run to this ``.rrd`` file (headless; see :mod:`nfsim.recording`).
+        Checked before the run: a name ending in ``.rrd``, not a folder, in an existing writable folder.
     recorder : Recorder, optional
         Any object with ``record(run)`` (e.g. :class:`nfsim.recording.MemoryRecorder`).
     keep_grids : bool
@@ -199,7 +267,10 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     Notes
     -----
     A run's size is estimated before it starts (:mod:`nfsim.sim.size`): a run beyond the limits or
-    the machine's free memory is refused in one line. The ``fixed`` scheme without
+    the machine's free memory is refused in one line, and so is a run shorter than
+    initial_gap_ttis + 2 TTIs (naming ``speed`` when a Bezier track is too fast for its length,
+    ``track_duration``, ``duration`` or ``trajectory``) or whose full pilot burst would outlast it
+    (``pilots``). The ``fixed`` scheme without
     ``t_fix``/``dr_fix``/``dphi_fix`` first runs ``adaptive`` with the same configuration, seed and
     track and takes the missing values from its slots (NOTES.md "Benchmark", the per-run average);
     ``RunResult.derived`` records them, the source scheme and its slot count, and ``wall_time_s``
@@ -216,8 +287,11 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         config = LinkConfig.from_dict(config)
     elif not isinstance(config, LinkConfig):
         raise NfsimTypeError(f"'config' must be a LinkConfig or a dict (got {type(config).__name__})")
+    if record is not None:  # before any work: a recording that cannot be written is refused now, not after the run
+        record = check_output_file("record", record, suffix=".rrd")
     streams = run_streams(seed)
     seed_value = _seed_value(seed)
+    custom = trajectory is not None
     if trajectory is None:
         trajectory = make_trajectory(config, streams["trajectory"])  # cheap whatever its length
     elif not isinstance(trajectory, Trajectory):
@@ -232,9 +306,8 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
                    memory=check_memory)
     n_tti = int(n_float)
     if n_tti < config.initial_gap_ttis + 2:
-        raise NfsimValueError(
-            f"'duration' must span at least {config.initial_gap_ttis + 2} TTIs of {config.tti:g} s (got {duration!r})"
-        )
+        raise _too_short(config, trajectory, custom=custom)
+    _check_burst(config, duration)
     spec = get_scheme(config.scheme)
     derived = None
     if spec.derivation is not None and spec.derivation.needed(config.params):
@@ -244,9 +317,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                        start_wall=start_wall, derived=derived)
     if record is not None:
-        from ..recording import RerunRecorder
-
-        RerunRecorder(record).record(run)
+        _write_recording(record, lambda recorder: recorder.record(run))
     if recorder is not None:
         recorder.record(run)
     return run
@@ -262,7 +333,8 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     seed : int or numpy.random.SeedSequence
         UE u draws from :func:`nfsim.sim.streams.ue_streams` ``(seed, u)``.
     record : str or path, optional
-        A Rerun recording of the cell (every UE, the front end's occupancy; :mod:`nfsim.recording`).
+        A Rerun recording of the cell (every UE, the front end's occupancy; :mod:`nfsim.recording`),
+        checked before the run as :func:`simulate` checks its own.
     keep_grids : bool
         Keep every slot's grid points (recording keeps them).
     check_memory : bool
@@ -276,6 +348,8 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     start_wall = time.perf_counter()
     if not isinstance(cell, CellConfig):
         raise NfsimTypeError(f"'cell' must be a CellConfig (got {type(cell).__name__})")
+    if record is not None:  # before any work
+        record = check_output_file("record", record, suffix=".rrd")
     configs = cell.configs
     base = cell.link
     streams = [ue_streams(seed, u) for u in range(len(configs))]
@@ -288,10 +362,10 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     check_run_size(base, n_tti=max(n_floats), n_users=len(configs), estimates=estimates, keep_grids=keep_grids,
                    memory=check_memory)
     lengths = [int(n) for n in n_floats]
-    for u, (n, d) in enumerate(zip(lengths, durations)):
+    for u, (n, track) in enumerate(zip(lengths, tracks)):
         if n < base.initial_gap_ttis + 2:
-            raise NfsimValueError(f"'duration' must span at least {base.initial_gap_ttis + 2} TTIs of {base.tti:g} s "
-                                  f"(got {d!r}: the track of UE {u})")
+            raise _too_short(configs[u], track, custom=False, ue=u)
+        _check_burst(configs[u], durations[u], f" (UE {u})")
     n_tti = max(lengths)
     members, derived = [], []
     for u, (cfg, s, track) in enumerate(zip(configs, streams, tracks)):
@@ -312,7 +386,15 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     summary["wall_time_s"] = time.perf_counter() - start_wall
     result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
     if record is not None:
-        from ..recording import RerunRecorder
-
-        RerunRecorder(record).record_cell(result)
+        _write_recording(record, lambda recorder: recorder.record_cell(result))
     return result
+
+
+def _write_recording(path, write) -> None:
+    """``write(RerunRecorder(path))``, a failure to write (a full disk, a folder gone since the check) in one line."""
+    from ..recording import RerunRecorder
+
+    try:
+        write(RerunRecorder(path))
+    except OSError as exc:
+        raise NfsimValueError(f"'record' must be a file nfsim can write (got {str(path)!r}: {exc.strerror or exc})") from None

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import NfsimValueError, as_float_array, check_int, check_real, check_rng
+from ..physics.fmath import cos as _cos, interp, sin as _sin, vatan2, vcos, vhypot, vsin
 
 __all__ = [
     "Trajectory",
@@ -69,7 +70,7 @@ class Trajectory:
     def polar(self, t) -> tuple[np.ndarray, np.ndarray]:
         """Polar (r, phi) at times ``t``: r the range in the UE plane, phi in (0, pi)."""
         x, y = self.position(t)
-        return np.hypot(x, y), np.arctan2(y, x)
+        return vhypot(x, y), vatan2(y, x)
 
     @property
     def length(self) -> float:
@@ -121,11 +122,11 @@ class PolylineTrajectory(Trajectory):
 
     @property
     def length(self) -> float:
-        return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
+        return float(np.sum(vhypot(np.diff(self.x), np.diff(self.y))))
 
     def position(self, t):
         t = np.clip(as_float_array("t", t), 0.0, self.duration)
-        return np.interp(t, self.times, self.x), np.interp(t, self.times, self.y)
+        return interp(t, self.times, self.x), interp(t, self.times, self.y)
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,7 +154,7 @@ class CircleTrajectory(Trajectory):
     def position(self, t):
         t = np.clip(as_float_array("t", t), 0.0, self.total)
         phi = self.phi0 + self.omega * t
-        return self.r * np.cos(phi), self.r * np.sin(phi)
+        return self.r * vcos(phi), self.r * vsin(phi)
 
     def polar(self, t):
         t = np.clip(as_float_array("t", t), 0.0, self.total)
@@ -177,7 +178,7 @@ def de_casteljau(control, t) -> np.ndarray:
 
 def _scenario_point(dma, r0: float, phi_c: float) -> tuple[float, float, float]:
     r_c = float(dma.r_from_r0(r0))
-    return r_c, r_c * np.cos(phi_c), r_c * np.sin(phi_c)
+    return r_c, r_c * _cos(phi_c), r_c * _sin(phi_c)
 
 
 def bezier_control_box(dma, r0: float, *, spread: float = 10.0, min_range: float = 2.0, phi_c: float = np.pi / 2):
@@ -237,7 +238,7 @@ def bezier_trajectory(
         [xc + rng.uniform(-half, half, n_control), yc + rng.uniform(-half, half, n_control)]
     )
     pts = de_casteljau(control, np.linspace(0.0, 1.0, n_steps))
-    length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    length = float(np.sum(vhypot(*np.diff(pts, axis=0).T)))
     if length <= 0:  # pragma: no cover - probability zero with continuous draws
         raise NfsimValueError("'spread' must give a curve of positive length (got a degenerate draw)")
     times = np.linspace(0.0, length / mean_speed, n_steps)
@@ -256,12 +257,13 @@ def straight_trajectory(dma, r0: float, *, speed: float, duration: float, headin
     heading = float(check_real("heading", heading))
     phi0 = float(check_real("phi0", phi0, gt=0.0, lt=np.pi))
     r = float(dma.r_from_r0(check_real("r0", r0, gt=abs(dma.centre_offset))))
-    x0, y0 = r * np.cos(phi0), r * np.sin(phi0)
-    x1, y1 = x0 + speed * duration * np.cos(heading), y0 + speed * duration * np.sin(heading)
-    if y1 <= 0:
+    x0, y0 = r * _cos(phi0), r * _sin(phi0)
+    x1, y1 = x0 + speed * duration * _cos(heading), y0 + speed * duration * _sin(heading)
+    if y1 <= 0:  # only a heading towards the array's axis (sin(heading) < 0) gets there
+        longest = y0 / (-_sin(heading))  # the distance it may travel
         raise NfsimValueError(
-            f"'track_duration' must keep the straight track in front of the array (y > 0): it reaches y = {y1:.4g} m "
-            f"(got {duration!r})"
+            f"'speed' x 'track_duration' must be < {longest:.4g} m on this heading, to keep the straight track in front "
+            f"of the array (y > 0) (got {speed!r} m/s x {duration!r} s: it reaches y = {y1:.4g} m)"
         )
     return PolylineTrajectory(np.array([0.0, duration]), np.array([x0, x1]), np.array([y0, y1]), name="straight")
 
@@ -278,9 +280,10 @@ def circle_trajectory(dma, r0: float, *, speed: float, duration: float, phi0: fl
         raise NfsimValueError("'direction' must be non-zero (got 0)")
     end = phi0 + omega * duration
     if not 0.0 < end < np.pi:
+        room = (np.pi - phi0) if omega > 0 else phi0  # the azimuth left before the array's plane
         raise NfsimValueError(
-            f"'track_duration' must keep the circle inside phi in (0, pi): it reaches phi = {end:.4g} rad "
-            f"(got {duration!r})"
+            f"'speed' x 'track_duration' must be < {room * r:.4g} m from phi0 = {phi0:.4g} rad at range {r:.4g} m, to "
+            f"keep the circle inside phi in (0, pi) (got {speed!r} m/s x {duration!r} s: it reaches phi = {end:.4g} rad)"
         )
     return CircleTrajectory(r, phi0, float(omega), duration)
 

@@ -68,6 +68,7 @@ import pandas as pd
 
 from ..algorithms.tracking import benchmark_parameters
 from ..physics import angular_limits, angular_width, depth_limits, optimal_gain, snr_db
+from ..physics.fmath import pow as _pow, vcos, vhypot, vlog10, vlog2, vpow, vsin
 
 __all__ = ["RunResult", "build_result", "fixed_parameters", "slot_sums", "summaries", "SUMMARY_FIELDS",
            "SLOT_COLUMNS", "TTI_COLUMNS"]
@@ -145,8 +146,8 @@ def _slot_columns(config, ue, slot_log) -> dict[str, np.ndarray]:
     r_t, phi_t = ue.r[k], ue.phi[k]
     arrays["r_m"], arrays["phi_rad"] = r_t, phi_t
     r_hat, phi_hat = arrays["r_hat_m"], arrays["phi_hat_rad"]
-    arrays["position_error_m"] = np.hypot(r_hat * np.cos(phi_hat) - r_t * np.cos(phi_t),
-                                          r_hat * np.sin(phi_hat) - r_t * np.sin(phi_t))
+    arrays["position_error_m"] = vhypot(r_hat * vcos(phi_hat) - r_t * vcos(phi_t),
+                                        r_hat * vsin(phi_hat) - r_t * vsin(phi_t))
     if n:
         minus, plus = depth_limits(config.dma, r_hat, config.delta)
         phi_c = np.clip(phi_hat, 0.0, np.pi)
@@ -190,13 +191,13 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
     dma = config.dma
     gain = arrays["gain"]
     los = arrays["los"]
-    effective = np.where(los, gain, gain * 10.0 ** (-config.blockage_loss_db / 10.0))
+    effective = np.where(los, gain, gain * _pow(10.0, -config.blockage_loss_db / 10.0))
     r0_true = dma.r0_from_r(ue.r)
     base_db = snr_db(dma, r0_true, tx_power_dbm=config.dl_power_dbm, noise_dbm=config.noise_dbm)
-    snr = base_db + 10 * np.log10(optimal_gain(dma)) + 10 * np.log10(np.maximum(effective, 1e-30))
+    snr = base_db + 10 * float(vlog10(optimal_gain(dma))) + 10 * vlog10(np.maximum(effective, 1e-30))
     tti = dict(
-        time_s=k * tti_s, tti=k, r_m=ue.r, phi_rad=ue.phi, x_m=ue.r * np.cos(ue.phi),
-        y_m=ue.r * np.sin(ue.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
+        time_s=k * tti_s, tti=k, r_m=ue.r, phi_rad=ue.phi, x_m=ue.r * vcos(ue.phi),
+        y_m=ue.r * vsin(ue.phi), focus_r_m=arrays["focus_r"], focus_phi_rad=arrays["focus_phi"], gain=gain,
         snr_db=snr, pilot=front_end.busy_ttis(n), los=los, segment=arrays["segment"],
         ue=np.full(n, ue.index, dtype=np.int64), refocus=arrays["refocus"],
     )
@@ -216,7 +217,7 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
     initial = np.flatnonzero(~est)
     # time between consecutive slots from the last exactly known position on
     intervals = np.diff(slots["tti"][initial[-1]:]) * tti_s if n_est and initial.size else np.array([])
-    rate = np.log2(1.0 + 10.0 ** (snr / 10.0))
+    rate = vlog2(1.0 + vpow(10.0, snr / 10.0))
 
     def mean_est(name):
         return float(slots[name][est].mean()) if n_est else float("nan")

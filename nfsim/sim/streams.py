@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .._validate import check_int
+from ..physics.draws import standard_normals
 
 __all__ = ["STREAMS", "run_streams", "ue_streams", "ue_seed", "Prefetched"]
 
@@ -60,11 +61,12 @@ class Prefetched:
     """One kind of draw from a Generator, served from blocks drawn ahead: the same numbers in the same order.
 
     A Generator's per-call overhead (~1.4 us for one ``uniform()``, ~7 us for a few hundred
-    standard normals here) dwarfs the draws of an estimation slot. Drawing n values in one call
-    gives the values n calls would, in order (numpy's ``random`` and ziggurat ``standard_normal``
-    keep no state between calls but the bit generator's), so a block serves the calls that follow.
-    Only one kind per stream: a uniform consumes one 64-bit word, a normal one or more, so mixing
-    kinds on a prefetched stream would reorder them; the kind not prefetched is refused by name.
+    normals here) dwarfs the draws of an estimation slot. Drawing n values in one call gives the
+    values n calls would, in order (``random`` keeps no state between calls but the bit
+    generator's; the normals are :func:`nfsim.physics.draws.standard_normals`' Box-Muller pairs,
+    drawn in whole pairs), so a block serves the calls that follow. Only one kind per stream: a
+    uniform consumes one 64-bit word, a normal one per pair member, so mixing kinds on a prefetched
+    stream would reorder them; the kind not prefetched is refused by name.
     The Generator ends the run further along its stream than the draws it served (nothing reads it then).
 
     Parameters
@@ -92,8 +94,8 @@ class Prefetched:
         rest = self._block[self._at:]
         if self.kind == "uniform":
             self._block = list(rest) + self.rng.random(size).tolist()
-        else:
-            self._block = np.concatenate([rest, self.rng.standard_normal(size)])
+        else:  # whole Box-Muller pairs: the stream's normals are the same whatever the requests' sizes
+            self._block = np.concatenate([rest, standard_normals(self.rng, size + size % 2)])
         self._at = 0
 
     def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
@@ -107,7 +109,7 @@ class Prefetched:
         return low + (high - low) * u
 
     def standard_normal(self, shape) -> np.ndarray:
-        """``rng.standard_normal(shape)``: the next prod(shape) standard normals, in C order (a view of the
+        """The next prod(shape) standard normals of the stream, in C order (a view of the
         block: writing to it changes only draws already served, and the kernels see the array type they always had)."""
         if self.kind != "normal":
             raise TypeError("this Prefetched stream serves uniforms, not standard normals")

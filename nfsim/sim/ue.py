@@ -27,7 +27,8 @@ import simpy
 
 from .._validate import NfsimTypeError
 from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth, PlaneWave
-from ..physics import BeamGain, FarFieldGain, MovingBeamGain, relative_gain
+from ..physics import BeamGain, FarFieldGain, MovingBeamGain
+from ..physics.fmath import log10 as _log10, pow as _pow
 
 __all__ = ["UE", "Request"]
 
@@ -118,8 +119,8 @@ class UE:
         r, phi = self.r[idx], self.phi[idx]
         if isinstance(beam, FixedFocus):
             return self._fixed_plan(v).gains(r, phi)
-        if isinstance(beam, FollowTruth):  # the focus is the true position: the exact reference
-            return relative_gain(self.dma, r, phi, r, phi)
+        if isinstance(beam, FollowTruth):  # the focus is the true position: every phase is 0, the gain exactly 1
+            return np.ones(np.shape(r))
         if isinstance(beam, PlaneWave):  # a far-field beam (5G NR's codebooks)
             return self._plane_plan(v).gains(r, phi)
         if self._moving is None:
@@ -268,7 +269,7 @@ class UE:
         env = self.env
         period = spec.period_ttis
         timer = spec.timer_periods * period
-        blocked = 10.0 ** (-blockage_loss_db / 10.0)
+        blocked = _pow(10.0, -blockage_loss_db / 10.0)
         counter, last = 0, None
         # half a period after the periodic RS occasions (the BS's sweeps at multiples of P): the
         # indication follows the UE's measurement of its BFD-RS
@@ -281,7 +282,7 @@ class UE:
             if last is not None and k - last > timer:
                 counter = 0
             g = self.gain_at(k) * (1.0 if self.los else blocked)
-            if snr_base_db[k] + 10.0 * np.log10(max(g, 1e-30)) < spec.q_out_snr_db:
+            if snr_base_db[k] + 10.0 * _log10(max(g, 1e-30)) < spec.q_out_snr_db:
                 counter, last = counter + 1, k
                 if counter >= spec.max_count:  # counting resumes from 0 once the recovery completes
                     counter, last = 0, None

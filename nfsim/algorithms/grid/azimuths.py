@@ -30,6 +30,7 @@ import numpy as np
 
 from ..._validate import NfsimValueError
 from ...physics.closed_forms import exact_limits, width_closed
+from ...physics.fmath import acos as _acos, asin as _asin, cos as _cos, vcos
 
 __all__ = ["AzimuthAxis", "azimuth_samples", "azimuth_extent", "COS_TOL"]
 
@@ -83,8 +84,8 @@ def _clip(phi, lo_valid, hi_valid):  # pragma: no cover - compiled
 def _upper(kind, s, phi):  # pragma: no cover - compiled
     """The upper edge of the region of the sample at phi, clipped to pi."""
     if kind == 1:
-        c = math.cos(phi) - s
-        return _PI if c <= -1.0 + COS_TOL else math.acos(c)
+        c = _cos(phi) - s
+        return _PI if c <= -1.0 + COS_TOL else _acos(c)
     half = s if kind == 2 else width_closed(phi, s)  # inf at the sides: the edge is pi
     up = phi + half
     return up if up <= _PI else _PI
@@ -104,8 +105,8 @@ def _next(kind, s, lo_valid, hi_valid, last, up, published):  # pragma: no cover
         return _clip(temp + width_closed(temp, s), lo_valid, hi_valid)
     # contiguous: the sample whose region's lower edge meets ``up``
     if kind == 1:
-        c = math.cos(up) - s
-        return hi_valid if c <= -1.0 + s else _clip(math.acos(c), lo_valid, hi_valid)
+        c = _cos(up) - s
+        return hi_valid if c <= -1.0 + s else _clip(_acos(c), lo_valid, hi_valid)
     if kind == 2:
         return _clip(up + s, lo_valid, hi_valid)
     # phi - s / sin(phi) is increasing on [lo_valid, hi_valid] (derivative 1 - x / tan x > 0 at the ends)
@@ -133,13 +134,17 @@ def step_azimuths(kind, s, lo_valid, hi_valid, phi_lo, phi_hi, published, max_sa
             break
         if n == out.size:
             grown = np.empty(2 * n)
-            grown[:n] = out
+            for j in range(n):
+                grown[j] = out[j]
             out = grown
         out[n] = nxt
         n += 1
         if n > max_samples:
             break
-    return out[:n].copy()
+    res = np.empty(n)
+    for j in range(n):
+        res[j] = out[j]
+    return res
 
 
 @_jit
@@ -181,7 +186,7 @@ class AzimuthAxis:
             self.lo_valid, self.hi_valid = half, np.pi - half
         elif kind == "exact":
             # the sample whose region's lower edge is phi = 0: cos(phi) + s = 1
-            lo = math.acos(1.0 - self.s) if self.s < 1.0 else np.pi / 2
+            lo = _acos(1.0 - self.s) if self.s < 1.0 else np.pi / 2
             self.lo_valid, self.hi_valid = lo, np.pi - lo
         else:
             # phi - s / sin(phi) = 0 has one root in (0, pi/2] iff s <= pi/2
@@ -202,7 +207,7 @@ class AzimuthAxis:
             np.subtract(phis, minus, out=reg[:, 0])
             np.add(phis, plus, out=reg[:, 1])
             # arccos near -+1 turns an ulp of cos into ~1e-8 rad: decide "reaches the side" in cos
-            c = np.cos(phis)
+            c = vcos(phis)
             reg[c + self.s >= 1.0 - COS_TOL, 0] = 0.0
             reg[c - self.s <= -1.0 + COS_TOL, 1] = np.pi
         else:
@@ -243,7 +248,7 @@ def extent_kernel(r_hat, phi_hat, radius, circle):  # pragma: no cover - compile
     if radius >= r_hat:
         return 0.0, _PI  # the circle contains the origin: every azimuth
     if circle:
-        half = math.asin(radius / r_hat)  # tangent points
+        half = _asin(radius / r_hat)  # tangent points
     else:
-        half = math.acos(min(max(1.0 - radius * radius / (2 * r_hat * r_hat), -1.0), 1.0))
+        half = _acos(min(max(1.0 - radius * radius / (2 * r_hat * r_hat), -1.0), 1.0))
     return max(phi_hat - half, 0.0), min(phi_hat + half, _PI)

@@ -16,6 +16,7 @@ import numba
 import numpy as np
 
 from ..._validate import NfsimValueError
+from ...physics.fmath import acos as _acos, vacos
 
 __all__ = ["select_band", "select_arc", "arc_half_angle", "check_sorted"]
 
@@ -55,7 +56,7 @@ def band_kernel(range_regions, azimuth_regions, r_hat, phi_hat, radius, r_floor,
         # the arc is widest at r = sqrt(r_hat^2 - c^2) (tangent points), or at the smallest r if c >= r_hat
         r_star = min(max(tangent, lo), hi)
         arg = (r_star * r_star + r_hat * r_hat - radius * radius) / (2 * r_star * r_hat)
-        half = math.acos(min(max(arg, -1.0), 1.0))
+        half = _acos(min(max(arg, -1.0), 1.0))
         a, b = 0, m  # first upper edge >= phi_hat - half
         x = phi_hat - half
         while a < b:
@@ -94,7 +95,7 @@ def arc_half_angle(r, r_hat: float, radius: float) -> np.ndarray:
     r = np.asarray(r, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         arg = (r * r + r_hat * r_hat - radius * radius) / (2 * r * r_hat)
-    return np.arccos(np.clip(np.where(r > 0, arg, -1.0), -1.0, 1.0))
+    return vacos(np.clip(np.where(r > 0, arg, -1.0), -1.0, 1.0))
 
 
 def select_arc(ranges, range_regions, azimuth_regions, r_hat, phi_hat, radius) -> tuple[np.ndarray, np.ndarray]:

@@ -34,10 +34,12 @@ import numpy as np
 
 from ..._validate import check_choice, check_fraction, check_int, check_real, check_scalar
 from ...physics import DMA, ANGULAR, CoherencePlan, check_dma
+from ...physics.fmath import cos as _cos, expm1 as _expm1, hypot as _hypot, log as _log, pow as _pow, sin as _sin, vpow as _vpow
 from .protocol import NEVER, Decision, Estimate, FixedFocus, Fix
 
 __all__ = ["velocity_weights", "predict_velocity", "measured_speed", "search_radius", "coherence_time",
            "interval_ttis", "Alg2Params", "TrackerState", "Alg2Policy"]
+
 
 # floor(T_c / TTI) of a T_c that is an exact multiple of the TTI must not lose one TTI to rounding.
 _FLOOR_SLACK = 1e-9
@@ -52,41 +54,42 @@ def velocity_weights(n: int, gamma: float) -> np.ndarray:
     n = check_int("n", n, ge=1)
     gamma = float(check_real("gamma", gamma, gt=1.0))
     # w_j = (gamma - 1) gamma^j / (gamma^n - 1) = (1 - 1/gamma) gamma^(j-n+1) / (1 - gamma^-n)
-    rel = gamma ** (np.arange(n) - (n - 1.0))
-    return (1.0 - 1.0 / gamma) * rel / -np.expm1(-n * np.log(gamma))
+    rel = _vpow(gamma, np.arange(n) - (n - 1.0))
+    return (1.0 - 1.0 / gamma) * rel / -_expm1(-n * _log(gamma))
 
 
-_POWERS: dict = {}
+def _velocity_sums(speeds, gamma: float, start: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+    """(A, D) with A / D = sum_j w_j u_j, by the recurrences A <- A / gamma + (1 - 1/gamma) u_j and
+    D <- D / gamma + (1 - 1/gamma) over the speeds oldest first (from ``start``).
 
-
-def _weights(n: int, gamma: float) -> np.ndarray:
-    """:func:`velocity_weights` for checked n >= 1 and gamma > 1, from a cached table of (1 - 1/gamma) gamma^-k.
-
-    gamma ** (j - n + 1) takes the same integer-valued exponents for every n, so the table gives
-    the same values bit for bit; rebuilding them cost ~30 us a slot at n ~ 1000. The table holds
-    the numerators (1 - 1/gamma) gamma^-k oldest first (k falling), so a call is one contiguous
-    slice divided once (~3 us less than scaling a reversed slice at n ~ 2000).
+    D_t = 1 - gamma^-(t+1), so A_t / D_t is eq. (predict_velocity)'s weighted mean with the normalised
+    weights (NOTES.md erratum): one update per slot instead of a sum over the whole history, and
+    both recurrences contract their rounding errors.
     """
-    table = _POWERS.get(gamma)
-    if table is None or table.size < n:
-        size = max(n, 256, 0 if table is None else 2 * table.size)
-        table = ((1.0 - 1.0 / gamma) * gamma ** -np.arange(size, dtype=float))[::-1].copy()
-        if len(_POWERS) > 64:
-            _POWERS.clear()
-        _POWERS[gamma] = table
-    return table[table.size - n:] / -np.expm1(-n * np.log(gamma))
+    inv = 1.0 / gamma
+    c = 1.0 - inv
+    a, d = start
+    for u in speeds:
+        a = a * inv + c * float(u)
+        d = d * inv + c
+    return a, d
 
 
 def predict_velocity(speeds, gamma: float, u_th: float) -> float:
-    """Eq. (predict_velocity): u_hat = max{sum_j w_j u_j, u_th} over the measured speeds u_0..u_t (oldest first)."""
+    """Eq. (predict_velocity): u_hat = max{sum_j w_j u_j, u_th} over the measured speeds u_0..u_t (oldest first).
+
+    The weighted mean is computed by the recurrences of :func:`_velocity_sums` (what Algorithm 2's
+    policy does slot by slot), equal to ``velocity_weights(n, gamma) @ speeds`` up to rounding.
+    """
     speeds = check_real("speeds", speeds, ge=0.0)
     u_th = float(check_real("speed_threshold", u_th, gt=0.0))
+    gamma = float(check_real("gamma", gamma, gt=1.0))
     if speeds.ndim != 1 or speeds.size == 0:
         from ..._validate import NfsimValueError
 
         raise NfsimValueError(f"'speeds' must be a non-empty 1-D sequence (got shape {speeds.shape})")
-    w = velocity_weights(speeds.size, gamma)
-    return max(float(np.dot(w, speeds)), u_th)
+    a, d = _velocity_sums(speeds.tolist(), gamma)
+    return max(a / d, u_th)
 
 
 def measured_speed(r_prev: float, phi_prev: float, r_new: float, phi_new: float, elapsed: float) -> float:
@@ -97,9 +100,9 @@ def measured_speed(r_prev: float, phi_prev: float, r_new: float, phi_new: float,
 
 def _speed(r_prev: float, phi_prev: float, r_new: float, phi_new: float, elapsed: float) -> float:
     """:func:`measured_speed` for a checked elapsed > 0."""
-    dx = r_new * math.cos(phi_new) - r_prev * math.cos(phi_prev)
-    dy = r_new * math.sin(phi_new) - r_prev * math.sin(phi_prev)
-    return math.hypot(dx, dy) / elapsed
+    dx = r_new * _cos(phi_new) - r_prev * _cos(phi_prev)
+    dy = r_new * _sin(phi_new) - r_prev * _sin(phi_prev)
+    return _hypot(dx, dy) / elapsed
 
 
 def search_radius(c_kappa: float, e_c: float) -> float:
@@ -174,7 +177,9 @@ class TrackerState:
     speeds : measured speeds u_0..u_t [m/s] (oldest first);
     u_pred : the prediction u_hat_{t+1} for the coming interval [m/s];
     c_kappa : the coherence distance at p_t [m]; t_c : T_c(t) [s];
-    streak : consecutive outage-triggered slots up to and including this one.
+    streak : consecutive outage-triggered slots up to and including this one;
+    velocity_sums : (A, D) of eq. (predict_velocity)'s recurrences over ``speeds`` (``predict_velocity``),
+    None to compute them from ``speeds``.
     """
 
     r_hat: float
@@ -185,6 +190,7 @@ class TrackerState:
     c_kappa: float
     t_c: float
     streak: int = 0
+    velocity_sums: tuple[float, float] | None = None
 
 
 class Alg2Policy:
@@ -217,7 +223,6 @@ class Alg2Policy:
         self.tti = check_scalar("tti", tti, gt=0.0)
         self.params = Alg2Params() if params is None else params
         self._coherence = CoherencePlan(dma, self.kappa, angular=self.angular)
-        self._memo = None
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(kappa={self.kappa:g}, delta={self.delta:g}, angular={self.angular!r}, {self.params})"
@@ -226,22 +231,6 @@ class Alg2Policy:
     def coherence_distance(self, r: float, phi: float) -> float:
         """c_kappa at (r, phi), Alg. 2 step 14 (the same closed forms as :func:`nfsim.coherence_distance`)."""
         return self._coherence.distance(float(r), float(phi))
-
-    def _speed_array(self, speeds: tuple, previous: tuple) -> np.ndarray:
-        """``np.asarray(speeds)`` for speeds = previous + (u,), from the array of the last call when it is ``previous``.
-
-        A memo, not state: the decision depends only on the arguments. Converting the whole
-        history (~1000 speeds at r0 = 5 m) cost ~25 us a slot.
-        """
-        memo = self._memo
-        if memo is not None and memo[0] is previous and len(speeds) == len(previous) + 1:
-            arr = np.empty(len(speeds))
-            arr[:-1] = memo[1]
-            arr[-1] = speeds[-1]
-        else:
-            arr = np.asarray(speeds, dtype=float)
-        self._memo = (speeds, arr)
-        return arr
 
     def _ttis(self, t_c: float) -> int:
         """:func:`interval_ttis` of a T_c >= 0 this policy computed (no checks)."""
@@ -252,7 +241,7 @@ class Alg2Policy:
 
     def _grown(self, radius: float, state: TrackerState, outage: bool) -> float:
         streak = state.streak + 1 if outage else 0
-        return self._cap(radius * self.params.outage_growth**streak, state.r_hat)
+        return self._cap(radius * _pow(self.params.outage_growth, float(streak)), state.r_hat)
 
     def _after(self, state: TrackerState, r: float, phi: float, tti: int, outage: bool):
         """Steps 12-15 shared by every estimating policy: (new state, measured speed)."""
@@ -262,14 +251,16 @@ class Alg2Policy:
             raise NfsimValueError(f"'tti' must follow the previous slot's TTI {state.tti} (got {tti})")
         p = self.params
         u = _speed(state.r_hat, state.phi_hat, r, phi, (tti - state.tti) * self.tti)
-        previous = state.speeds
-        speeds = previous + (u,)
-        # predict_velocity, coherence_distance and coherence_time without re-converting what was checked on entry
-        arr = self._speed_array(speeds, previous)
-        u_pred = max(float(np.dot(_weights(arr.size, p.gamma), arr)), p.speed_threshold)
+        speeds = state.speeds + (u,)
+        # predict_velocity, coherence_distance and coherence_time without re-checking what was checked on entry
+        sums = state.velocity_sums
+        if sums is None:
+            sums = _velocity_sums(state.speeds, p.gamma)
+        a, d = _velocity_sums((u,), p.gamma, sums)
+        u_pred = max(a / d, p.speed_threshold)
         c = self._coherence.distance(r, phi)
         t_c = _coherence_time(c, u_pred, p.speed_margin)
-        new = TrackerState(r, phi, tti, speeds, u_pred, c, t_c, state.streak + 1 if outage else 0)
+        new = TrackerState(r, phi, tti, speeds, u_pred, c, t_c, state.streak + 1 if outage else 0, (a, d))
         return new, u
 
     def _decision(self, new: TrackerState, u: float) -> Decision:

@@ -38,8 +38,6 @@ What is calibrated, and how:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 __all__ = ["CALIBRATION_SEED", "Q_LEVELS", "MEASUREMENT_SCALE", "SWITCH_RATE", "local_psds", "rounded", "track_psd"]
@@ -54,7 +52,7 @@ WINDOW = 5
 
 # computed by nfsim.study.calibration.calibrate() (tools/calibrate.py); tests/test_predictive.py reproduces them
 Q_LEVELS = (1.3, 19.0, 270.0, 4000.0)
-MEASUREMENT_SCALE = 0.2
+MEASUREMENT_SCALE = 0.21
 SWITCH_RATE = 0.5
 
 
@@ -76,8 +74,8 @@ def local_psds(times: np.ndarray, x: np.ndarray, y: np.ndarray, window: int = WI
 
 
 def rounded(v: float) -> float:
-    """Two significant digits: the calibration fixes orders of magnitude, not decimals."""
+    """Two significant digits: the calibration fixes orders of magnitude, not decimals (the float of the
+    decimal string, e.g. 0.21: no libm logarithm or power, so the same value on every machine)."""
     if v <= 0:
         return 0.0
-    e = math.floor(math.log10(v))
-    return float(round(v / 10**e, 1) * 10**e)
+    return float(f"{float(v):.2g}")

@@ -33,12 +33,15 @@ from functools import lru_cache
 
 import numba
 import numpy as np
-from scipy import linalg
+
+from ...physics.fmath import exp as _exp
 
 from ..._validate import NfsimValueError, check_choice, check_scalar
 
 __all__ = ["ConstantVelocity", "Singer", "IMM", "FilterState", "MOTION_MODELS", "MODE_CHAINS", "discretise",
-           "carried_probabilities", "mode_generator"]
+           "carried_probabilities", "carried_into", "spectral_of", "mode_generator", "jacobi_eigh", "expm"]
+
+
 
 MOTION_MODELS = ("cv", "singer", "imm")
 MODE_CHAINS = ("adjacent", "uniform")
@@ -83,7 +86,7 @@ class Singer:
         a[0, 2] = a[1, 3] = a[2, 4] = a[3, 5] = 1.0
         a[4, 4] = a[5, 5] = -alpha
         w = np.zeros((6, 6))
-        w[4, 4] = w[5, 5] = 2.0 * alpha * self.sigma_a**2  # the PSD that gives a stationary variance sigma_a^2
+        w[4, 4] = w[5, 5] = 2.0 * alpha * (self.sigma_a * self.sigma_a)  # the PSD that gives a stationary variance sigma_a^2
         return a, w
 
 
@@ -98,8 +101,8 @@ def discretise(model, dt: float) -> tuple[np.ndarray, np.ndarray]:
         f = np.eye(4)
         f[0, 2] = f[1, 3] = dt
         q = np.zeros((4, 4))
-        q[0, 0] = q[1, 1] = model.q * dt**3 / 3.0
-        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = model.q * dt**2 / 2.0
+        q[0, 0] = q[1, 1] = model.q * (dt * dt * dt) / 3.0
+        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = model.q * (dt * dt) / 2.0
         q[2, 2] = q[3, 3] = model.q * dt
         f.setflags(write=False)
         q.setflags(write=False)
@@ -110,35 +113,169 @@ def discretise(model, dt: float) -> tuple[np.ndarray, np.ndarray]:
 def _van_loan(model, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(F, Q) by Van Loan's method, expm of [[-A, W], [0, A^T]] h, over a step h = dt / 2^m short enough that
     e^{-A h} stays small (|a_ii| h <= 1/2), then m doublings F <- F F, Q <- F Q F^T + Q: the block method alone
-    cancels catastrophically once the decay rate times dt reaches ~20 (a Singer model over a long interval)."""
+    cancels catastrophically once the decay rate times dt reaches ~20 (a Singer model over a long interval).
+    Every product and the exponential are explicit loops in a fixed order (:func:`_van_loan_kernel`)."""
     a, w = model.continuous()
-    d = a.shape[0]
-    rate = float(np.max(np.abs(np.diag(a)))) * dt
-    halvings = max(0, math.ceil(math.log2(rate / 0.5))) if rate > 0.5 else 0
-    h = dt / 2**halvings
-    m = np.zeros((2 * d, 2 * d))
-    m[:d, :d] = -a
-    m[:d, d:] = w
-    m[d:, d:] = a.T
-    e = linalg.expm(m * h)
-    f = e[d:, d:].T
-    q = f @ e[:d, d:]
-    for _ in range(halvings):
-        q = f @ q @ f.T + q
-        f = f @ f
-    q = 0.5 * (q + q.T)
+    f, q = _van_loan_kernel(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
+                            float(dt))
     f.setflags(write=False)
     q.setflags(write=False)
     return f, q
 
 
-@numba.njit(cache=True, nogil=True)
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _matmul(a, b):  # pragma: no cover - compiled
+    """a @ b for small float64 matrices, each entry summed over k in order (no BLAS: the same bits on every CPU)."""
+    n, m = a.shape[0], b.shape[1]
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for k in range(a.shape[1]):
+                acc += a[i, k] * b[k, j]
+            out[i, j] = acc
+    return out
+
+
+@_jit
+def _transpose(a):  # pragma: no cover - compiled
+    out = np.empty((a.shape[1], a.shape[0]))
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[j, i] = a[i, j]
+    return out
+
+
+@_jit
+def expm(m):  # pragma: no cover - compiled
+    """e^M of a small float64 matrix: scaling by 2^-s until the max-row-sum norm is <= 1/2, a degree-18 Taylor
+    polynomial (truncation < 1e-22 there), then s squarings; explicit loops only (tests/test_predictive.py: against
+    scipy.linalg.expm)."""
+    n = m.shape[0]
+    norm = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += abs(m[i, j])
+        norm = max(norm, row)
+    s = 0
+    scale = 1.0
+    while norm * scale > 0.5:
+        scale *= 0.5
+        s += 1
+    a = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = m[i, j] * scale
+    # Horner: I + A (I + A/2 (I + A/3 (... (I + A/18))))
+    out = np.eye(n)
+    for k in range(18, 0, -1):
+        t = _matmul(a, out)
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = (1.0 if i == j else 0.0) + t[i, j] / k
+    for _ in range(s):
+        out = _matmul(out, out)
+    return out
+
+
+@_jit
+def _van_loan_kernel(a, w, dt):  # pragma: no cover - compiled
+    d = a.shape[0]
+    rate = 0.0
+    for i in range(d):
+        rate = max(rate, abs(a[i, i]))
+    rate *= dt
+    h = dt
+    halvings = 0
+    while rate > 0.5:  # h = dt / 2^m with |a_ii| h <= 1/2
+        rate *= 0.5
+        h *= 0.5
+        halvings += 1
+    m = np.zeros((2 * d, 2 * d))
+    for i in range(d):
+        for j in range(d):
+            m[i, j] = -a[i, j] * h
+            m[i, d + j] = w[i, j] * h
+            m[d + i, d + j] = a[j, i] * h
+    e = expm(m)
+    f = np.empty((d, d))
+    e12 = np.empty((d, d))
+    for i in range(d):
+        for j in range(d):
+            f[i, j] = e[d + j, d + i]
+            e12[i, j] = e[i, d + j]
+    q = _matmul(f, e12)
+    for _ in range(halvings):
+        q2 = _matmul(_matmul(f, q), _transpose(f))
+        for i in range(d):
+            for j in range(d):
+                q2[i, j] += q[i, j]
+        q = q2
+        f = _matmul(f, f)
+    out = np.empty((d, d))
+    for i in range(d):
+        for j in range(d):
+            out[i, j] = 0.5 * (q[i, j] + q[j, i])
+    return f, out
+
+
+def jacobi_eigh(a) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and eigenvectors (columns) of a small symmetric matrix by the cyclic Jacobi method
+    (Golub and Van Loan, Alg. 8.5.3): rotations in a fixed order until the off-diagonal part's square is below
+    1e-40 of the matrix's (or 100 sweeps). Plain Python floats: IEEE operations and sqrt, one rounding each, the
+    same bits on every machine (LAPACK's eigh differs from CPU to CPU in the last bits); run once per filter."""
+    b = [[float(v) for v in row] for row in np.asarray(a, dtype=np.float64)]
+    n = len(b)
+    v = [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+    total = 0.0
+    for p in range(n):
+        for q in range(n):
+            total += b[p][q] * b[p][q]
+    for _ in range(100):
+        off = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                off += b[p][q] * b[p][q]
+        if not off > 1e-40 * total:  # converged (or all zero)
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                if b[p][q] == 0.0:
+                    continue
+                theta = (b[q][q] - b[p][p]) / (2.0 * b[p][q])
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * c
+                for k in range(n):  # B <- B J (columns p, q)
+                    bkp, bkq = b[k][p], b[k][q]
+                    b[k][p] = c * bkp - sn * bkq
+                    b[k][q] = sn * bkp + c * bkq
+                for k in range(n):  # B <- J^T B (rows p, q)
+                    bpk, bqk = b[p][k], b[q][k]
+                    b[p][k] = c * bpk - sn * bqk
+                    b[q][k] = sn * bpk + c * bqk
+                for k in range(n):  # V <- V J
+                    vkp, vkq = v[k][p], v[k][q]
+                    v[k][p] = c * vkp - sn * vkq
+                    v[k][q] = sn * vkp + c * vkq
+    order = sorted(range(n), key=lambda i: b[i][i])  # ascending; sorted is stable: ties keep their index order
+    return (np.array([b[i][i] for i in order]), np.array([[v[k][i] for i in order] for k in range(n)]).reshape(n, n))
+
+
+@_jit
 def _combine(means, covs, probs):  # pragma: no cover - compiled
-    """The mixture's mean and covariance: sum p m and sum p (P + (m - mean)(m - mean)^T)."""
+    """The mixture's mean and covariance: sum p m and sum p (P + (m - mean)(m - mean)^T), each sum over the modes in order."""
     k, d = means.shape
     mean = np.zeros(d)
     for j in range(k):
-        mean += probs[j] * means[j]
+        for a in range(d):
+            mean[a] += probs[j] * means[j, a]
     cov = np.zeros((d, d))
     for j in range(k):
         for a in range(d):
@@ -175,44 +312,54 @@ class FilterState:
         return self._combined()[1]
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def _imm_update(means, covs, probs, pi, z, r_cov):  # pragma: no cover - compiled
     """Mixing, one Kalman update per mode (Joseph form), mode probabilities; and the NIS of the combined prediction.
 
-    The measurement is the position (the first two states).
+    The measurement is the position (the first two states). Explicit loops, every sum in index order.
     """
     k, d = means.shape
     # the combined prediction's normalised innovation squared
     mean = np.zeros(d)
     for j in range(k):
-        mean += probs[j] * means[j]
-    comb = np.zeros((2, 2))
+        for a in range(d):
+            mean[a] += probs[j] * means[j, a]
+    c00 = c01 = c10 = c11 = 0.0
     for j in range(k):
-        for a in range(2):
-            for b in range(2):
-                comb[a, b] += probs[j] * (covs[j, a, b] + (means[j, a] - mean[a]) * (means[j, b] - mean[b]))
-    s = comb + r_cov
-    det = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
+        e0, e1 = means[j, 0] - mean[0], means[j, 1] - mean[1]
+        c00 += probs[j] * (covs[j, 0, 0] + e0 * e0)
+        c01 += probs[j] * (covs[j, 0, 1] + e0 * e1)
+        c10 += probs[j] * (covs[j, 1, 0] + e1 * e0)
+        c11 += probs[j] * (covs[j, 1, 1] + e1 * e1)
+    s00, s01, s10, s11 = c00 + r_cov[0, 0], c01 + r_cov[0, 1], c10 + r_cov[1, 0], c11 + r_cov[1, 1]
+    det = s00 * s11 - s01 * s10
     e0, e1 = z[0] - mean[0], z[1] - mean[1]
-    nis = (s[1, 1] * e0 * e0 - (s[0, 1] + s[1, 0]) * e0 * e1 + s[0, 0] * e1 * e1) / det
-    # interaction
-    c = pi.T @ probs
+    nis = (s11 * e0 * e0 - (s01 + s10) * e0 * e1 + s00 * e1 * e1) / det
+    # interaction: c_j = sum_i pi_ij p_i
+    c = np.zeros(k)
+    for j in range(k):
+        for i in range(k):
+            c[j] += pi[i, j] * probs[i]
     mixed_m = np.zeros((k, d))
     mixed_c = np.zeros((k, d, d))
     for j in range(k):
         cj = c[j] if c[j] > 0 else 1.0
         for i in range(k):
             w = pi[i, j] * probs[i] / cj
-            mixed_m[j] += w * means[i]
+            for a in range(d):
+                mixed_m[j, a] += w * means[i, a]
         for i in range(k):
             w = pi[i, j] * probs[i] / cj
-            dm = means[i] - mixed_m[j]
             for a in range(d):
+                da = means[i, a] - mixed_m[j, a]
                 for b in range(d):
-                    mixed_c[j, a, b] += w * (covs[i, a, b] + dm[a] * dm[b])
+                    mixed_c[j, a, b] += w * (covs[i, a, b] + da * (means[i, b] - mixed_m[j, b]))
     out_m = np.empty((k, d))
     out_c = np.empty((k, d, d))
     like = np.empty(k)
+    gain = np.empty((d, 2))
+    ikh = np.empty((d, d))
+    tmp = np.empty((d, d))
     for j in range(k):
         p = mixed_c[j]
         s00 = p[0, 0] + r_cov[0, 0]
@@ -222,62 +369,140 @@ def _imm_update(means, covs, probs, pi, z, r_cov):  # pragma: no cover - compile
         det = s00 * s11 - s01 * s10
         i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
         e0, e1 = z[0] - mixed_m[j, 0], z[1] - mixed_m[j, 1]
-        gain = np.empty((d, 2))
         for a in range(d):
             gain[a, 0] = p[a, 0] * i00 + p[a, 1] * i10
             gain[a, 1] = p[a, 0] * i01 + p[a, 1] * i11
         for a in range(d):
             out_m[j, a] = mixed_m[j, a] + gain[a, 0] * e0 + gain[a, 1] * e1
         # Joseph form: (I - K H) P (I - K H)^T + K R K^T
-        ikh = np.eye(d)
         for a in range(d):
-            ikh[a, 0] -= gain[a, 0]
-            ikh[a, 1] -= gain[a, 1]
-        out_c[j] = ikh @ p @ ikh.T + gain @ r_cov @ gain.T
+            for b in range(d):
+                ikh[a, b] = (1.0 if a == b else 0.0) - (gain[a, b] if b < 2 else 0.0)
+        for a in range(d):  # tmp = (I - K H) P
+            for b in range(d):
+                acc = 0.0
+                for t in range(d):
+                    acc += ikh[a, t] * p[t, b]
+                tmp[a, b] = acc
+        for a in range(d):  # tmp (I - K H)^T + K R K^T
+            for b in range(d):
+                acc = 0.0
+                for t in range(d):
+                    acc += tmp[a, t] * ikh[b, t]
+                kr0 = gain[a, 0] * r_cov[0, 0] + gain[a, 1] * r_cov[1, 0]
+                kr1 = gain[a, 0] * r_cov[0, 1] + gain[a, 1] * r_cov[1, 1]
+                out_c[j, a, b] = acc + (kr0 * gain[b, 0] + kr1 * gain[b, 1])
         q = (i00 * e0 * e0 + (i01 + i10) * e0 * e1 + i11 * e1 * e1)
-        like[j] = np.exp(-0.5 * q) / (2.0 * np.pi * np.sqrt(max(det, 1e-300)))
-    post = c * like
-    total = post.sum()
-    if total > 0 and np.isfinite(total):
-        post = post / total
+        like[j] = _exp(-0.5 * q) / (2.0 * np.pi * math.sqrt(max(det, 1e-300)))
+    total = 0.0
+    post = np.empty(k)
+    for j in range(k):
+        post[j] = c[j] * like[j]
+        total += post[j]
+    if total > 0 and total < np.inf:
+        for j in range(k):
+            post[j] = post[j] / total
     else:
-        post = np.full(k, 1.0 / k)
+        for j in range(k):
+            post[j] = 1.0 / k
     return out_m, out_c, post, nis
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def _cv_predict(means, covs, q, dt):  # pragma: no cover - compiled
     """Constant-velocity modes dt seconds ahead: F m and F P F^T + Q per mode (the closed form of :func:`discretise`)."""
     k = means.shape[0]
     out_m = np.empty_like(means)
     out_c = np.empty_like(covs)
     t2, t3 = dt * dt / 2.0, dt * dt * dt / 3.0
+    g = np.empty((4, 4))
     for j in range(k):
-        m = means[j]
-        out_m[j, 0] = m[0] + dt * m[2]
-        out_m[j, 1] = m[1] + dt * m[3]
-        out_m[j, 2] = m[2]
-        out_m[j, 3] = m[3]
-        c = covs[j]
+        out_m[j, 0] = means[j, 0] + dt * means[j, 2]
+        out_m[j, 1] = means[j, 1] + dt * means[j, 3]
+        out_m[j, 2] = means[j, 2]
+        out_m[j, 3] = means[j, 3]
         # G = F P (rows 0, 1 gain dt times rows 2, 3), then G F^T (columns alike)
-        g = c.copy()
-        for b in range(4):
-            g[0, b] += dt * c[2, b]
-            g[1, b] += dt * c[3, b]
-        h = g.copy()
         for a in range(4):
-            h[a, 0] += dt * g[a, 2]
-            h[a, 1] += dt * g[a, 3]
-        h[0, 0] += q[j] * t3
-        h[1, 1] += q[j] * t3
-        h[0, 2] += q[j] * t2
-        h[2, 0] += q[j] * t2
-        h[1, 3] += q[j] * t2
-        h[3, 1] += q[j] * t2
-        h[2, 2] += q[j] * dt
-        h[3, 3] += q[j] * dt
-        out_c[j] = h
+            for b in range(4):
+                g[a, b] = covs[j, a, b]
+        for b in range(4):
+            g[0, b] += dt * covs[j, 2, b]
+            g[1, b] += dt * covs[j, 3, b]
+        for a in range(4):
+            for b in range(4):
+                out_c[j, a, b] = g[a, b]
+        for a in range(4):
+            out_c[j, a, 0] += dt * g[a, 2]
+            out_c[j, a, 1] += dt * g[a, 3]
+        out_c[j, 0, 0] += q[j] * t3
+        out_c[j, 1, 1] += q[j] * t3
+        out_c[j, 0, 2] += q[j] * t2
+        out_c[j, 2, 0] += q[j] * t2
+        out_c[j, 1, 3] += q[j] * t2
+        out_c[j, 3, 1] += q[j] * t2
+        out_c[j, 2, 2] += q[j] * dt
+        out_c[j, 3, 3] += q[j] * dt
     return out_m, out_c
+
+
+@_jit
+def _linear_predict(f, q, means, covs):  # pragma: no cover - compiled
+    """Per mode j: F_j m_j and F_j P_j F_j^T + Q_j (the general models), every sum in index order."""
+    k, d = means.shape
+    out_m = np.empty((k, d))
+    out_c = np.empty((k, d, d))
+    tmp = np.empty((d, d))
+    for j in range(k):
+        for a in range(d):
+            acc = 0.0
+            for b in range(d):
+                acc += f[j, a, b] * means[j, b]
+            out_m[j, a] = acc
+        for a in range(d):
+            for b in range(d):
+                acc = 0.0
+                for t in range(d):
+                    acc += f[j, a, t] * covs[j, t, b]
+                tmp[a, b] = acc
+        for a in range(d):
+            for b in range(d):
+                acc = 0.0
+                for t in range(d):
+                    acc += tmp[a, t] * f[j, b, t]
+                out_c[j, a, b] = acc + q[j, a, b]
+    return out_m, out_c
+
+
+@_jit
+def _transition(evals, evecs, t):  # pragma: no cover - compiled
+    """exp(G t) = V e^{Lambda t} V^T, clipped at 0, each row renormalised: the Markov matrix of mode switches."""
+    k = evals.shape[0]
+    e = np.empty(k)
+    for j in range(k):
+        e[j] = _exp(evals[j] * t)
+    out = np.empty((k, k))
+    for a in range(k):
+        total = 0.0
+        for b in range(k):
+            acc = 0.0
+            for j in range(k):
+                acc += evecs[a, j] * e[j] * evecs[b, j]
+            out[a, b] = max(acc, 0.0)
+            total += out[a, b]
+        for b in range(k):
+            out[a, b] = out[a, b] / total
+    return out
+
+
+@_jit
+def _carry(pi, probs):  # pragma: no cover - compiled
+    """pi^T probs (the mode probabilities one step of the chain later), each sum in index order."""
+    k = probs.shape[0]
+    out = np.zeros(k)
+    for j in range(k):
+        for i in range(k):
+            out[j] += pi[i, j] * probs[i]
+    return out
 
 
 def mode_generator(k: int, switch_rate: float, chain: str = "adjacent") -> np.ndarray:
@@ -295,7 +520,18 @@ def mode_generator(k: int, switch_rate: float, chain: str = "adjacent") -> np.nd
     return g
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
+def spectral_of(evecs, probs):  # pragma: no cover - compiled
+    """V^T probs, each sum in index order: the input of :func:`carried_into`."""
+    k = probs.shape[0]
+    out = np.zeros(k)
+    for j in range(k):
+        for i in range(k):
+            out[j] += evecs[i, j] * probs[i]
+    return out
+
+
+@_jit
 def carried_probabilities(evals, evecs, probs, t):  # pragma: no cover - compiled
     """The mode probabilities ``probs`` carried t seconds ahead by the IMM's chain: P(t)^T probs for
     P(t) = V e^{Lambda t} V^T (G symmetric), clipped at 0 and renormalised."""
@@ -303,22 +539,24 @@ def carried_probabilities(evals, evecs, probs, t):  # pragma: no cover - compile
     if probs.shape[0] == 1:
         out[0] = 1.0
         return out
-    carried_into(evals, evecs, evecs.T @ probs, t, np.empty(probs.shape[0]), out)
+    carried_into(evals, evecs, spectral_of(evecs, probs), t, np.empty(probs.shape[0]), out)
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def carried_into(evals, evecs, spectral, t, w, out):  # pragma: no cover - compiled
     """:func:`carried_probabilities` into ``out`` (k >= 2) from ``spectral`` = V^T probs, which does not
     depend on t: a caller that carries one ``probs`` to many t computes it once (``w``: scratch, k)."""
     k = out.shape[0]
     for j in range(k):
-        w[j] = spectral[j] * math.exp(evals[j] * t)
-    mixed = evecs @ w
+        w[j] = spectral[j] * _exp(evals[j] * t)
     total = 0.0
-    for j in range(k):
-        out[j] = max(mixed[j], 0.0)
-        total += out[j]
+    for a in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += evecs[a, j] * w[j]
+        out[a] = max(acc, 0.0)
+        total += out[a]
     for j in range(k):  # the same IEEE division per element as ``out / total``
         out[j] /= total
 
@@ -348,7 +586,7 @@ class IMM:
         self._cv = all(isinstance(m, ConstantVelocity) for m in models)
         self._q = np.array([getattr(m, "q", 0.0) for m in models])
         self.chain = check_choice("chain", chain, MODE_CHAINS)
-        self._evals, self._evecs = np.linalg.eigh(mode_generator(len(models), self.switch_rate, self.chain))
+        self._evals, self._evecs = jacobi_eigh(mode_generator(len(models), self.switch_rate, self.chain))
         self._steps: dict = {}
         self._transitions: dict = {}
 
@@ -373,9 +611,7 @@ class IMM:
             if k == 1:
                 got = np.ones((1, 1))
             else:
-                got = (self._evecs * np.exp(self._evals * (n * self.tti))) @ self._evecs.T  # exp(G t), symmetric
-                got = np.maximum(got, 0.0)
-                got /= got.sum(axis=1, keepdims=True)
+                got = _transition(self._evals, self._evecs, n * self.tti)  # exp(G t), clipped, rows renormalised
             got.setflags(write=False)
             if len(self._transitions) > 4096:
                 self._transitions.clear()
@@ -395,7 +631,7 @@ class IMM:
         covs = np.tile(cov, (k, 1, 1))
         for j, m in enumerate(self.models):
             if isinstance(m, Singer):  # the acceleration is unknown: its stationary variance
-                covs[j, 4, 4] = covs[j, 5, 5] = m.sigma_a**2
+                covs[j, 4, 4] = covs[j, 5, 5] = m.sigma_a * m.sigma_a
         if probs is None:
             probs = np.full(k, 1.0 / k)
         else:
@@ -415,9 +651,8 @@ class IMM:
             means, covs = _cv_predict(state.means, state.covs, self._q, n * self.tti)
         else:
             f, q = self._matrices(n)
-            means = np.einsum("jab,jb->ja", f, state.means)
-            covs = f @ state.covs @ np.transpose(f, (0, 2, 1)) + q
-        return FilterState(int(tti), means, covs, self.transition(n).T @ state.probs)
+            means, covs = _linear_predict(f, q, state.means, state.covs)
+        return FilterState(int(tti), means, covs, _carry(self.transition(n), state.probs))
 
     def positions(self, state: FilterState, ttis: np.ndarray):
         """The predicted mean positions (x, y) and position covariances (n, 2, 2) at future TTIs, vectorised.
@@ -435,13 +670,14 @@ class IMM:
             cross = c[:, :2, 2:4] + c[:, 2:4, :2]
             covs_j = (c[:, None, :2, :2] + t[None, :, None, None] * cross[:, None]
                       + (t * t)[None, :, None, None] * c[:, None, 2:4, 2:4]
-                      + (self._q[:, None] * (t**3 / 3.0)[None, :])[:, :, None, None] * np.eye(2)[None, None])
+                      + (self._q[:, None] * (t * t * t / 3.0)[None, :])[:, :, None, None] * np.eye(2)[None, None])
             if k == 1:
                 return pos[0, :, 0], pos[0, :, 1], covs_j[0]
             probs = np.stack([carried_probabilities(self._evals, self._evecs, state.probs, float(tn)) for tn in t], axis=1)
-            mean = np.einsum("jn,jnd->nd", probs, pos)
+            # sums over the modes (axis 0) in order: numpy adds the slices one after the other
+            mean = (probs[:, :, None] * pos).sum(axis=0)
             d = pos - mean[None]
-            covs = np.einsum("jn,jnab->nab", probs, covs_j + d[..., :, None] * d[..., None, :])
+            covs = (probs[:, :, None, None] * (covs_j + d[..., :, None] * d[..., None, :])).sum(axis=0)
             return mean[:, 0], mean[:, 1], covs
         xs = np.zeros(ttis.size)
         ys = np.zeros(ttis.size)

@@ -49,18 +49,19 @@ Data and CSI-RS beams always use the full aperture.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..._validate import NfsimValueError, check_int, check_scalar
+from ..._validate import NfsimValueError, check_int, check_scalar, short_repr
 from ...physics import DMA, array_centre_height, direction_cosines, plane_point
+from ...physics.fmath import hypot as _hypot, pow as _pow, sin as _sin, vcos, vhypot, vsin
 from .protocol import BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
 from .registry import register_scheme
 
 __all__ = ["NRParams", "NRPolicy", "Codebook", "ssb_codebook", "refinement_directions", "quantisation_gain",
            "refinement_split", "SSB_PERIODICITIES_MS", "SSB_BEAMS", "SSB_SUBCARRIER_SPACINGS_KHZ", "CSI_RS_PERIODICITIES_SLOTS",
-           "BFI_MAX_COUNTS", "BFD_TIMERS", "FILTER_COEFFICIENTS"]
+           "BFI_MAX_COUNTS", "BFD_TIMERS", "FILTER_COEFFICIENTS", "ENUMERATED_NAMES"]
 
 # the allowed values of each 3GPP field (the clause is in the NRParams docstring)
 SSB_PERIODICITIES_MS = (5, 10, 20, 40, 80, 160)
@@ -75,16 +76,50 @@ _EDGE = 0.999  # the largest |(u_x, u_z)| a refinement direction may have
 SSS_RESOURCE_ELEMENTS = 127  # the SSS sequence length (TS 38.211 Sec. 7.4.2.3): what SS-RSRP averages over
 
 
-def _allowed(name: str, value, allowed: tuple) -> int:
-    """One 3GPP-enumerated field: refused in one line naming it, the allowed values and the value given."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or value not in allowed:
-        raise NfsimValueError(f"'{name}' must be one of {', '.join(str(v) for v in allowed)} (got {value!r})")
-    return int(value)
+# the fields TS 38.331 defines as an ENUMERATED (or a CHOICE) of named values: (name prefix, ASN.1 field); each
+# value may be given by its 3GPP name (fc4, ms20, n3, pbfd4, slots40, kHz120) or by its number alone
+ENUMERATED_NAMES = {
+    "ssb_periodicity_ms": ("ms", "ssb-PeriodicityServingCell"),
+    "subcarrier_spacing_khz": ("kHz", "SubcarrierSpacing"),
+    "csi_rs_periodicity_slots": ("slots", "CSI-ResourcePeriodicityAndOffset"),
+    "beam_failure_instance_max_count": ("n", "beamFailureInstanceMaxCount"),
+    "beam_failure_detection_timer": ("pbfd", "beamFailureDetectionTimer"),
+    "filter_coefficient": ("fc", "FilterCoefficient"),
+}
+
+
+def _allowed(name: str, value, allowed: tuple, default: int | None = None) -> int:
+    """One 3GPP-enumerated field, as its number: refused in one line naming it, the allowed values (by their 3GPP
+    names where TS 38.331 names them) and the value given."""
+    prefix, field = ENUMERATED_NAMES.get(name, (None, None))
+    number = None
+    if isinstance(value, str) and prefix is not None:
+        text = value.strip()
+        digits = text[len(prefix):]
+        if text[:len(prefix)].lower() == prefix.lower() and digits.isascii() and digits.isdigit():
+            number = int(digits)
+    elif not isinstance(value, bool) and isinstance(value, (int, np.integer, float, np.floating)):
+        number = value
+    if number is not None and number in allowed:
+        return int(number)
+    if prefix is None:
+        rule = f"one of {', '.join(str(v) for v in allowed)}"
+    else:
+        example = allowed[0] if default is None else default
+        rule = (f"one of {', '.join(f'{prefix}{v}' for v in allowed)} (TS 38.331 {field}) or its number, e.g. "
+                f"{example} for {prefix}{example}")
+    raise NfsimValueError(f"'{name}' must be {rule} (got {short_repr(value)})")
 
 
 @dataclass(frozen=True)
 class NRParams:
     """The parameters of ``nr`` and ``nr_near`` (module docstring), named after their 3GPP fields.
+
+    A field TS 38.331 defines as named values (:data:`ENUMERATED_NAMES`) takes its number or its
+    3GPP name: ``filter_coefficient = 4`` or ``"fc4"``, ``ssb_periodicity_ms = 20`` or ``"ms20"``,
+    ``csi_rs_periodicity_slots = "slots40"``, ``beam_failure_instance_max_count = "n3"``,
+    ``beam_failure_detection_timer = "pbfd4"``, ``subcarrier_spacing_khz = "kHz120"``; the field
+    holds the number.
 
     ssb_periodicity_ms : {5, 10, 20, 40, 80, 160}
         ``ssb-PeriodicityServingCell`` (TS 38.331 ServingCellConfigCommon); 20 ms, the value a UE
@@ -125,7 +160,8 @@ class NRParams:
         0.5 s unfiltered, 0.80 and none with fc4).
     filter_coefficient : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13, 15, 17, 19}
         Layer-3 filtering of the SS-RSRP reports, F_n = (1 - a) F_{n-1} + a M_n with a = 2^(-k/4)
-        (TS 38.331 ``FilterCoefficient`` fc0..fc19, TS 38.331 Sec. 5.5.3.2); fc4 (a = 1/2), the
+        (TS 38.331 ``FilterCoefficient`` ENUMERATED {fc0, ..., fc9, fc11, fc13, fc15, fc17, fc19},
+        TS 38.331 Sec. 5.5.3.2); fc4 (a = 1/2), the
         default of ``quantityConfig``; fc0 uses each report alone. The anchor and the recovery
         candidate are chosen on the filtered values.
     beam_failure_instance_max_count : {1, 2, 3, 4, 5, 6, 8, 10}
@@ -162,17 +198,13 @@ class NRParams:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "ssb_periodicity_ms", _allowed("ssb_periodicity_ms", self.ssb_periodicity_ms, SSB_PERIODICITIES_MS))
-        set_(self, "ssb_beams", _allowed("ssb_beams", self.ssb_beams, SSB_BEAMS))
-        set_(self, "subcarrier_spacing_khz",
-             _allowed("subcarrier_spacing_khz", self.subcarrier_spacing_khz, SSB_SUBCARRIER_SPACINGS_KHZ))
-        set_(self, "csi_rs_periodicity_slots",
-             _allowed("csi_rs_periodicity_slots", self.csi_rs_periodicity_slots, CSI_RS_PERIODICITIES_SLOTS))
-        set_(self, "beam_failure_instance_max_count",
-             _allowed("beam_failure_instance_max_count", self.beam_failure_instance_max_count, BFI_MAX_COUNTS))
-        set_(self, "beam_failure_detection_timer",
-             _allowed("beam_failure_detection_timer", self.beam_failure_detection_timer, BFD_TIMERS))
-        set_(self, "filter_coefficient", _allowed("filter_coefficient", self.filter_coefficient, FILTER_COEFFICIENTS))
+        defaults = {f.name: f.default for f in fields(self)}
+        for name, allowed in (("ssb_periodicity_ms", SSB_PERIODICITIES_MS), ("ssb_beams", SSB_BEAMS),
+                              ("subcarrier_spacing_khz", SSB_SUBCARRIER_SPACINGS_KHZ),
+                              ("csi_rs_periodicity_slots", CSI_RS_PERIODICITIES_SLOTS),
+                              ("beam_failure_instance_max_count", BFI_MAX_COUNTS),
+                              ("beam_failure_detection_timer", BFD_TIMERS), ("filter_coefficient", FILTER_COEFFICIENTS)):
+            set_(self, name, _allowed(name, getattr(self, name), allowed, defaults[name]))
         set_(self, "ssb_rows", check_int("ssb_rows", self.ssb_rows, ge=0, le=self.ssb_beams))
         set_(self, "ssb_active_elements", check_int("ssb_active_elements", self.ssb_active_elements, ge=0))
         lo = check_scalar("coverage_min_range_m", self.coverage_min_range_m, gt=0.0)
@@ -223,14 +255,16 @@ class Codebook:
 def _line_gain(spacing_wl: float, du: float, weights: np.ndarray, norm: float) -> float:
     """|sum_n w_n e^{j 2 pi n s du}|^2 / norm^2: a uniform line's far-field power at offset du (s in wavelengths)."""
     n = np.arange(weights.size) - 0.5 * (weights.size - 1)
-    return float(abs(np.sum(weights * np.exp(2j * np.pi * spacing_wl * du * n))) ** 2 / norm ** 2)
+    phase = 2.0 * np.pi * spacing_wl * du * n
+    re, im = float(np.sum(weights * vcos(phase))), float(np.sum(weights * vsin(phase)))
+    return (re * re + im * im) / (norm * norm)
 
 
 def _field_of_view(dma: DMA, p: NRParams) -> tuple[float, float, float]:
     """(x_max, uz_lo, uz_hi): |u_x| <= x_max and uz_lo <= u_z <= uz_hi over the covered UE-plane region."""
     zc = array_centre_height(dma)
     far = p.coverage_max_range_m
-    x_max = math.sin(p.coverage_half_azimuth_rad) * far / math.hypot(far, zc)
+    x_max = _sin(p.coverage_half_azimuth_rad) * far / _hypot(far, zc)
     uz_lo = float(direction_cosines(dma, p.coverage_min_range_m, 0.5 * math.pi)[1])
     uz_hi = float(direction_cosines(dma, far, 0.5 * math.pi)[1])
     return x_max, uz_lo, uz_hi
@@ -282,7 +316,7 @@ def ssb_codebook(dma: DMA, params: NRParams | None = None) -> Codebook:
     row, col = np.divmod(np.arange(rows * cols), cols)
     ux = -x_max + (col + 0.5) * dx
     uz = uz_lo + (row + 0.5) * dz
-    norm = np.hypot(ux, uz)
+    norm = vhypot(ux, uz)
     ux, uz = ux * np.minimum(1.0, _EDGE / norm), uz * np.minimum(1.0, _EDGE / norm)  # see refinement_directions
     return Codebook(ux, uz, rows, cols, dx, dz, active, float(gain))
 
@@ -294,7 +328,7 @@ def refinement_directions(codebook: Codebook, beam: int, rows: int, cols: int) -
     uz = codebook.uz[beam] + ((i + 0.5) / rows - 0.5) * codebook.dz
     # a corner cell of the (u_x, u_z) box can reach past the unit circle (no direction there: a UE at
     # wide azimuth and short range is outside the covered azimuths anyway): pull those onto it
-    norm = np.hypot(ux, uz)
+    norm = vhypot(ux, uz)
     scale = np.where(norm < _EDGE, 1.0, _EDGE / np.maximum(norm, _EDGE))
     return ux * scale, uz * scale
 
@@ -393,8 +427,8 @@ class NRPolicy:
         self.csi_rows, self.csi_cols = refinement_split(dma, params, self.codebook)
         self.csi_ttis = max(1, round(p.csi_rs_periodicity_slots * p.slot_time / tti)) if p.csi_rs_resources else 0
         self.report_ttis = math.ceil(p.report_delay_ms * 1e-3 / tti - 1e-9)
-        self.hysteresis = 10.0 ** (p.ssb_hysteresis_db / 10.0)
-        self.filter_a = 2.0 ** (-p.filter_coefficient / 4.0)
+        self.hysteresis = _pow(10.0, p.ssb_hysteresis_db / 10.0)
+        self.filter_a = _pow(2.0, -p.filter_coefficient / 4.0)
         self.ssb_beam_time = SSB_SYMBOLS * p.symbol_time + reconfiguration_time
         self.csi_beam_time = p.symbol_time + reconfiguration_time
         # TTIs a CSI-RS sweep occupies (as the simulator rounds a burst's air time)

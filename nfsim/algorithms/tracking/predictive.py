@@ -44,8 +44,9 @@ import numpy as np
 from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
 from ...physics.closed_forms import depth_closed_form, depth_pair, width_closed, width_closed_form
+from ...physics.fmath import atan2 as _atan2, cos as _cos, hypot as _hypot, pow as _pow, sin as _sin, vatan2, vcos, vhypot, vsin
 from . import calibration
-from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, make_imm
+from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, make_imm, spectral_of
 from .protocol import NEVER, Decision, LinearFocus, SearchPlan
 from .registry import register_scheme
 
@@ -166,7 +167,7 @@ def measurement_covariance(grid, r: float, phi: float, scale: float) -> np.ndarr
     h_r = 0.5 * (r_hi - r_lo) if math.isfinite(r_hi) else r - r_lo
     h_t = 0.5 * r * (p_hi - p_lo)
     var_r, var_t = scale * scale * h_r * h_r / 3.0, scale * scale * h_t * h_t / 3.0
-    c, s = math.cos(phi), math.sin(phi)  # radial (c, s) and tangential (-s, c) unit vectors
+    c, s = _cos(phi), _sin(phi)  # radial (c, s) and tangential (-s, c) unit vectors
     xy = (var_r - var_t) * c * s
     return np.array([[var_r * c * c + var_t * s * s, xy], [xy, var_r * s * s + var_t * c * c]])
 
@@ -174,11 +175,11 @@ def measurement_covariance(grid, r: float, phi: float, scale: float) -> np.ndarr
 def whitened_sigma(x, y, covs, r_lim: float, step: float) -> np.ndarray:
     """The largest standard deviation of the position covariances (n, 2, 2) at (x, y), whitened by the
     kappa-coherence region there: radial semi-axis Delta^-_kappa(r), tangential 2 r sin(Delta_kappa(phi) / 2)."""
-    r = np.hypot(x, y)
-    phi = np.arctan2(y, x)
+    r = vhypot(x, y)
+    phi = vatan2(y, x)
     a_r, _ = depth_closed_form(r, r_lim)
-    a_t = 2.0 * r * np.sin(0.5 * np.minimum(width_closed_form(np.clip(phi, 0.0, np.pi), step), np.pi))
-    c, s = np.cos(phi), np.sin(phi)
+    a_t = 2.0 * r * vsin(0.5 * np.minimum(width_closed_form(np.clip(phi, 0.0, np.pi), step), np.pi))
+    c, s = vcos(phi), vsin(phi)
     # components in the radial / tangential frame: P' = R^T P R
     pxx, pxy, pyy = covs[:, 0, 0], covs[:, 0, 1], covs[:, 1, 1]
     prr = c * c * pxx + 2 * c * s * pxy + s * s * pyy
@@ -216,12 +217,12 @@ def _sigma_at(means, covs, spectral, q, tn, evals, evecs, r_lim, step, mu, w, po
         pxx += mu[j] * (cxx + dx * dx)
         pyy += mu[j] * (cyy + dy * dy)
         pxy += mu[j] * (cxy + dx * dy)
-    r = math.hypot(mx, my)
-    phi = math.atan2(my, mx)
+    r = _hypot(mx, my)
+    phi = _atan2(my, mx)
     phi = min(max(phi, 0.0), math.pi)
     a_r = depth_pair(r, r_lim)[0]
-    a_t = 2.0 * r * math.sin(0.5 * min(width_closed(phi, step), math.pi))
-    cs, sn = math.cos(phi), math.sin(phi)
+    a_t = 2.0 * r * _sin(0.5 * min(width_closed(phi, step), math.pi))
+    cs, sn = _cos(phi), _sin(phi)
     prr = cs * cs * pxx + 2 * cs * sn * pxy + sn * sn * pyy
     ptt = sn * sn * pxx - 2 * cs * sn * pxy + cs * cs * pyy
     prt = -cs * sn * pxx + (cs * cs - sn * sn) * pxy + cs * sn * pyy
@@ -238,7 +239,7 @@ def _first_due_cv(means, covs, probs, q, tti, evals, evecs, r_lim, step, k_sigma
 
     ~100 evaluations a decision at 25 m: the t-independent V^T probs and the scratch arrays are made once."""
     k = means.shape[0]
-    spectral = evecs.T @ probs
+    spectral = spectral_of(evecs, probs)
     mu, w, pos = np.empty(k), np.empty(k), np.empty((k, 2))
     prev = 0
     for i in range(ladder.shape[0]):
@@ -302,13 +303,13 @@ class PredictivePolicy:
         p = self.params
         m = self.filter.predict(fs, now).mean
         x, y, vx, vy = float(m[0]), float(max(m[1], 1e-6)), float(m[2]), float(m[3])
-        if math.hypot(x, y) < _R_FLOOR:  # a prediction into the array (a long-starved filter): hold the last fix
+        if _hypot(x, y) < _R_FLOOR:  # a prediction into the array (a long-starved filter): hold the last fix
             x, y = (float(v) for v in fs.mean[:2])
             vx = vy = 0.0
         every = p.refocus_every
         if every == 0:
-            drift = math.hypot(vx, vy) * self.tti  # metres per TTI
-            c = self._kappa_coherence.distance(math.hypot(x, y), math.atan2(y, x))
+            drift = _hypot(vx, vy) * self.tti  # metres per TTI
+            c = self._kappa_coherence.distance(_hypot(x, y), _atan2(y, x))
             every = max(1, min(int(p.refocus_fraction * c / drift) if drift > 0 else 10**6, 10**6))
         return LinearFocus(int(now), x, y, vx, vy, self.tti, every)
 
@@ -346,43 +347,44 @@ class PredictivePolicy:
                   "filter_tti": float(fs.tti), "filter_x_m": float(m[0]), "filter_y_m": float(m[1]),
                   "filter_vx_mps": float(m[2]), "filter_vy_mps": float(m[3]), "cov_xx_m2": float(pos_cov[0, 0]),
                   "cov_xy_m2": float(pos_cov[0, 1]), "cov_yy_m2": float(pos_cov[1, 1]), **report}
-        if len(fs.probs) > 1:
-            report["mode"] = float(np.dot(fs.probs, np.arange(len(fs.probs))))
-        speed = float(math.hypot(fs.mean[2], fs.mean[3]))
+        if len(fs.probs) > 1:  # the mean mode index, summed in mode order (no BLAS)
+            report["mode"] = float(sum(float(p) * j for j, p in enumerate(fs.probs)))
+        speed = float(_hypot(fs.mean[2], fs.mean[3]))
         report["u_hat_mps"] = speed
         return Decision(state, min(int(n), NEVER), self._beam(fs, now), report)
 
     # -- the protocol ---------------------------------------------------------------------------
     def start(self, first, second) -> Decision:
         dt = (second.tti - first.tti) * self.tti
-        p0 = np.array([first.r * math.cos(first.phi), first.r * math.sin(first.phi)])
-        p1 = np.array([second.r * math.cos(second.phi), second.r * math.sin(second.phi)])
+        p0 = np.array([first.r * _cos(first.phi), first.r * _sin(first.phi)])
+        p1 = np.array([second.r * _cos(second.phi), second.r * _sin(second.phi)])
         k = len(self.filter.models)
         probs = None
         if self.params.initial_mode == "top":
             probs = np.zeros(k)
             probs[-1] = 1.0
         fs = self.filter.start(second.tti, p1, (p1 - p0) / dt, position_var=1e-8,
-                               velocity_var=self.params.initial_velocity_std**2, probs=probs)
+                               velocity_var=self.params.initial_velocity_std * self.params.initial_velocity_std,
+                               probs=probs)
         state = PredictiveState(fs)
-        return self._decision(state, second.tti, {"u_measured_mps": float(np.linalg.norm(p1 - p0) / dt)})
+        return self._decision(state, second.tti, {"u_measured_mps": float(_hypot(*(p1 - p0)) / dt)})
 
     def plan(self, state: PredictiveState, now: int, trigger: str) -> SearchPlan:
         p = self.params
         fs = self.filter.predict(state.filter, now)
         x, y, cov = self._position(fs)
         y = max(y, 1e-6)
-        if math.hypot(x, y) < _R_FLOOR:
+        if _hypot(x, y) < _R_FLOOR:
             # the prediction ran into the array (a filter starved of sweeps, e.g. in a saturated cell): search
             # around the last fix instead, as wide as the predicted uncertainty says
             x, y = (float(v) for v in state.filter.mean[:2])
-        r, phi = math.hypot(x, y), math.atan2(y, x)
+        r, phi = _hypot(x, y), _atan2(y, x)
         sigma = self._sigma_max(cov)
         # plus a decision region and a half (the delta-coherence distance is about a region's half-width): the
         # cell of an estimate near the predicted position then stays inside the circle (no spurious miss)
         cell = self._delta_coherence.distance(r, phi)
         streak = state.streak + 1 if trigger == "outage" else state.streak
-        radius = (p.search_sigma * sigma + 1.5 * cell) * p.outage_growth**streak
+        radius = (p.search_sigma * sigma + 1.5 * cell) * _pow(p.outage_growth, float(streak))
         radius = min(radius, p.max_radius_fraction * r)
         return SearchPlan(r, phi, radius, "nonuniform", self.delta, refine=p.refine_estimates)
 
@@ -396,7 +398,7 @@ class PredictivePolicy:
             state = PredictiveState(state.filter, state.streak + 1, state.misses + 1, state.sweeps + 1)
             return self._decision(state, now, {"miss": 1.0}, interval=1)
         fs = self.filter.predict(state.filter, estimate.tti)
-        z = np.array([r * math.cos(phi), r * math.sin(phi)])
+        z = np.array([r * _cos(phi), r * _sin(phi)])
         r_cov = measurement_covariance(grid, r, phi, p.measurement_scale) if grid is not None else np.eye(2) * 1e-4
         fs, nis = self.filter.update(fs, z, r_cov)
         state = PredictiveState(fs, state.streak + 1 if outage else 0, state.misses, state.sweeps + 1)
@@ -407,12 +409,12 @@ class PredictivePolicy:
         """The estimate's decision region reaches beyond the searched circle (the UE may lie outside it)."""
         r_lo, r_hi, p_lo, p_hi, level, az = _cell(grid, r, phi)
         rc, pc = grid.centre
-        xc, yc = rc * math.cos(pc), rc * math.sin(pc)
+        xc, yc = rc * _cos(pc), rc * _sin(pc)
         r_hi = r_hi if math.isfinite(r_hi) else 2 * r - r_lo
         far = 0.0
         for rr in (r_lo, r_hi):
             for pp in (p_lo, p_hi, phi):
-                far = max(far, math.hypot(rr * math.cos(pp) - xc, rr * math.sin(pp) - yc))
+                far = max(far, _hypot(rr * _cos(pp) - xc, rr * _sin(pp) - yc))
         return far > grid.radius and grid.n_points > 1 and _on_boundary(grid, level, az)
 
 

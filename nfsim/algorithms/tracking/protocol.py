@@ -32,6 +32,7 @@ import numba
 import numpy as np
 
 from ..._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar, short_repr
+from ...physics.fmath import atan2 as _atan2, hypot as _hypot
 
 __all__ = ["Fix", "Estimate", "SearchPlan", "BeamSweep", "BeamFailureDetection", "Decision", "Policy", "BeamSchedule",
            "FixedFocus", "FollowTruth", "PlaneWave", "LinearFocus", "TRIGGERS", "NEVER", "SWEEP_KINDS"]
@@ -265,29 +266,30 @@ class LinearFocus(BeamSchedule):
 
     def focus_at(self, ttis, r=None, phi=None):
         k = np.asarray(ttis, dtype=np.int64)
-        x = np.empty(k.shape)
-        y = np.empty(k.shape)
+        r_out = np.empty(k.shape)
+        phi_out = np.empty(k.shape)
         _track_points(k.reshape(-1), self.start, self.every, 0.5 * (self.every - 1), self.tti, self.x0, self.y0,
-                      self.vx, self.vy, x.reshape(-1), y.reshape(-1))
-        # numpy's, not libm's (a compiled atan2 differs from numpy's vectorised arctan2 in ~8 % of points)
-        return np.hypot(x, y), np.arctan2(y, x)
+                      self.vx, self.vy, r_out.reshape(-1), phi_out.reshape(-1))
+        return r_out, phi_out
 
     def refocus_ttis(self, start: int, stop: int) -> np.ndarray:
         first = self.start + self.every * max(1, math.ceil((start - self.start) / self.every))
         return np.arange(first, stop, self.every, dtype=np.int64)
 
 
-@numba.njit(cache=True, nogil=True)
-def _track_points(k, start, every, half, tti, x0, y0, vx, vy, x, y):  # pragma: no cover - compiled
-    """:meth:`LinearFocus.focus_at`'s points before the polar conversion, without fastmath: numpy's IEEE
-    operations, in its order, for ``held = start + ((k - start) // every) * every``,
-    ``t = (held - start + half) * tti``, ``x = x0 + vx t`` and ``y = maximum(y0 + vy t, 1e-9)``."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _track_points(k, start, every, half, tti, x0, y0, vx, vy, r, phi):  # pragma: no cover - compiled
+    """:meth:`LinearFocus.focus_at`'s foci in polar form: ``held = start + ((k - start) // every) * every``,
+    ``t = (held - start + half) * tti``, ``x = x0 + vx t``, ``y = max(y0 + vy t, 1e-9)`` (the focus stays in
+    front of the array; NaN kept), then r = hypot(x, y), phi = atan2(y, x) (:mod:`nfsim.physics.fmath`)."""
     for n in range(k.shape[0]):
         held = start + ((k[n] - start) // every) * every
         t = (float(held - start) + half) * tti
-        x[n] = x0 + vx * t
+        x = x0 + vx * t
         v = y0 + vy * t
-        y[n] = v if not v < 1e-9 else 1e-9  # the focus stays in front of the array (NaN kept, as np.maximum)
+        y = v if not v < 1e-9 else 1e-9
+        r[n] = _hypot(x, y)
+        phi[n] = _atan2(y, x)
 
 
 def _plain_report(report: dict) -> bool:
