@@ -28,7 +28,8 @@ def test_standard_normals_are_box_muller_of_the_generators_uniforms():
     z = standard_normals(np.random.default_rng(3), (2, 3))
     rad = np.sqrt(-2.0 * np.log1p(-u[0::2]))
     want = np.stack([rad * np.cos(2 * np.pi * u[1::2]), rad * np.sin(2 * np.pi * u[1::2])], axis=1).ravel()
-    np.testing.assert_allclose(z.ravel(), want, rtol=1e-14, atol=1e-15)
+    # the angle's phasor polynomial errs by < 4e-12 (tests/test_channel.py), the radius by ~1 ulp
+    assert np.all(np.abs(z.ravel() - want) <= 4e-12 * np.repeat(rad, 2) + 1e-15)
     assert z.shape == (2, 3)
     # an odd count draws a whole pair and keeps its first member
     odd = standard_normals(np.random.default_rng(3), 5)

@@ -58,6 +58,11 @@ EXAMPLES = int(os.environ.get("NFSIM_FUZZ_EXAMPLES", "1000"))
 
 
 # -- a minimal TOML writer (the standard library only reads TOML) -----------------------------------
+def _string(v: str) -> str:
+    """A TOML basic string: JSON's escapes, and DEL too (JSON leaves U+007F as it is; TOML refuses it raw)."""
+    return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -66,22 +71,22 @@ def _value(v) -> str:
     if isinstance(v, float):
         return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)  # a TOML basic string (control characters escaped)
+        return _string(v)  # a TOML basic string (control characters escaped)
     if isinstance(v, (datetime.datetime, datetime.date, datetime.time)):
         return v.isoformat()
     if isinstance(v, list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(str(k), ensure_ascii=False)} = {_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ", ".join(f"{_string(str(k))} = {_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(type(v))
 
 
 def dump_toml(doc: dict) -> str:
-    lines = [f"{json.dumps(k, ensure_ascii=False)} = {_value(v)}" for k, v in doc.items() if not isinstance(v, dict)]
+    lines = [f"{_string(k)} = {_value(v)}" for k, v in doc.items() if not isinstance(v, dict)]
     for k, v in doc.items():
         if isinstance(v, dict):
-            lines.append(f"[{json.dumps(k, ensure_ascii=False)}]")
-            lines += [f"{json.dumps(kk, ensure_ascii=False)} = {_value(vv)}" for kk, vv in v.items()]
+            lines.append(f"[{_string(k)}]")
+            lines += [f"{_string(kk)} = {_value(vv)}" for kk, vv in v.items()]
     return "\n".join(lines) + "\n"
 
 

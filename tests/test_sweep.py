@@ -257,7 +257,9 @@ def test_batch_codebook_and_single_calls_agree():
     for b in range(6):
         one = nfsim.sweep(DMA0, g, h[b], noise_dbm=None, rng=rng)
         assert (one.r, one.phi) == (batch.r[b], batch.phi[b])
-        np.testing.assert_allclose(one.level_gains, batch.level_gains[b], rtol=1e-12)
+        # rounding is relative to the sums' terms, not to a level gain that nearly cancels
+        np.testing.assert_allclose(one.level_gains, batch.level_gains[b], rtol=1e-12,
+                                   atol=1e-12 * float(np.max(batch.level_gains[b])))
     # with noise: the same seed gives the same draw through the codebook or the grid
     a = nfsim.sweep(DMA0, cb, h[0], rng=np.random.default_rng(5))
     b = nfsim.sweep(DMA0, g, h[0], rng=np.random.default_rng(5))

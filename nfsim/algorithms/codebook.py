@@ -386,20 +386,25 @@ def _offset_terms(taper, off_re, off_im, u_r, u_i):
     return c_p
 
 
+_WIDE = 60  # from this many levels on, the loop over the elements runs level by level (no pair tables)
+
+
 def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, u_r, u_i, c_p, h, proj, power):
     """Per level s and strip i: sum_n conj(q) h and sum_n |q|^2 with q = taper e^{-jk d} + offset.
 
-    d = |(r_s, phi_c) - e_{i,n}| exactly; the phasor is :func:`nfsim.physics.phasor.cis2pi`. The
-    level-independent parts are taken out of the element loop, once per burst: sum_n conj(q) h =
-    sum_n e^{jk d} (taper h) + sum_n conj(offset) h and |q|^2 = taper^2 + |offset|^2 +
-    2 taper Re(e^{-jk d} conj(offset)), which leaves six fused multiply-adds per element and
-    level. Every sum runs over n in order, for each (level, strip) pair on its own: the inner loop
-    runs over the S_r N_m pairs (each with its own sums), so it vectorises without reassociating
-    anything, at any vector width.
+    d = |(r_s, phi_c) - e_{i,n}| exactly, d / lambda = sqrt((d^2 - h_n^2) / lambda^2 + h_n^2 / lambda^2);
+    the phasor is :func:`nfsim.physics.phasor.cis2pi`. The level-independent parts are taken out of
+    the element loop, once per burst: sum_n conj(q) h = sum_n e^{jk d} (taper h) + sum_n conj(offset) h
+    and |q|^2 = taper^2 + |offset|^2 + 2 taper Re(e^{-jk d} conj(offset)), which leaves six fused
+    multiply-adds per element and level. Every sum runs over n in order, for each (level, strip)
+    pair on its own, so the loop vectorises across pairs without reassociating anything, at any
+    vector width: below ``_WIDE`` levels over all S_r N_m pairs at once (the elements' values laid
+    out per pair), from it over the levels of one strip at a time. The two give the same bits.
     """
     n_m, ne = h.shape
     n_s = ranges.shape[0]
     n_p = n_m * n_s
+    c2 = cycles_per_m * cycles_per_m
     # per element, strip by strip (the strips side by side: the loop over i vectorises, each sum in n order)
     th_r = np.empty((ne, n_m))
     th_i = np.empty((ne, n_m))
@@ -414,31 +419,44 @@ def _nb_levels(ranges, cos_c, x, h2, cycles_per_m, taper, off_re, off_im, u_r, u
             # conj(offset) h = (o_r hr + o_i hi) + j (o_r hi - o_i hr)
             c_r[i] = fma(o_i, hi, fma(o_r, hr, c_r[i]))
             c_i[i] = fma(-o_i, hr, fma(o_r, hi, c_i[i]))
-    # pair p = i n_s + s: its squared distance without h_n^2, and its three sums
+    # pair p = i n_s + s: its squared distance without h_n^2, in cycles^2, and its three sums
     a = np.empty(n_p)
     for i in range(n_m):
         xi = x[i]
         for s in range(n_s):
             r = ranges[s]
-            a[i * n_s + s] = fma(r, r, fma(-2.0 * r * cos_c, xi, xi * xi))
+            a[i * n_s + s] = fma(r, r, fma(-2.0 * r * cos_c, xi, xi * xi)) * c2
     acc_r = np.zeros(n_p)
     acc_i = np.zeros(n_p)
     acc_p = np.zeros(n_p)
-    tr = np.empty(n_p)
-    ti = np.empty(n_p)
-    for n in range(ne):
-        h2n, ur, ui = h2[n], u_r[n], u_i[n]
+    if n_s < _WIDE:
+        tr = np.empty(n_p)
+        ti = np.empty(n_p)
+        for n in range(ne):
+            h2n, ur, ui = h2[n] * c2, u_r[n], u_i[n]
+            for i in range(n_m):
+                vr, vi = th_r[n, i], th_i[n, i]
+                for s in range(n_s):
+                    tr[i * n_s + s] = vr
+                    ti[i * n_s + s] = vi
+            for p in range(n_p):
+                re, im = cis2pi(reduce_cycles(math.sqrt(a[p] + h2n)))
+                # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
+                acc_r[p] = fma(-im, ti[p], fma(re, tr[p], acc_r[p]))
+                acc_i[p] = fma(im, tr[p], fma(re, ti[p], acc_i[p]))
+                acc_p[p] = fma(-im, ui, fma(re, ur, acc_p[p]))
+    else:
         for i in range(n_m):
-            vr, vi = th_r[n, i], th_i[n, i]
-            for s in range(n_s):
-                tr[i * n_s + s] = vr
-                ti[i * n_s + s] = vi
-        for p in range(n_p):
-            re, im = cis2pi(reduce_cycles(math.sqrt(a[p] + h2n) * cycles_per_m))
-            # e^{jk d} (taper h) with e^{-jk d} = re - j im; Re(e^{-jk d} conj(offset)) = re o_r - im o_i
-            acc_r[p] = fma(-im, ti[p], fma(re, tr[p], acc_r[p]))
-            acc_i[p] = fma(im, tr[p], fma(re, ti[p], acc_i[p]))
-            acc_p[p] = fma(-im, ui, fma(re, ur, acc_p[p]))
+            lo = i * n_s
+            ai, ar_, aim, apw = a[lo:lo + n_s], acc_r[lo:lo + n_s], acc_i[lo:lo + n_s], acc_p[lo:lo + n_s]
+            for n in range(ne):
+                h2n, ur, ui = h2[n] * c2, u_r[n], u_i[n]
+                vr, vi = th_r[n, i], th_i[n, i]
+                for s in range(n_s):
+                    re, im = cis2pi(reduce_cycles(math.sqrt(ai[s] + h2n)))
+                    ar_[s] = fma(-im, vi, fma(re, vr, ar_[s]))
+                    aim[s] = fma(im, vr, fma(re, vi, aim[s]))
+                    apw[s] = fma(-im, ui, fma(re, ur, apw[s]))
     for i in range(n_m):
         for s in range(n_s):
             p = i * n_s + s

@@ -28,6 +28,10 @@ import numpy as np
 
 from .._validate import NfsimValueError, check_choice, check_real, check_scalar
 from .dma import DMA, check_dma
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+
 from .fmath import cos as _cos, fma
 from .phasor import cis2pi, reduce_cycles
 
@@ -48,8 +52,10 @@ _TWO_PI = 2.0 * np.pi
 # No fastmath: every multiply-add is an explicit fma (docs/architecture.md).
 # --------------------------------------------------------------------------------------------------
 _LANES = 8
+_F64, _I64, _I32 = ir.DoubleType(), ir.IntType(64), ir.IntType(32)
+_V8 = ir.VectorType(_F64, _LANES)
 _BLOCK = 128  # positions per block of the many-position layout (its accumulators stay in L1)
-_FEW = 4  # fewer positions than this take the one-position layout (the same bits either way)
+_FEW = 8  # fewer positions than this take the one-position layout (the same bits either way)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -93,53 +99,48 @@ def focus_cycles(r, cos_phi, inv_lam2, xs, xx, hh, out):  # pragma: no cover - c
             out[j * ne + n] = _cycles(bj, hh[n])
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _one_sum(re_, im_, w):  # pragma: no cover - compiled
-    """(sum_i w_i re_i, sum_i w_i im_i) in the eight-lane order, from the scratch arrays of one position."""
-    n = re_.shape[0]
-    n8 = n - n % _LANES
-    r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
-    i0 = i1 = i2 = i3 = i4 = i5 = i6 = i7 = 0.0
-    for i in range(0, n8, _LANES):
-        r0 = fma(w[i], re_[i], r0)
-        r1 = fma(w[i + 1], re_[i + 1], r1)
-        r2 = fma(w[i + 2], re_[i + 2], r2)
-        r3 = fma(w[i + 3], re_[i + 3], r3)
-        r4 = fma(w[i + 4], re_[i + 4], r4)
-        r5 = fma(w[i + 5], re_[i + 5], r5)
-        r6 = fma(w[i + 6], re_[i + 6], r6)
-        r7 = fma(w[i + 7], re_[i + 7], r7)
-        i0 = fma(w[i], im_[i], i0)
-        i1 = fma(w[i + 1], im_[i + 1], i1)
-        i2 = fma(w[i + 2], im_[i + 2], i2)
-        i3 = fma(w[i + 3], im_[i + 3], i3)
-        i4 = fma(w[i + 4], im_[i + 4], i4)
-        i5 = fma(w[i + 5], im_[i + 5], i5)
-        i6 = fma(w[i + 6], im_[i + 6], i6)
-        i7 = fma(w[i + 7], im_[i + 7], i7)
-    tail = n - n8  # elements n8.. go to lanes 0..tail-1 (n8 is a multiple of 8)
-    if tail > 0:
-        r0 = fma(w[n8], re_[n8], r0)
-        i0 = fma(w[n8], im_[n8], i0)
-    if tail > 1:
-        r1 = fma(w[n8 + 1], re_[n8 + 1], r1)
-        i1 = fma(w[n8 + 1], im_[n8 + 1], i1)
-    if tail > 2:
-        r2 = fma(w[n8 + 2], re_[n8 + 2], r2)
-        i2 = fma(w[n8 + 2], im_[n8 + 2], i2)
-    if tail > 3:
-        r3 = fma(w[n8 + 3], re_[n8 + 3], r3)
-        i3 = fma(w[n8 + 3], im_[n8 + 3], i3)
-    if tail > 4:
-        r4 = fma(w[n8 + 4], re_[n8 + 4], r4)
-        i4 = fma(w[n8 + 4], im_[n8 + 4], i4)
-    if tail > 5:
-        r5 = fma(w[n8 + 5], re_[n8 + 5], r5)
-        i5 = fma(w[n8 + 5], im_[n8 + 5], i5)
-    if tail > 6:
-        r6 = fma(w[n8 + 6], re_[n8 + 6], r6)
-        i6 = fma(w[n8 + 6], im_[n8 + 6], i6)
-    return _lane_total(r0, r1, r2, r3, r4, r5, r6, r7), _lane_total(i0, i1, i2, i3, i4, i5, i6, i7)
+@intrinsic
+def _one_sum(typingctx, re_arr, im_arr, w_arr):  # pragma: no cover - compiled by numba
+    """(sum_i w_i re_i, sum_i w_i im_i) in the eight-lane order, from the scratch arrays of one position: lane
+    i % 8 accumulates fma(w_i, x_i, lane) in i order, the lanes added by :func:`_lane_total`'s tree. Written in
+    LLVM's <8 x double> operations, which act lane by lane on every target (two ymm, one zmm or four xmm
+    registers): the loop vectorises although the sums are not reassociated."""
+    sig = types.UniTuple(types.float64, 2)(re_arr, im_arr, w_arr)
+
+    def codegen(context, builder, signature, args):
+        arrs = [context.make_array(t)(context, builder, v) for t, v in zip(signature.args, args)]
+        re_p, im_p, w_p = (a.data for a in arrs)
+        n = builder.extract_value(arrs[0].shape, 0)
+        n8 = builder.mul(builder.sdiv(n, ir.Constant(_I64, 8)), ir.Constant(_I64, 8))
+        fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_V8, [_V8, _V8, _V8]), "llvm.fma.v8f64")
+        zero = ir.Constant(_V8, [0.0] * 8)
+        acc_r = cgutils.alloca_once_value(builder, zero)
+        acc_i = cgutils.alloca_once_value(builder, zero)
+
+        def vload(ptr, i):
+            return builder.load(builder.bitcast(builder.gep(ptr, [i]), _V8.as_pointer()), align=8)
+
+        with cgutils.for_range_slice(builder, ir.Constant(_I64, 0), n8, ir.Constant(_I64, 8), intp=_I64) as (i, _):
+            wv = vload(w_p, i)
+            builder.store(builder.call(fma, [wv, vload(re_p, i), builder.load(acc_r)]), acc_r)
+            builder.store(builder.call(fma, [wv, vload(im_p, i), builder.load(acc_i)]), acc_i)
+        sfma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_F64, [_F64, _F64, _F64]), "llvm.fma.f64")
+        with cgutils.for_range_slice(builder, n8, n, ir.Constant(_I64, 1), intp=_I64) as (i, _):
+            lane = builder.trunc(builder.sub(i, n8), _I32)
+            wi = builder.load(builder.gep(w_p, [i]))
+            for acc, ptr in ((acc_r, re_p), (acc_i, im_p)):
+                v = builder.load(acc)
+                new = builder.call(sfma, [wi, builder.load(builder.gep(ptr, [i])), builder.extract_element(v, lane)])
+                builder.store(builder.insert_element(v, new, lane), acc)
+
+        def tree(acc):
+            v = builder.load(acc)
+            l = [builder.extract_element(v, ir.Constant(_I32, k)) for k in range(8)]
+            a = builder.fadd(builder.fadd(l[0], l[1]), builder.fadd(l[2], l[3]))
+            b = builder.fadd(builder.fadd(l[4], l[5]), builder.fadd(l[6], l[7]))
+            return builder.fadd(a, b)
+        return context.make_tuple(builder, signature.return_type, [tree(acc_r), tree(acc_i)])
+    return sig, codegen
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -188,16 +189,18 @@ def gains_kernel(r, phi, r_hat, phi_hat, beam, moving, inv_lam2, xs, xx, hh, w, 
     col = np.empty(nm)
     for start in range(0, npts, _BLOCK):
         m = min(_BLOCK, npts - start)
-        for q in range(m):
-            _bases(r[start + q], _cos(phi[start + q]), inv_lam2, xs, xx, col)
+        mp = (m + 3) // 4 * 4  # whole vectors: the padding repeats the last position
+        for q in range(mp):
+            src = start + min(q, m - 1)
+            _bases(r[src], _cos(phi[src]), inv_lam2, xs, xx, col)
             for j in range(nm):
                 base[j, q] = col[j]
             if moving:
-                _bases(r_hat[start + q], _cos(phi_hat[start + q]), inv_lam2, xs, xx, col)
+                _bases(r_hat[src], _cos(phi_hat[src]), inv_lam2, xs, xx, col)
                 for j in range(nm):
                     bhat[j, q] = col[j]
         for k in range(2 * _LANES):
-            for q in range(m):
+            for q in range(mp):
                 acc[k, q] = 0.0
         for j in range(nm):
             bj = base[j]
@@ -210,12 +213,12 @@ def gains_kernel(r, phi, r_hat, phi_hat, beam, moving, inv_lam2, xs, xx, hh, w, 
                 ar = acc[i % _LANES]
                 ai = acc[_LANES + i % _LANES]
                 if moving:
-                    for q in range(m):
+                    for q in range(mp):
                         re, im = cis2pi(reduce_cycles(_cycles(bj[q], hn) - _cycles(bh[q], hn)))
                         ar[q] = fma(wi, re, ar[q])
                         ai[q] = fma(wi, im, ai[q])
                 else:
-                    for q in range(m):
+                    for q in range(mp):
                         re, im = cis2pi(reduce_cycles(_cycles(bj[q], hn) - bi))
                         ar[q] = fma(wi, re, ar[q])
                         ai[q] = fma(wi, im, ai[q])
@@ -256,18 +259,22 @@ def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, norm, out):  # 
             out[b] = _clipped(sr, si, norm)
         return
     acc = np.empty((2 * _LANES, _BLOCK))
+    u = np.empty(_BLOCK)
+    v = np.empty(_BLOCK)
     for start in range(0, nb, _BLOCK):
         m = min(_BLOCK, nb - start)
-        u = ux[start:start + m]
-        v = uz[start:start + m]
+        mp = (m + _LANES - 1) // _LANES * _LANES  # whole vectors: the padding repeats the last beam
+        for q in range(mp):
+            u[q] = ux[start + min(q, m - 1)]
+            v[q] = uz[start + min(q, m - 1)]
         for k in range(2 * _LANES):
-            for q in range(m):
+            for q in range(mp):
                 acc[k, q] = 0.0
         for i in range(n):
             di, xi, zi, wi = d[i], xl[i], zl[i], w[i]
             ar = acc[i % _LANES]
             ai = acc[_LANES + i % _LANES]
-            for q in range(m):
+            for q in range(mp):
                 re, im = cis2pi(reduce_cycles(di - -fma(u[q], xi, v[q] * zi)))
                 ar[q] = fma(wi, re, ar[q])
                 ai[q] = fma(wi, im, ai[q])

@@ -7,7 +7,7 @@ build at load time). The uniforms a Generator draws are exact (53 bits of its bi
 elementary functions (:mod:`nfsim.physics.fmath`):
 
 - :func:`standard_normals`: the Box-Muller transform, a pair per two uniforms,
-  sqrt(-2 ln(1 - u_1)) (cos 2 pi u_2, sin 2 pi u_2);
+  sqrt(-2 ln(1 - u_1)) (cos 2 pi u_2, sin 2 pi u_2) (the angle by the kernels' phasor polynomial);
 - :func:`exponentials`: inversion, -scale ln(1 - u).
 
 Both are exact in distribution (up to float64 rounding of the transforms) and tested against the
@@ -22,7 +22,8 @@ import numba
 import numpy as np
 
 from .._validate import check_rng, check_scalar
-from .fmath import log1p, sincospi
+from .fmath import log, log1p
+from .phasor import cis2pi, reduce_cycles
 
 __all__ = ["standard_normals", "exponentials", "box_muller"]
 
@@ -32,13 +33,22 @@ def box_muller(u, out):  # pragma: no cover - compiled by numba
     """out[2i], out[2i+1] = sqrt(-2 ln(1 - u[2i])) (cos, sin)(2 pi u[2i+1]): standard normals from uniforms in [0, 1).
 
     ``len(out) <= len(u)``, ``len(u)`` even; 1 - u is exact and in (0, 1], so the logarithm is finite.
+    The radii first (a logarithm each), then the angles with the kernels' phasor polynomial
+    (:func:`nfsim.physics.phasor.cis2pi`, error < 4e-12: the normals' law is unchanged to that
+    order), a loop that vectorises.
     """
-    for i in range(out.shape[0] // 2 + out.shape[0] % 2):
-        rad = math.sqrt(-2.0 * log1p(-u[2 * i]))
-        s, c = sincospi(2.0 * u[2 * i + 1])
-        out[2 * i] = rad * c
-        if 2 * i + 1 < out.shape[0]:
-            out[2 * i + 1] = rad * s
+    pairs = out.shape[0] // 2 + out.shape[0] % 2
+    rad = np.empty(pairs)
+    for i in range(pairs):
+        rad[i] = math.sqrt(-2.0 * log(1.0 - u[2 * i]))
+    full = out.shape[0] // 2
+    for i in range(full):
+        c, s = cis2pi(reduce_cycles(u[2 * i + 1]))
+        out[2 * i] = rad[i] * c
+        out[2 * i + 1] = rad[i] * s
+    if full < pairs:  # an odd count: the first member of the last pair
+        c, s = cis2pi(reduce_cycles(u[2 * full + 1]))
+        out[2 * full] = rad[full] * c
 
 
 def standard_normals(rng: np.random.Generator, shape) -> np.ndarray:
