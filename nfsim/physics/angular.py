@@ -10,12 +10,12 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy import optimize
 
 from .._validate import check_choice, check_fraction, check_int, check_real
 from .closed_forms import exact_limits, width_closed_form
 from .dma import DMA, check_dma
 from .fmath import vcos, vsin
+from .roots import brent
 
 __all__ = [
     "array_factor",
@@ -67,7 +67,7 @@ def _zeta_kappa(n_microstrips: int, kappa: float, form: str) -> float:
     # ~1e-16, not 0: a kappa below L(pi)^2 ~ 1e-32 has its root at pi to within rounding.
     if f(np.pi) >= 0.0:
         return float(np.pi)
-    return float(optimize.brentq(f, 0.0, np.pi, xtol=1e-15))
+    return brent(f, 0.0, np.pi, xtol=1e-15)
 
 
 def zeta_kappa(dma: DMA, kappa, *, form: str = "dirichlet") -> np.ndarray:

@@ -25,6 +25,7 @@ from .channel import relative_gain
 from .closed_forms import depth_closed_form
 from .dma import DMA, check_dma
 from .fmath import cos as _cos, exp as _exp, expm1 as _expm1, hypot as _hypot, sincospi as _sincospi
+from .roots import brent
 
 __all__ = [
     "range_correlation",
@@ -259,7 +260,7 @@ def _a_kappa(q: float, w: float, kappa: float) -> float:
             if below.size:
                 j = start + below[0]
                 a, b = (lo if j == 0 else grid[j - 1]), grid[j]
-                return float(optimize.brentq(lambda v: float(corr(v)[0]) - target, a, b, xtol=1e-14))
+                return brent(lambda v: float(corr(v)[0]) - target, a, b, xtol=1e-14)
             if budget <= 0:
                 break
         lo = grid[-1]

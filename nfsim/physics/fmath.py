@@ -38,6 +38,7 @@ from numba.core import cgutils, types
 from numba.extending import intrinsic
 
 __all__ = [
+    "geomspace",
     "interp",
     "acos",
     "asin",
@@ -2083,3 +2084,16 @@ def interp(x, xp, fp) -> np.ndarray:
     _interp_kernel(np.ascontiguousarray(x).reshape(-1), np.ascontiguousarray(xp, dtype=np.float64),
                    np.ascontiguousarray(fp, dtype=np.float64), out)
     return out.reshape(x.shape)
+
+
+def geomspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``num`` points from ``start`` to ``stop`` (both > 0) evenly spaced in log, like ``np.geomspace``:
+    start exp(k log(stop / start) / (num - 1)), the ends exactly ``start`` and ``stop`` (numpy's takes libm's
+    logarithms and powers)."""
+    start, stop, num = float(start), float(stop), int(num)
+    if num == 1:
+        return np.array([start])
+    step = log(stop / start) / (num - 1)
+    out = start * vexp(np.arange(num) * step)
+    out[0], out[-1] = start, stop
+    return out

@@ -12,6 +12,8 @@ import math
 import numpy as np
 
 from .. import physics as ph
+from ..physics import fmath as fm
+from ..physics.fmath import geomspace
 from ..algorithms.codebook import SweepPlan
 from ..algorithms.grid import GridPlan
 from ..algorithms.tracking.calibration import (
@@ -46,7 +48,7 @@ def calibrate(seed: int = CALIBRATION_SEED, *, tracks: int = TRACKS, sweeps: int
                 local.append(local_psds(track.times, track.x, track.y))
     psds, local = np.asarray(psds), np.concatenate(local)
     low, high = float(np.percentile(psds, 5)), float(np.percentile(local, 99.9))
-    levels = tuple(rounded(float(v)) for v in np.geomspace(low, high, LEVELS))
+    levels = tuple(rounded(float(v)) for v in geomspace(low, high, LEVELS))
 
     dma = ph.DMA()
     plan = SweepPlan(dma)
@@ -61,16 +63,19 @@ def calibrate(seed: int = CALIBRATION_SEED, *, tracks: int = TRACKS, sweeps: int
             c = 2.5 * float(ph.coherence_distance(dma, r_c, phi_c, 0.5))
             g = grids(r_c, phi_c, c)
             rho, ang = 0.5 * c * math.sqrt(rng.uniform()), rng.uniform(0.0, 2 * math.pi)
-            x = r_c * math.cos(phi_c) + rho * math.cos(ang)
-            y = r_c * math.sin(phi_c) + rho * math.sin(ang)
-            ru, pu = math.hypot(x, y), math.atan2(y, x)
+            x = r_c * fm.cos(phi_c) + rho * fm.cos(ang)
+            y = r_c * fm.sin(phi_c) + rho * fm.sin(ang)
+            ru, pu = fm.hypot(x, y), fm.atan2(y, x)
             rho_s, ang_s = c * math.sqrt(rng.uniform()), rng.uniform(0.0, 2 * math.pi)
-            xs, ys = r_c * math.cos(phi_c) + rho_s * math.cos(ang_s), r_c * math.sin(phi_c) + rho_s * math.sin(ang_s)
-            h = burst(ru, pu, (math.hypot(xs, ys), math.atan2(ys, xs)), rng=rng)
+            xs, ys = r_c * fm.cos(phi_c) + rho_s * fm.cos(ang_s), r_c * fm.sin(phi_c) + rho_s * fm.sin(ang_s)
+            h = burst(ru, pu, (fm.hypot(xs, ys), fm.atan2(ys, xs)), rng=rng)
             rh, ph_, _ = plan(g, h, rng=rng, refine=True)
-            err = np.array([rh * math.cos(ph_) - x, rh * math.sin(ph_) - y])
+            err = np.array([rh * fm.cos(ph_) - x, rh * fm.sin(ph_) - y])
             cov = measurement_covariance(g, rh, ph_, 1.0)
-            nees.append(float(err @ np.linalg.solve(cov, err)))
+            # e^T C^-1 e of the 2x2 covariance in closed form (LAPACK's solve differs from CPU to CPU)
+            c00, c01, c10, c11 = (float(v) for v in np.asarray(cov).ravel())
+            e0, e1 = float(err[0]), float(err[1])
+            nees.append((c11 * e0 * e0 - (c01 + c10) * e0 * e1 + c00 * e1 * e1) / (c00 * c11 - c01 * c10))
     nees = np.asarray(nees)
     scale = rounded(math.sqrt(float(np.mean(nees)) / 2.0))
     return {"seed": seed, "q_levels": levels, "measurement_scale": scale, "switch_rate": SWITCH_RATE,

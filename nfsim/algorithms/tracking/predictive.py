@@ -44,7 +44,8 @@ import numpy as np
 from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
 from ...physics.closed_forms import depth_closed_form, depth_pair, width_closed, width_closed_form
-from ...physics.fmath import atan2 as _atan2, cos as _cos, hypot as _hypot, pow as _pow, sin as _sin, vatan2, vcos, vhypot, vsin
+from ...physics.fmath import (atan2 as _atan2, cos as _cos, geomspace, hypot as _hypot, pow as _pow, sin as _sin, vatan2,
+                              vcos, vhypot, vsin)
 from . import calibration
 from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, make_imm, spectral_of
 from .protocol import NEVER, Decision, LinearFocus, SearchPlan
@@ -281,7 +282,7 @@ class PredictivePolicy:
         self._kappa_coherence = CoherencePlan(dma, self.kappa)  # the refocus cadence
         self._max_n = max(1, int(p.max_interval / self.tti))
         # candidate intervals: every TTI up to 64, then geometric; the due TTI is refined by bisection
-        ladder = np.unique(np.concatenate([np.arange(1, 65), np.geomspace(64, self._max_n, 48).astype(np.int64)]))
+        ladder = np.unique(np.concatenate([np.arange(1, 65), geomspace(64, self._max_n, 48).astype(np.int64)]))
         self._ladder = ladder[ladder <= self._max_n]
 
     def __repr__(self) -> str:
