@@ -1,9 +1,11 @@
-"""No number changes: a dozen varied runs hash to the values recorded before the simulator's redesign.
+"""No number changes: a few dozen varied runs hash to the values recorded in tests/data/fingerprints.json.
 
-``tests/data/fingerprints.json`` was written by ``tools/fingerprint.py --write`` on the code before
-issue 11 (commit bf43815); the predictive and NR runs on the code before issue 15 (4f7e8f6). Every per-TTI, per-slot, request and summary value of each run is
-compared bit for bit (SimPy's event count and the wall time aside). A real bug fix that changes
-numbers must re-record the file in its own commit, naming what changed.
+The file was written by ``tools/fingerprint.py --write`` on the machine-independent numerics (every
+recorded number from IEEE operations in a fixed order and nfsim's own elementary functions:
+docs/architecture.md), so it holds on every CPU; tests/test_portability.py checks that under other
+compilation targets, libms and numpy dispatch. Every per-TTI, per-slot, request and summary value
+of each run is compared bit for bit (SimPy's event count and the wall time aside). A real bug fix
+that changes numbers must re-record the file in its own commit, naming what changed.
 """
 
 import importlib.util
