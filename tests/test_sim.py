@@ -484,3 +484,26 @@ def test_a_beam_schedule_that_moves_between_estimations():
     np.testing.assert_allclose(tti.gain, exact, rtol=0, atol=1e-9)
     # on a straight track at constant speed the steered beam stays on the UE (noise-limited estimates aside)
     assert run.summary["mean_gain"] > 0.8
+
+
+def test_compile_clock_counts_a_first_compile_and_not_a_second_call():
+    import time
+
+    import numba
+
+    from nfsim.sim.commands import CompileClock
+
+    @numba.njit(cache=False)
+    def fresh(x):  # a kernel no other test compiled: its first call compiles it here
+        return x * 2.0 + 1.0
+
+    with CompileClock() as clock:
+        assert fresh(1.0) == 3.0
+    first = clock.seconds
+    assert first > 0.0
+    with CompileClock() as again:
+        fresh(2.0)
+    assert again.seconds == 0.0
+    assert "compiling" not in again.closing(time.perf_counter())
+    clock.seconds = 9.1
+    assert clock.closing(time.perf_counter()).endswith(", 9.1 s of it compiling kernels on first use (cached for the next runs)")

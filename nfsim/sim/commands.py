@@ -171,7 +171,7 @@ def compare_schedulers(config: LinkConfig, users: int, seed: int = 1, schemes=CE
     return pd.DataFrame(rows).set_index(["scheme", "scheduler"])
 
 
-def _compare_cell(args, start: float) -> int:
+def _compare_cell(args, start: float, clock: CompileClock) -> int:
     config = _config(args, "adaptive")
     cell = CellConfig(config, users=args.users)  # validates K before any work
     table = compare_schedulers(config, cell.n_users, seed=args.seed)
@@ -182,14 +182,62 @@ def _compare_cell(args, start: float) -> int:
     print("share_users_ok = UEs with >= 95 % of their TTIs above kappa; a deadline miss is a burst that starts after "
           "its coherence deadline; pilot_overhead = the cell's air time in bursts and refocuses; "
           "sum_spectral_efficiency under FDMA, 1/K of the band each.")
-    print(f"({time.perf_counter() - start:.1f} s)")
+    print(f"({clock.closing(start)})")
     return 0
+
+
+class CompileClock:
+    """Seconds numba spends compiling kernels while it is installed (outermost compilations only: a
+    kernel's compiled callees are inside their caller's time). Loads from numba's on-disk cache are
+    not compilations, so a warm run shows ~0."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+
+    def __enter__(self) -> "CompileClock":
+        from numba.core import event
+
+        clock = self
+
+        class _Listener(event.Listener):
+            def on_start(self, ev) -> None:
+                if clock._depth == 0:
+                    clock._t0 = time.perf_counter()
+                clock._depth += 1
+
+            def on_end(self, ev) -> None:
+                clock._depth -= 1
+                if clock._depth == 0:
+                    clock.seconds += time.perf_counter() - clock._t0
+
+        self._listener = _Listener()
+        event.register("numba:compile", self._listener)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        from numba.core import event
+
+        event.unregister("numba:compile", self._listener)
+
+    def closing(self, start: float) -> str:
+        """``"12.3 s"`` or, when kernels were compiled, ``"12.3 s, 9.1 s of it compiling kernels (first run)"``."""
+        text = f"{time.perf_counter() - start:.1f} s"
+        if self.seconds >= 0.05:
+            text += f", {self.seconds:.1f} s of it compiling kernels on first use (cached for the next runs)"
+        return text
 
 
 def _compare(args) -> int:
     start = time.perf_counter()
-    if args.users != 1:
-        return _compare_cell(args, start)
+    with CompileClock() as clock:
+        if args.users != 1:
+            return _compare_cell(args, start, clock)
+        return _compare_link(args, start, clock)
+
+
+def _compare_link(args, start: float, clock: CompileClock) -> int:
     config = _config(args, "adaptive")
     table = compare_schemes(config, seed=args.seed)
     print(f"{len(table)} schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
@@ -199,7 +247,7 @@ def _compare(args) -> int:
         print(table[list(COMPARE_COLUMNS)].to_string())
     print("gain = G/G_opt per TTI; pilot_overhead = share of air time spent on UL pilot bursts (nr, nr_near: DL SSB and CSI-RS sweeps and recoveries); "
           "spectral_efficiency = (1 - overhead) E[log2(1 + SNR_DL)] [bit/s/Hz].")
-    print(f"({time.perf_counter() - start:.1f} s; `nfsim simulate --help` for one run, `nfsim report` for the beam analysis)")
+    print(f"({clock.closing(start)}; `nfsim simulate --help` for one run, `nfsim report` for the beam analysis)")
     return 0
 
 
