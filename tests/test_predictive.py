@@ -296,6 +296,27 @@ def test_the_linear_focus_is_numpys_expression_bit_for_bit():
     assert np.ndim(r) == 0 and np.ndim(phi) == 0 and r == beam.focus_at(k[:1])[0][0]
 
 
+def test_a_linear_focus_takes_numpy_scalars_as_python_ones_and_names_a_bad_field():
+    # the constructor's fast path (exact Python types) and its full checks must agree: numpy scalars are
+    # converted to the same values, and a bad value is refused naming its field whichever path it meets
+    from nfsim._validate import NfsimTypeError
+
+    plain = LinearFocus(7, 1.5, 20.0, -3.0, 2.0, 0.5e-3, 3)
+    converted = LinearFocus(np.int64(7), np.float64(1.5), np.float32(20.0), -3, np.float64(2.0), np.float64(0.5e-3),
+                            np.int32(3))
+    assert dataclasses.astuple(converted) == dataclasses.astuple(plain)
+    assert all(type(v) is type(w) for v, w in zip(dataclasses.astuple(converted), dataclasses.astuple(plain)))
+    np.testing.assert_array_equal(converted.focus_at(np.arange(7, 40)), plain.focus_at(np.arange(7, 40)))
+    bad = {"start": -1, "x0": math.nan, "y0": math.inf, "vx": -math.inf, "vy": math.nan, "tti": 0.0, "every": 0}
+    for field, value in bad.items():
+        args = dataclasses.asdict(plain) | {field: value}
+        with pytest.raises(NfsimValueError, match=f"'{field}'"):
+            LinearFocus(**args)
+    for field, value in (("start", 1.0), ("every", True), ("tti", "1e-3")):
+        with pytest.raises((NfsimTypeError, NfsimValueError), match=f"'{field}'"):
+            LinearFocus(**(dataclasses.asdict(plain) | {field: value}))
+
+
 def test_measurement_covariance_is_the_decision_regions_uniform_error():
     # brute force: points uniform in the (r, phi) decision region of a grid point, their covariance in x, y
     rng = np.random.default_rng(8)
@@ -314,6 +335,37 @@ def test_measurement_covariance_is_the_decision_regions_uniform_error():
         got = measurement_covariance(grid, rc, pc, 1.0)
         np.testing.assert_allclose(got, brute, rtol=0.03, atol=0.03 * np.abs(brute).max())
         np.testing.assert_allclose(measurement_covariance(grid, rc, pc, 0.2), 0.04 * got, rtol=1e-12)
+
+
+def _touches_edge_reference(grid, r, phi):
+    """The edge test written out in Python, element by element: the region's six far points against the
+    circle, and the point's neighbours on the grid (its level's kept azimuths, the first and last level)."""
+    s = min(int(np.searchsorted(grid.range_regions[:, 1], r)), grid.S_r - 1)
+    j = min(int(np.searchsorted(grid.azimuth_regions[:, 1], phi)), grid.S_phi - 1)
+    (r_lo, r_hi), (p_lo, p_hi) = grid.range_regions[s], grid.azimuth_regions[j]
+    r_hi = r_hi if math.isfinite(r_hi) else 2 * r - r_lo
+    rc, pc = grid.centre
+    far = max(math.hypot(rr * math.cos(pp) - rc * math.cos(pc), rr * math.sin(pp) - rc * math.sin(pc))
+              for rr in (r_lo, r_hi) for pp in (p_lo, p_hi, phi))
+    kept = grid.azimuth_index[grid.level_index == s]
+    edge = s in (0, grid.S_r - 1) or kept.size == 0 or j <= kept.min() or j >= kept.max()
+    return far > grid.radius and grid.n_points > 1 and edge
+
+
+def test_the_compiled_edge_test_matches_its_reference_inside_on_and_beyond_the_circle():
+    rng = np.random.default_rng(26)
+    seen = {True: 0, False: 0}
+    for r0 in (3.0, 5.0, 25.0, 45.0):
+        r, phi = float(DMA0.r_from_r0(r0)), float(rng.uniform(0.6, 2.5))
+        grid = nfsim.polar_grid(DMA0, r, phi, 0.5 * float(nfsim.coherence_distance(DMA0, r, phi, 0.5)), 0.99)
+        # estimates at every kept point, and random positions in and around the circle
+        rs = np.concatenate([grid.points[:, 0], r + grid.radius * rng.uniform(-1.5, 1.5, 300)])
+        ps = np.concatenate([grid.points[:, 1], phi + grid.radius / r * rng.uniform(-1.5, 1.5, 300)])
+        for rr, pp in zip(rs, ps):
+            want = _touches_edge_reference(grid, float(rr), float(pp))
+            assert PredictivePolicy._touches_edge(grid, float(rr), float(pp)) == want, (r0, rr, pp)
+            seen[bool(want)] += 1
+    assert min(seen.values()) > 50  # both outcomes exercised
 
 
 def test_the_beam_follows_a_planted_straight_track_exactly_given_the_true_state():

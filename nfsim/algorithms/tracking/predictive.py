@@ -408,28 +408,39 @@ class PredictivePolicy:
     @staticmethod
     def _touches_edge(grid, r: float, phi: float) -> bool:
         """The estimate's decision region reaches beyond the searched circle (the UE may lie outside it)."""
-        r_lo, r_hi, p_lo, p_hi, level, az = _cell(grid, r, phi)
         rc, pc = grid.centre
-        xc, yc = rc * _cos(pc), rc * _sin(pc)
-        r_hi = r_hi if math.isfinite(r_hi) else 2 * r - r_lo
-        far = 0.0
-        for rr in (r_lo, r_hi):
-            for pp in (p_lo, p_hi, phi):
-                far = max(far, _hypot(rr * _cos(pp) - xc, rr * _sin(pp) - yc))
-        return far > grid.radius and grid.n_points > 1 and _on_boundary(grid, level, az)
+        return bool(_edge_kernel(grid.range_regions, grid.azimuth_regions, grid.level_sizes, grid.azimuth_index,
+                                 float(rc), float(pc), float(grid.radius), float(r), float(phi)))
 
 
-def _on_boundary(grid, s: int, j: int) -> bool:
-    """True if grid point (level s, azimuth j) is on the grid's edge: its level's first or last kept azimuth, or
-    the first or last level (the circle's interior points have neighbours on every side)."""
-    if s in (0, grid.S_r - 1):
+@numba.njit(cache=True, nogil=True)
+def _edge_kernel(range_regions, azimuth_regions, sizes, azimuth_index, rc, pc, radius, r, phi):  # pragma: no cover
+    """:meth:`PredictivePolicy._touches_edge` in one compiled call (a slot made ~20 scalar calls for it):
+    the farthest corner (or azimuth-of-the-estimate edge point) of the decision region holding (r, phi) lies
+    beyond the circle, the grid has more than one point, and the region's point is on the grid's edge: the
+    first or last level, or its level's first or last kept azimuth (interior points have neighbours on every
+    side). A region open towards infinity is closed at 2 r - r_lo."""
+    s, j = _cell_index(range_regions, azimuth_regions, r, phi)
+    r_lo, r_hi = range_regions[s, 0], range_regions[s, 1]
+    p_lo, p_hi = azimuth_regions[j, 0], azimuth_regions[j, 1]
+    xc, yc = rc * _cos(pc), rc * _sin(pc)
+    if not math.isfinite(r_hi):
+        r_hi = 2 * r - r_lo
+    far = 0.0
+    for rr in (r_lo, r_hi):
+        for pp in (p_lo, p_hi, phi):
+            d = _hypot(rr * _cos(pp) - xc, rr * _sin(pp) - yc)
+            if d > far:  # Python's max(far, d)
+                far = d
+    if not (far > radius and azimuth_index.shape[0] > 1):
+        return False
+    if s == 0 or s == sizes.shape[0] - 1 or sizes[s] == 0:
         return True
-    sizes = grid.level_sizes
-    if sizes[s] == 0:
-        return True
-    start = int(sizes[:s].sum())
-    first = int(grid.azimuth_index[start])
-    return j <= first or j >= first + int(sizes[s]) - 1
+    start = 0
+    for i in range(s):
+        start += sizes[i]
+    first = azimuth_index[start]
+    return j <= first or j >= first + sizes[s] - 1
 
 
 def _predictive(link, params: PredictiveParams) -> PredictivePolicy:

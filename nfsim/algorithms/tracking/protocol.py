@@ -257,6 +257,12 @@ class LinearFocus(BeamSchedule):
     every: int = 1
 
     def __post_init__(self) -> None:
+        # the usual schedule (a policy's Python ints and finite floats) passes this test; the full checks
+        # below convert and name a bad field (they cost ~6 us, a slot builds one schedule)
+        st, ev, tti = self.start, self.every, self.tti
+        if (type(st) is int and 0 <= st < 2**63 and type(ev) is int and 1 <= ev < 2**63 and type(tti) is float
+                and 0.0 < tti < math.inf and _finite_floats(self.x0, self.y0, self.vx, self.vy)):
+            return
         set_ = object.__setattr__
         set_(self, "start", check_int("start", self.start, ge=0))
         for name in ("x0", "y0", "vx", "vy"):
@@ -290,6 +296,13 @@ def _track_points(k, start, every, half, tti, x0, y0, vx, vy, r, phi):  # pragma
         y = v if not v < 1e-9 else 1e-9
         r[n] = _hypot(x, y)
         phi[n] = _atan2(y, x)
+
+
+def _finite_floats(*values) -> bool:
+    for v in values:
+        if type(v) is not float or not -math.inf < v < math.inf:  # NaN fails both comparisons
+            return False
+    return True
 
 
 def _plain_report(report: dict) -> bool:
