@@ -23,7 +23,7 @@ from .sim import (  # the event-driven TDD link simulator and its trajectories
     straight_trajectory,
 )
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = [
     "NfsimValueError",
     "NfsimTypeError",
