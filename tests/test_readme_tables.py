@@ -1,0 +1,87 @@
+"""tools/readme_tables.py: the README's result tables are what the published CSVs give, and the check can fail."""
+
+import csv
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+import readme_tables  # noqa: E402
+
+RESULTS = ROOT / "docs" / "results"
+README = ROOT / "README.md"
+
+
+def _edit(src: Path, dst: Path, match: dict, column: str, value: str) -> None:
+    """Copy the CSV ``src`` to ``dst`` with ``column`` set to ``value`` in the one row matching ``match``."""
+    with open(src, newline="") as f:
+        rows = list(csv.DictReader(f))
+    hits = [r for r in rows if all(r[k] == v for k, v in match.items())]
+    assert len(hits) == 1
+    hits[0][column] = value
+    with open(dst, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+@pytest.mark.parametrize("name", list(readme_tables.TABLES))
+def test_the_published_csvs_give_the_readme_tables_line_for_line(name):
+    paths = {"trajectory-aware": (RESULTS / "trajectory_aware_aggregate.csv", readme_tables.trajectory_aware_table),
+             "multi-user capacity": (RESULTS / "multi_user_capacity.csv", readme_tables.capacity_table),
+             "multi-user per point": (RESULTS / "multi_user_aggregate.csv", readme_tables.per_point_table)}
+    path, make = paths[name]
+    _, have = readme_tables.readme_table(README.read_text(), readme_tables.TABLES[name])
+    want = make(readme_tables.read_rows(path))
+    assert len(want) > 2
+    for i, (a, b) in enumerate(zip(have, want)):
+        assert a == b, f"line {i} of the {name} table"
+    assert len(have) == len(want)
+
+
+def test_check_passes_on_the_readme_and_printing_gives_the_three_tables(capsys):
+    assert readme_tables.main(["--check", str(README)]) == 0
+    assert "the 3 tables match" in capsys.readouterr().out
+    assert readme_tables.main([]) == 0
+    out = capsys.readouterr().out
+    assert all(start in out for start in readme_tables.TABLES.values())
+    assert "| predictive | 25 | 64+ | 64+ | 64+ |" in out
+
+
+def test_a_changed_value_makes_check_fail_naming_the_readme_line(tmp_path, capsys):
+    # the published files under a study folder's own names, one value changed in each
+    for name in ("trajectory_aware_aggregate.csv", "multi_user_aggregate.csv", "multi_user_capacity.csv"):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    _edit(RESULTS / "trajectory_aware_aggregate.csv", tmp_path / "aggregate.csv",
+          {"scheme": "predictive", "r0": "25", "speed": "10"}, "gain_p05", "0.9")
+    _edit(RESULTS / "multi_user_capacity.csv", tmp_path / "capacity.csv",
+          {"scheme": "adaptive", "r0": "25", "cell.scheduler": "edf"}, "capacity", "32")
+    lines = README.read_text().splitlines()
+    row_ta = lines.index("| 25 | 10 | 0.641 / **0.928** / 0.998 / 0.983 | 18.0 % / **0.0 %** "
+                         "| 8.79 / **6.66** (0.76x) | 11.80 / **11.95** / 11.99 / 6.71 |") + 1
+    row_cap = lines.index("| adaptive | 25 | 64+ | 64+ | 64+ |") + 1
+
+    assert readme_tables.main(["--results", str(tmp_path), "--trajectory-aware", str(tmp_path / "aggregate.csv"),
+                               "--check", str(README)]) == 1
+    out = capsys.readouterr().out
+    assert f"README.md:{row_ta}: trajectory-aware table differs" in out
+    assert "  CSV:    | 25 | 10 | 0.641 / **0.900** / 0.998 / 0.983 |" in out
+    assert out.count("table differs") == 1
+
+    assert readme_tables.main(["--results", str(tmp_path), "--multi-user-capacity", str(tmp_path / "capacity.csv"),
+                               "--check", str(README)]) == 1
+    out = capsys.readouterr().out
+    assert f"README.md:{row_cap}: multi-user capacity table differs" in out
+    assert "  CSV:    | adaptive | 25 | 64+ | 64+ | 32 |" in out
+    assert out.count("table differs") == 1
+
+
+def test_a_readme_without_the_tables_fails_the_check(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text("# nfsim\n")
+    assert readme_tables.main(["--check", str(readme)]) == 1
+    assert capsys.readouterr().out.count(": no ") == 3
+    assert readme_tables.main(["--check", str(tmp_path / "missing.md")]) == 2

@@ -1,0 +1,236 @@
+#!/usr/bin/env python3
+"""The README's result tables, as Markdown, from the aggregate CSVs of the studies.
+
+    python tools/readme_tables.py [--results docs/results] [--check README.md]
+
+Three tables: the trajectory-aware one (section "Trajectory-aware tracking", from
+``trajectory_aware_aggregate.csv``), and the multi-user capacity and per-point ones (section "Many
+users on one base station", from ``multi_user_capacity.csv`` and ``multi_user_aggregate.csv``).
+``--trajectory-aware``, ``--multi-user-aggregate`` and ``--multi-user-capacity`` take other files,
+such as a finished study folder's ``aggregate.csv`` and ``capacity.csv``.
+
+The cells, per row of the trajectory-aware table (``predictive`` in bold): ``gain_p05`` (``%.3f``)
+of Algorithm 2 (``adaptive``), ``predictive``, ``genie`` and ``every_tti``;
+``share_tracks_below_kappa_5pct`` in percent (``%.1f``) of the first two; their
+``estimations_per_s`` (``%.3g``) and the ratio predictive / Algorithm 2 (``%.2f``); the
+``mean_spectral_efficiency`` (``%.2f``) of all four. Rows in the CSV's order of (r0, speed).
+Capacity: ``capacity``, written "K+" when it equals ``k_max_studied``. Per point, one row per
+(scheme, r0, scheduler) and one column per K: ``share_users_ok`` (``%.0f`` %),
+``mean_pilot_overhead`` (``%.1f`` %) and ``mean_sum_spectral_efficiency`` (``%.1f``).
+
+With ``--check README.md`` the tables are not printed: the README's tables (found by the start of
+their header lines) are compared with them line for line; every line that differs is printed and
+the exit status is 1 (also when a table is missing; 0 when all three are equal, 2 when a file is
+missing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+SCHEMES = ("adaptive", "predictive", "genie", "every_tti")
+# each table: its name and the start of its header line in the README
+TABLES = {"trajectory-aware": "| r0 [m] | speed [m/s] |",
+          "multi-user capacity": "| scheme | r0 [m] | capacity",
+          "multi-user per point": "| scheme, r0, scheduler |"}
+
+
+def read_rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a CSV file, as dictionaries of strings."""
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _g(text: str) -> str:
+    return f"{float(text):g}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
+def trajectory_aware_table(rows: list[dict[str, str]]) -> list[str]:
+    """The trajectory-aware table.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of a ``scenarios/trajectory_aware.toml`` aggregate: ``scheme``, ``r0``, ``speed``,
+        ``gain_p05``, ``share_tracks_below_kappa_5pct``, ``estimations_per_s`` and
+        ``mean_spectral_efficiency``, every scheme of ``SCHEMES`` at every (r0, speed).
+
+    Returns
+    -------
+    list of str
+        The Markdown lines: header, separator and one row per (r0, speed), in the rows' order.
+    """
+    by = {(r["scheme"], _g(r["r0"]), _g(r["speed"])): r for r in rows}
+    points = list(dict.fromkeys((_g(r["r0"]), _g(r["speed"])) for r in rows))
+    out = []
+    for point in points:
+        s = {scheme: by[(scheme, *point)] for scheme in SCHEMES}
+
+        def cells(column, fmt, schemes=SCHEMES):
+            return " / ".join(f"**{fmt(s[k][column])}**" if k == "predictive" else fmt(s[k][column])
+                              for k in schemes)
+
+        ratio = float(s["predictive"]["estimations_per_s"]) / float(s["adaptive"]["estimations_per_s"])
+        out.append([*point,
+                    cells("gain_p05", lambda v: f"{float(v):.3f}"),
+                    cells("share_tracks_below_kappa_5pct", lambda v: f"{100 * float(v):.1f} %", SCHEMES[:2]),
+                    cells("estimations_per_s", lambda v: f"{float(v):.3g}", SCHEMES[:2]) + f" ({ratio:.2f}x)",
+                    cells("mean_spectral_efficiency", lambda v: f"{float(v):.2f}")])
+    return _table(["r0 [m]", "speed [m/s]", "p05 gain: Alg. 2 / predictive / genie / every_tti",
+                   "tracks > 5 % below kappa: Alg. 2 / predictive",
+                   "estimations / s: Alg. 2 / predictive (ratio)",
+                   "SE [bit/s/Hz]: Alg. 2 / predictive / genie / every_tti"], out)
+
+
+def capacity_table(rows: list[dict[str, str]]) -> list[str]:
+    """The multi-user capacity table.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of a multi-user ``capacity.csv``: ``scheme``, ``r0``, ``cell.scheduler``,
+        ``capacity`` and ``k_max_studied``.
+
+    Returns
+    -------
+    list of str
+        The Markdown lines: one row per (scheme, r0) in the rows' order, one column per scheduler.
+    """
+    schedulers = list(dict.fromkeys(r["cell.scheduler"] for r in rows))
+    keys = list(dict.fromkeys((r["scheme"], _g(r["r0"])) for r in rows))
+    by = {(r["scheme"], _g(r["r0"]), r["cell.scheduler"]): r for r in rows}
+
+    def cell(r):
+        return r["capacity"] + ("+" if int(r["capacity"]) == int(r["k_max_studied"]) else "")
+
+    return _table(["scheme", "r0 [m]", *(f"capacity, {s}" for s in schedulers)],
+                  [[*key, *(cell(by[(*key, s)]) for s in schedulers)] for key in keys])
+
+
+def per_point_table(rows: list[dict[str, str]]) -> list[str]:
+    """The multi-user per-point table.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of a multi-user aggregate: ``scheme``, ``r0``, ``cell.scheduler``, ``n_users``,
+        ``share_users_ok``, ``mean_pilot_overhead`` and ``mean_sum_spectral_efficiency``.
+
+    Returns
+    -------
+    list of str
+        The Markdown lines: one row per (scheme, r0, scheduler) in the rows' order, one column per K
+        (ascending).
+    """
+    ks = sorted({int(r["n_users"]) for r in rows})
+    keys = list(dict.fromkeys((r["scheme"], _g(r["r0"]), r["cell.scheduler"]) for r in rows))
+    by = {(r["scheme"], _g(r["r0"]), r["cell.scheduler"], int(r["n_users"])): r for r in rows}
+
+    def cell(r):
+        return (f"{100 * float(r['share_users_ok']):.0f} % / {100 * float(r['mean_pilot_overhead']):.1f} % / "
+                f"{float(r['mean_sum_spectral_efficiency']):.1f}")
+
+    return _table(["scheme, r0, scheduler", *(f"K = {k}" for k in ks)],
+                  [[f"{scheme}, {r0} m, {sched}", *(cell(by[(scheme, r0, sched, k)]) for k in ks)]
+                   for scheme, r0, sched in keys])
+
+
+def readme_table(text: str, start: str) -> tuple[int, list[str]] | None:
+    """The first Markdown table of ``text`` whose header line starts with ``start``.
+
+    Parameters
+    ----------
+    text : str
+        The README.
+    start : str
+        The start of the table's header line.
+
+    Returns
+    -------
+    tuple of (int, list of str) or None
+        The 1-based line number of the header and the table's lines (up to the first line that does
+        not start with ``|``); None when there is no such table.
+    """
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith(start):
+            end = i
+            while end < len(lines) and lines[end].startswith("|"):
+                end += 1
+            return i + 1, lines[i:end]
+    return None
+
+
+def check(readme: str | Path, tables: dict[str, list[str]]) -> list[str]:
+    """The differences between the README's tables and ``tables``, as messages.
+
+    Parameters
+    ----------
+    readme : str or Path
+        The README file.
+    tables : dict of str to list of str
+        Generated tables by name (``TABLES``' keys).
+
+    Returns
+    -------
+    list of str
+        One message per missing table and per line that differs (README line number, the README's
+        line and the CSVs'); empty when every table is equal.
+    """
+    text = Path(readme).read_text()
+    problems = []
+    for name, want in tables.items():
+        found = readme_table(text, TABLES[name])
+        if found is None:
+            problems.append(f"{readme}: no {name} table (a header line starting {TABLES[name]!r})")
+            continue
+        first, have = found
+        for i in range(max(len(have), len(want))):
+            a = have[i] if i < len(have) else "(no line)"
+            b = want[i] if i < len(want) else "(no line)"
+            if a != b:
+                problems.append(f"{readme}:{first + i}: {name} table differs\n  README: {a}\n  CSV:    {b}")
+    return problems
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--results", type=Path, default=RESULTS, help="folder of the published CSVs (docs/results)")
+    p.add_argument("--trajectory-aware", type=Path, help="default: RESULTS/trajectory_aware_aggregate.csv")
+    p.add_argument("--multi-user-aggregate", type=Path, help="default: RESULTS/multi_user_aggregate.csv")
+    p.add_argument("--multi-user-capacity", type=Path, help="default: RESULTS/multi_user_capacity.csv")
+    p.add_argument("--check", type=Path, metavar="README", help="compare with this README's tables instead")
+    args = p.parse_args(argv)
+    paths = {"trajectory-aware": args.trajectory_aware or args.results / "trajectory_aware_aggregate.csv",
+             "multi-user capacity": args.multi_user_capacity or args.results / "multi_user_capacity.csv",
+             "multi-user per point": args.multi_user_aggregate or args.results / "multi_user_aggregate.csv"}
+    for path in [*paths.values(), *([args.check] if args.check else [])]:
+        if not path.is_file():
+            print(f"readme_tables: {path} does not exist", file=sys.stderr)
+            return 2
+    makers = {"trajectory-aware": trajectory_aware_table, "multi-user capacity": capacity_table,
+              "multi-user per point": per_point_table}
+    tables = {name: makers[name](read_rows(path)) for name, path in paths.items()}
+    if args.check is None:
+        print("\n\n".join("\n".join(lines) for lines in tables.values()))
+        return 0
+    problems = check(args.check, tables)
+    for problem in problems:
+        print(problem)
+    if problems:
+        return 1
+    print(f"{args.check}: the {len(tables)} tables match the CSVs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
