@@ -205,14 +205,15 @@ def test_kill_9_of_a_dask_run_leaves_no_worker_behind(tmp_path, reference):
 
 
 def _busy_worker(proc) -> psutil.Process | None:
-    """A worker process using more than half a core over 50 ms: it is computing a task."""
+    """A worker process using more than a fifth of a core over 200 ms: it is computing a task (an idle
+    worker uses ~0; on a machine loaded by other work a computing one still gets its share of a core)."""
     workers = _workers(proc)
     try:
         for w in workers:
             w.cpu_percent(None)
-        time.sleep(0.05)
+        time.sleep(0.2)
         for w in workers:
-            if w.cpu_percent(None) > 50:
+            if w.cpu_percent(None) > 20:
                 return w
     except psutil.NoSuchProcess:
         pass

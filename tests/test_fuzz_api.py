@@ -9,8 +9,9 @@ delta in (0, 1), radii from 1 mm to 100 m (log-uniform), lossless and lossy stri
   overflows float64); relative gains lie in [0, 1]; Alg. 1 grids cover their circle;
 * a legal-but-extreme input may be refused, but only by a ValueError naming the field
   (e.g. a kappa so small that I^2(a) = kappa lies beyond a_kappa's bounded scan);
-* every call returns within ``LIMIT_S``, measured with time.perf_counter around the call
-  (hypothesis' own deadline is off: it would count the example generation and shrinking).
+* every call returns within ``LIMIT_S`` of CPU time, measured with time.thread_time around the
+  call (the calls run in the calling thread; wall time would count other processes' work on a
+  loaded machine, and hypothesis' own deadline the example generation and shrinking).
 
 Element-level functions get arrays of a few points; the brute-force references
 (depth_limits_exact, coherence_distance_exact) get arrays of at most 500 elements, because
@@ -63,12 +64,12 @@ def _warm_and_report():
 
 
 def timed(fn, *args, **kwargs):
-    """Call fn and assert it returned (or raised) within LIMIT_S."""
-    t0 = time.perf_counter()
+    """Call fn and assert it returned (or raised) within LIMIT_S of this thread's CPU time."""
+    t0 = time.thread_time()
     try:
         return fn(*args, **kwargs)
     finally:
-        dt = time.perf_counter() - t0
+        dt = time.thread_time() - t0
         name = getattr(fn, "__qualname__", None) or type(fn).__qualname__
         TIMES[name] = max(TIMES.get(name, 0.0), dt)
         assert dt < LIMIT_S, f"{name} took {dt:.2f} s (limit {LIMIT_S} s)"

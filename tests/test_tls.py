@@ -257,8 +257,9 @@ def test_an_encrypted_key_is_refused_without_a_prompt(certs, tmp_path):
 def test_nothing_listening_is_one_line(certs):
     files = ClientTLS(certs / "ca.pem", certs / "client.pem", certs / "client.key")
     target = Scheduler.parse("tls://127.0.0.1:9", files)
+    # Dask retries a refused connection until its timeout; 5 s leaves a loaded machine time for the first attempt
     with pytest.raises(StudyError, match="connection refused: nothing listens"):
-        target.connect(timeout="1s")
+        target.connect(timeout="5s")
 
 
 def test_loopback_rule():
