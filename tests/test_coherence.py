@@ -87,3 +87,15 @@ def test_snr_of_the_chapter(dma):
     snr = nfsim.snr_db(dma, [5.0, 45.0])
     assert np.round(snr).tolist() == [23.0, 4.0]
     assert float(nfsim.dbm_to_watt(30.0)) == pytest.approx(1.0)
+
+
+def test_dbm_to_watt_of_a_scalar_is_the_array_path_bit_for_bit():
+    # a scalar takes fmath's scalar pow, an array its compiled loop: the same function, the same bits
+    values = np.array([5.0, -94.0, 0.0, 23.5, -30.1, 499.0, -499.0, 30.0])
+    arrays = nfsim.dbm_to_watt(values)
+    for v, a in zip(values, arrays):
+        got = nfsim.dbm_to_watt(float(v))
+        assert isinstance(got, np.float64) and got.tobytes() == a.tobytes()
+        assert got == pytest.approx(10.0 ** ((v - 30.0) / 10.0), rel=1e-15)
+    assert nfsim.dbm_to_watt(np.float64(5.0)).tobytes() == arrays[0].tobytes()
+    assert nfsim.dbm_to_watt([[5.0]]).shape == (1, 1)

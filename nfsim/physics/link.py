@@ -6,14 +6,17 @@ import numpy as np
 
 from .._validate import check_real
 from .dma import DMA, check_dma
-from .fmath import vlog10, vpow
+from .fmath import pow as _pow, vlog10, vpow
 
 __all__ = ["path_loss", "snr_db", "dbm_to_watt"]
 
 
 def dbm_to_watt(value_dbm):
-    """Power in dBm -> watts."""
-    return vpow(10.0, (check_real("power_dbm", value_dbm) - 30.0) / 10.0)
+    """Power in dBm -> watts: 10^((P - 30) / 10), by fdlibm's pow (:mod:`nfsim.physics.fmath`)."""
+    x = (check_real("power_dbm", value_dbm) - 30.0) / 10.0
+    if np.ndim(x) == 0:  # a scalar (every sweep converts two): the scalar pow, without the array loop's setup
+        return np.float64(_pow(10.0, float(x)))
+    return vpow(10.0, x)
 
 
 def path_loss(dma: DMA, r0) -> np.ndarray:
