@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -69,6 +70,17 @@ def bootstrap_errors(frame: pd.DataFrame, scenario, keys: list[str], boot: int, 
     return stacked.groupby(keys, sort=False)[numeric].std(ddof=1).reset_index()
 
 
+def difference_z(old: float, new: float, se: float) -> float:
+    """|new - old| in standard errors: 0 for equal values, inf for a difference with no Monte-Carlo error
+    (a deterministic quantity that changed) or a value defined in one run only."""
+    if math.isnan(old) or math.isnan(new):
+        return np.inf
+    d = abs(new - old)
+    if d == 0:
+        return 0.0
+    return d / se if se > 0 else np.inf
+
+
 def compare(name: str, folder: Path, rev: str, boot: int, seed: int) -> pd.DataFrame:
     scenario, frame = study_frame(folder)
     new = pd.read_csv(folder / "aggregate.csv")
@@ -88,9 +100,10 @@ def compare(name: str, folder: Path, rev: str, boot: int, seed: int) -> pd.DataF
             if f"{m}_new" not in merged or f"{m}_old" not in merged:
                 continue
             o, n, e = float(r[f"{m}_old"]), float(r[f"{m}_new"]), float(r[f"{m}_se"])
-            d = n - o
-            rows.append(dict(study=name, scheme=r["scheme"], point=point, metric=m, old=o, new=n, diff=d, se=e,
-                             z=abs(d) / e if e > 0 else (0.0 if d == 0 else np.inf)))
+            if math.isnan(o) and math.isnan(n):
+                continue  # undefined for this scheme in both (the genie makes no estimates: no position error)
+            rows.append(dict(study=name, scheme=r["scheme"], point=point, metric=m, old=o, new=n, diff=n - o, se=e,
+                             z=difference_z(o, n, e)))
     return pd.DataFrame(rows)
 
 
