@@ -647,12 +647,17 @@ class IMM:
             raise NfsimValueError(f"'tti' must not precede the filter's TTI {state.tti} (got {tti})")
         if n == 0:
             return state
+        memo = state.__dict__.get("_predicted")
+        if memo is not None and memo[0] is self and memo[1] == n:  # a tracker's plan and update predict to the same TTI
+            return memo[2]
         if self._cv:
             means, covs = _cv_predict(state.means, state.covs, self._q, n * self.tti)
         else:
             f, q = self._matrices(n)
             means, covs = _linear_predict(f, q, state.means, state.covs)
-        return FilterState(int(tti), means, covs, _carry(self.transition(n), state.probs))
+        out = FilterState(int(tti), means, covs, _carry(self.transition(n), state.probs))
+        object.__setattr__(state, "_predicted", (self, n, out))  # the state is immutable: the last prediction holds
+        return out
 
     def positions(self, state: FilterState, ttis: np.ndarray):
         """The predicted mean positions (x, y) and position covariances (n, 2, 2) at future TTIs, vectorised.

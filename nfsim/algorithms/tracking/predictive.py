@@ -302,8 +302,8 @@ class PredictivePolicy:
 
     def _beam(self, fs: FilterState, now: int) -> LinearFocus:
         p = self.params
-        m = self.filter.predict(fs, now).mean
-        x, y, vx, vy = float(m[0]), float(max(m[1], 1e-6)), float(m[2]), float(m[3])
+        x, y, vx, vy = self.filter.predict(fs, now).mean[:4].tolist()  # Python floats, the same values
+        y = max(y, 1e-6)
         if _hypot(x, y) < _R_FLOOR:  # a prediction into the array (a long-starved filter): hold the last fix
             x, y = (float(v) for v in fs.mean[:2])
             vx = vy = 0.0
@@ -341,16 +341,17 @@ class PredictivePolicy:
     def _decision(self, state: PredictiveState, now: int, report: dict, interval: int | None = None) -> Decision:
         fs = state.filter
         n = self._due(fs) if interval is None else interval
-        _, _, pos_cov = self._position(fs)
-        m = fs.mean
+        pos_cov = fs.cov[:2, :2]
+        mx, my, mvx, mvy = fs.mean[:4].tolist()  # Python floats, the same values
+        (cxx, cxy), (_, cyy) = pos_cov.tolist()
         # the filter's estimate at its TTI (the recording draws the predicted track and the covariance ellipse)
         report = {"t_c_s": n * self.tti, "sigma_m": self._sigma_max(pos_cov), "misses": float(state.misses),
-                  "filter_tti": float(fs.tti), "filter_x_m": float(m[0]), "filter_y_m": float(m[1]),
-                  "filter_vx_mps": float(m[2]), "filter_vy_mps": float(m[3]), "cov_xx_m2": float(pos_cov[0, 0]),
-                  "cov_xy_m2": float(pos_cov[0, 1]), "cov_yy_m2": float(pos_cov[1, 1]), **report}
+                  "filter_tti": float(fs.tti), "filter_x_m": mx, "filter_y_m": my,
+                  "filter_vx_mps": mvx, "filter_vy_mps": mvy, "cov_xx_m2": cxx,
+                  "cov_xy_m2": cxy, "cov_yy_m2": cyy, **report}
         if len(fs.probs) > 1:  # the mean mode index, summed in mode order (no BLAS)
-            report["mode"] = float(sum(float(p) * j for j, p in enumerate(fs.probs)))
-        speed = float(_hypot(fs.mean[2], fs.mean[3]))
+            report["mode"] = float(sum(p * j for j, p in enumerate(fs.probs.tolist())))
+        speed = float(_hypot(mvx, mvy))
         report["u_hat_mps"] = speed
         return Decision(state, min(int(n), NEVER), self._beam(fs, now), report)
 
