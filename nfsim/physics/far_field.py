@@ -1,4 +1,4 @@
-"""Far-field (plane-wave) beams of the DMA, beside the chapter's focused ones (the 5G NR baseline, issue 14).
+"""Far-field (plane-wave) beams of the DMA, beside the chapter's focused ones (the 5G NR baseline).
 
 The DMA is planar: its elements sit at [x_e, 0, z_e] (x along the strips' row, z up the strips,
 :mod:`nfsim.physics.dma`), and the UE plane z = 0 lies below it. A plane wave leaving the array

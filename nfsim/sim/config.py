@@ -196,7 +196,7 @@ class LinkConfig:
         set_(self, "refine", bool(self.refine))
         checks = {
             "r0": dict(gt=abs(self.dma.centre_offset)),
-            # upper bounds (issue 7, here and below): far beyond any use, below where float64 distances
+            # upper bounds (here and below): far beyond any use, below where float64 distances
             # or 10^(dBm/10) powers overflow, a draw loop never ends or a track exhausts the memory
             "tx_power_dbm": dict(ge=-500.0, le=500.0),
             "noise_dbm": dict(ge=-500.0, le=500.0),

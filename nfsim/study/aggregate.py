@@ -11,7 +11,7 @@ from .tasks import GAIN_BINS
 
 __all__ = ["summary_table", "aggregate", "aggregate_cells", "capacity", "derive", "derive_fixed", "hist_quantile"]
 
-# a scheduler's capacity: the largest K at which this share of the UEs keep kappa (issue 13)
+# a scheduler's capacity: the largest K at which this share of the UEs keep kappa
 CAPACITY_SHARE = 0.95
 
 _INTERNAL = ("point", "gain_hist", "wall_time_s", "slots_n", "slots_sum_t_c_s", "slots_n_depth", "slots_sum_depth_m",
@@ -69,7 +69,7 @@ def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         for col in ("pilot_overhead", "spectral_efficiency", "mean_radial_levels", "mean_points",
                     "mean_position_error_m", "n_outage_requests"):
             row[f"mean_{col}" if not col.startswith("mean_") else col] = float(grp[col].mean())
-        # the share of tracks that spend more than 5 % of their TTIs below kappa (issue 12's robustness target)
+        # the share of tracks that spend more than 5 % of their TTIs below kappa (the trajectory-aware scheme's robustness target)
         row["share_tracks_below_kappa_5pct"] = float(np.mean(grp.frac_below_kappa > 0.05))
         rows.append(row)
     return pd.DataFrame(rows)

@@ -1,4 +1,4 @@
-"""The calibration of the trajectory-aware tracker, recomputed from its seed (issue 12).
+"""The calibration of the trajectory-aware tracker, recomputed from its seed.
 
 The constants and the rules are documented in :mod:`nfsim.algorithms.tracking.calibration`;
 this is the study-layer half that simulates the calibration's own tracks and sweeps (disjoint

@@ -162,7 +162,7 @@ _MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
 def _tracking(agg, manifest, plt):
-    """Trajectory-aware tracking (issue 12): per scheme versus r0, the 5th and 50th percentiles of the per-TTI
+    """Trajectory-aware tracking: per scheme versus r0, the 5th and 50th percentiles of the per-TTI
     gain, estimations per second and the share of tracks more than 5 % of the time below kappa; and, if another
     key (e.g. the speed) is swept at some r0, the same versus that key."""
     swept = [k for k in manifest["swept"] if k in agg.columns]
@@ -218,7 +218,7 @@ _SCHEDULER_LS = {"fifo": "-", "round_robin": "--", "edf": ":"}
 
 
 def _multi_user(agg, manifest, plt):
-    """Many users on one DMA (issue 13): versus K, the share of UEs keeping >= 95 % of their TTIs above kappa,
+    """Many users on one DMA: versus K, the share of UEs keeping >= 95 % of their TTIs above kappa,
     the cell's pilot overhead and its sum spectral efficiency; one line per scheme (colour), scheduler (line
     style) and every other swept key, e.g. r0 (marker)."""
     if "n_users" not in agg.columns:
@@ -257,7 +257,7 @@ def _multi_user(agg, manifest, plt):
 
 
 def _nr(agg, manifest, plt):
-    """5G NR against the near-field trackers (issue 14): versus r0 (log), the mean (solid) and 5th-percentile
+    """5G NR against the near-field trackers: versus r0 (log), the mean (solid) and 5th-percentile
     (dashed) per-TTI gain, the overhead and the spectral efficiency per scheme, one column per speed (or one
     column if the speed is not swept). Dotted verticals: the default DMA's Fresnel distance r_FD, its
     Fresnel-approximation distance r_0,appr and its Rayleigh distance r_RD."""

@@ -1,4 +1,4 @@
-"""Motion models and the Kalman / IMM filter of the trajectory-aware tracker (issue 12; chapter Sec. 6, "trajectory-aware tracking").
+"""Motion models and the Kalman / IMM filter of the trajectory-aware tracker (chapter Sec. 6, "trajectory-aware tracking").
 
 The UE moves in the plane z = 0; the filter's state is [x, y, vx, vy] (constant velocity) or
 [x, y, vx, vy, ax, ay] (Singer). Both are linear time-invariant models dx = A x dt + L dw with

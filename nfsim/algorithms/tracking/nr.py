@@ -1,7 +1,7 @@
 """The schemes ``nr`` and ``nr_near``: 5G NR beam management (P-1 SSB sweep, P-2 CSI-RS refinement, beam-failure recovery).
 
 What a 5G NR base station does today, in the simulator's frame, power, noise and tracks, so that
-every study can put it beside Algorithm 2 (issue 14, the chapter's question (i)):
+every study can put it beside Algorithm 2 (the chapter's question (i)):
 
 - **P-1, SSB beam sweep** (TS 38.213 Sec. 4.1; TS 38.331 ``ssb-PeriodicityServingCell``): every
   ``ssb_periodicity_ms`` the BS transmits ``ssb_beams`` (L) SSBs, 4 OFDM symbols each at the SSB

@@ -1,4 +1,4 @@
-"""The scheme ``predictive``: trajectory-aware tracking with a motion model (issue 12; the chapter's Sec. 6 direction).
+"""The scheme ``predictive``: trajectory-aware tracking with a motion model (the chapter's Sec. 6 direction).
 
 It keeps the chapter's machinery (Algorithm 1's grid, the hybrid sweep, the coherence analysis)
 and changes what happens between and around the sweeps:
