@@ -9,6 +9,10 @@ numba versions: any change to nfsim gets a fresh cache, and processes of one ins
 workers, tests in subprocesses) share theirs. The eight newest caches are kept. If the folder
 cannot be created, numba's own default (``__pycache__`` beside the sources) is left alone.
 
+**Shipped kernels.** A fresh cache folder of nfsim's own is first filled with the kernels shipped
+compiled in the package, where this host can run them (:mod:`nfsim._kernel_cache`), so a fresh
+install's first run does not spend ~25 s compiling.
+
 **The vector width.** LLVM tunes recent Intel cores to prefer 256-bit vectors ("prefer-256-bit"),
 so numba's loops use ymm registers even where zmm exist; nfsim's element loops run ~25 % faster
 with zmm (docs/performance.md). On CPUs with AVX-512F this turns that tuning off, unless the user
@@ -46,21 +50,23 @@ def _source_key() -> str:
     return h.hexdigest()[:16]
 
 
-def _set_cache_dir() -> None:
+def _set_cache_dir() -> Path | None:
+    """nfsim's own cache folder, set as ``NUMBA_CACHE_DIR``; None where the user's or numba's is used."""
     if "NUMBA_CACHE_DIR" in os.environ or "numba" in sys.modules:
-        return
+        return None
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nfsim" / "numba"
     try:
         target = base / _source_key()
         target.mkdir(parents=True, exist_ok=True)
         if not os.access(target, os.W_OK):
-            return
+            return None
         others = sorted((p for p in base.iterdir() if p.is_dir() and p != target), key=lambda p: p.stat().st_mtime)
         for old in others[:max(0, len(others) - _KEEP)]:
             shutil.rmtree(old, ignore_errors=True)
     except OSError:
-        return
+        return None
     os.environ["NUMBA_CACHE_DIR"] = str(target)
+    return target
 
 
 def _prefer_full_width() -> None:
@@ -76,5 +82,12 @@ def _prefer_full_width() -> None:
         os.environ["NUMBA_CPU_FEATURES"] = features + ",-prefer-256-bit"
 
 
-_set_cache_dir()
+# what became of the shipped kernels: "used: ..." or "not used: why"
+shipped_kernels = "not used: numba's cache folder is not nfsim's (NUMBA_CACHE_DIR set, or numba imported first)"
+_own_cache = _set_cache_dir()
+_user_target = "NUMBA_CPU_NAME" in os.environ or "NUMBA_CPU_FEATURES" in os.environ
 _prefer_full_width()
+if _own_cache is not None:
+    from ._kernel_cache import seed as _seed
+
+    shipped_kernels = _seed(_own_cache, _user_target)

@@ -41,7 +41,7 @@ def _tool():
 
 TOOL = _tool()
 PLANT = TOOL.PLANT
-TARGETS = ["host", "haswell", "generic", "libm+1ulp"] + (["skylake-avx512"] if TOOL.host_has_avx512f() else [])
+TARGETS = ["host", "haswell", "generic", "libm+1ulp", "shipped"] + (["skylake-avx512"] if TOOL.host_has_avx512f() else [])
 TIMEOUT = 900  # s per target's subprocess: a hang fails the test instead of stalling CI
 
 
@@ -69,6 +69,8 @@ def test_every_target_ran_and_was_set_up_as_intended(report):
     expected_skips = set()
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         expected_skips.add("libm+1ulp")
+    if TOOL.shipped_refusal():
+        expected_skips.add("shipped")
     assert set(report["skipped"]) <= expected_skips | {"skylake-avx512"}, report["skipped"]
     assert set(report["results"]) == set(TARGETS) - set(report["skipped"])
 

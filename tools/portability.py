@@ -50,7 +50,7 @@ everywhere). The harness must report ``values.fastmath`` as differing between ``
 from this process's environment without the variables the targets set (``CONTROLLED``: NUMBA_CPU_NAME,
 NUMBA_CPU_FEATURES, NUMBA_CACHE_DIR, NPY_DISABLE/ENABLE_CPU_FEATURES, GLIBC_TUNABLES, OPENBLAS_CORETYPE,
 NFSIM_PREFER_256_BIT) and gets its own fresh ``NUMBA_CACHE_DIR`` in a temporary folder, so nothing
-compiled for one target is loaded by another:
+compiled for one target is loaded by another (``shipped`` excepted: it loads what the package ships):
 
 - ``host``: nothing more (what a user gets on this machine);
 - ``haswell``: ``NUMBA_CPU_NAME=haswell`` and ``NUMBA_CPU_FEATURES=""`` (Haswell's own features: AVX2
@@ -69,6 +69,9 @@ compiled for one target is loaded by another:
   lgamma lgamma_r tgamma in double, float and long double, their ``__*_finite`` aliases, and the
   complex functions numpy calls): each returns the real result (``dlsym(RTLD_NEXT)``) moved one ulp
   towards +inf where it is finite and non-zero, so every number that still comes from libm changes.
+- ``shipped``: ``host`` with no ``NUMBA_CACHE_DIR`` but an empty ``XDG_CACHE_HOME``, so nfsim fills its
+  own cache folder with the kernels it ships compiled for haswell (nfsim._kernel_cache) and runs those
+  instead of compiling (skipped, with a note, where this host would not load them).
 
 **Set-up checks.** Every subprocess first runs probes (math.sin, np.sin in float64 and float32, np.exp,
 complex np.exp, math.atan2 and a numba-compiled math.sin on 20001 points, a 50x50 matmul and
@@ -125,13 +128,14 @@ PLANT = "planted_fastmath_sum"
 
 # variables the targets set: removed from the inherited environment so every target is well defined
 CONTROLLED = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_CACHE_DIR", "NPY_DISABLE_CPU_FEATURES",
-              "NPY_ENABLE_CPU_FEATURES", "GLIBC_TUNABLES", "OPENBLAS_CORETYPE", "NFSIM_PREFER_256_BIT")
+              "NPY_ENABLE_CPU_FEATURES", "GLIBC_TUNABLES", "OPENBLAS_CORETYPE", "NFSIM_PREFER_256_BIT",
+              "NFSIM_SHIPPED_KERNELS", "XDG_CACHE_HOME")
 GLIBC_HWCAPS = "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F"
 OPENBLAS_GENERIC = "Prescott"
 _BASELINE_BLAS_CORES = ("Prescott", "Katmai", "Core2", "Penryn", "Dunnington", "Nehalem", "Atom")  # SSE-only kernels
-TARGETS = ("host", "haswell", "generic", "skylake-avx512", "libm+1ulp")
+TARGETS = ("host", "haswell", "generic", "skylake-avx512", "libm+1ulp", "shipped")
 # the order subprocesses start in: the slowest first, so the other slot takes the rest meanwhile
-_START_ORDER = ("generic", "libm+1ulp", "host", "haswell", "skylake-avx512")
+_START_ORDER = ("generic", "libm+1ulp", "host", "haswell", "skylake-avx512", "shipped")
 
 SMALL_DMA = dict(n_microstrips=4, n_elements=64, wavelength=0.005)  # fingerprint's adaptive_small_array's array
 
@@ -409,6 +413,7 @@ def worker(cases: list[str], quick: bool, plant: bool, out: Path) -> int:
     result["import_s"] = round(time.perf_counter() - t0, 2)
     result["probes"], result["info"] = _probes()
     result["info"]["nfsim_file"] = nfsim.__file__
+    result["info"]["shipped_kernels"] = nfsim._numba_env.shipped_kernels
     fp = _fingerprint_module()
     todo = [(n, "fp") for n in cases if n in fp.CASES]
     todo += [(n, "cell") for n in cases if n in CELL_CASES]
@@ -559,6 +564,15 @@ def snapshot_source(folder: Path) -> tuple[Path, str]:
     return root, h.hexdigest()[:16]
 
 
+def shipped_refusal() -> str | None:
+    """Why this host would not load the shipped kernels (None: it would)."""
+    from nfsim import _kernel_cache
+
+    if not _kernel_cache.archive_path().is_file():
+        return f"no archive for {sys.implementation.cache_tag}"
+    return _kernel_cache._host_refusal(False)
+
+
 def base_environment(root: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in CONTROLLED}
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH")) if p)
@@ -584,6 +598,12 @@ def target_environments(names, folder: Path) -> tuple[dict, dict]:
                 envs[name] = {"NUMBA_CPU_NAME": "skylake-avx512", "NUMBA_CPU_FEATURES": ""}
             else:
                 skipped[name] = "this CPU has no AVX-512F (code for skylake-avx512 would not run)"
+        elif name == "shipped":
+            why = shipped_refusal()
+            if why:
+                skipped[name] = f"the shipped kernels do not run here: {why}"
+            else:  # nfsim's own cache folder, empty: filled with the shipped kernels on import
+                envs[name] = {"XDG_CACHE_HOME": str(folder / "xdg-shipped")}
         elif name == "libm+1ulp":
             lib, why = build_shim(folder)
             if lib is None:
@@ -599,7 +619,11 @@ def target_environments(names, folder: Path) -> tuple[dict, dict]:
 def run_target(name: str, additions: dict, cases: list[str], quick: bool, plant: bool, folder: Path, root: Path,
                timeout: float | None) -> dict:
     out = folder / f"{name}.json"
-    env = {**base_environment(root), **additions, "NUMBA_CACHE_DIR": str(folder / f"numba-cache-{name}")}
+    env = {**base_environment(root), **additions}
+    if name != "shipped":
+        env["NUMBA_CACHE_DIR"] = str(folder / f"numba-cache-{name}")
+    else:
+        env.setdefault("XDG_CACHE_HOME", str(folder / "xdg-shipped"))
     cmd = [sys.executable, str(root / "tools" / Path(__file__).name), "--worker", "--cases", ",".join(cases) or "none",
            "--out", str(out)] + (["--quick"] if quick else []) + (["--plant"] if plant else [])
     start = time.perf_counter()
@@ -631,6 +655,9 @@ def check_setup(results: dict) -> list[str]:
         if name == "host" or "failed" in res:
             continue
         p, info = res["probes"], res["info"]
+        shipped = str(info.get("shipped_kernels", ""))
+        if (name == "shipped") != shipped.startswith("used"):
+            problems.append(f"{name}: shipped kernels {shipped!r}")
         if name in ("haswell", "generic", "skylake-avx512") and info["numba_cpu_name"] != name:
             problems.append(f"{name}: numba compiles for {info['numba_cpu_name']!r}, not {name!r}")
         asm = info["numba_asm"]
