@@ -75,7 +75,7 @@ def stale_sources(manifest: dict) -> list[str]:
     return stale
 
 
-def _host_refusal(user_target: bool) -> str | None:
+def host_refusal(user_target: bool) -> str | None:
     """Why this host must not load the haswell code, or None."""
     mode = os.environ.get("NFSIM_SHIPPED_KERNELS", "auto")
     if mode == "0":
@@ -119,7 +119,7 @@ def seed(cache_dir: Path, user_target: bool) -> str:
 
 
 def _seed(cache_dir: Path, user_target: bool) -> str:
-    refusal = _host_refusal(user_target)
+    refusal = host_refusal(user_target)
     if refusal:
         return "not used: " + refusal
     path = archive_path()

@@ -32,7 +32,7 @@ def _tool():
 
 
 TOOL = _tool()
-REFUSAL = kc._host_refusal(False) if kc.archive_path().is_file() else "no archive"
+REFUSAL = kc.host_refusal(False) if kc.archive_path().is_file() else "no archive"
 
 
 def _clean_env(**extra) -> dict:
@@ -116,18 +116,18 @@ def test_not_used_off_x86_64_or_without_haswell_features(tmp_path, monkeypatch):
 
     monkeypatch.delenv("NFSIM_SHIPPED_KERNELS", raising=False)
     monkeypatch.setattr(kc.platform, "machine", lambda: "aarch64")
-    assert kc._host_refusal(False) == "not x86-64 (aarch64)"
+    assert kc.host_refusal(False) == "not x86-64 (aarch64)"
     monkeypatch.setattr(kc.platform, "machine", lambda: "x86_64")
     features = {name: True for name in kc.HASWELL_FEATURES}
     monkeypatch.setattr(llvm, "get_host_cpu_features", lambda: {**features, "fma": False, "avx2": False})
-    assert kc._host_refusal(False) == "the CPU lacks avx2, fma"
+    assert kc.host_refusal(False) == "the CPU lacks avx2, fma"
     monkeypatch.setattr(llvm, "get_host_cpu_features", lambda: {**features, "avx512f": True})
-    assert kc._host_refusal(False).startswith("AVX-512F")
+    assert kc.host_refusal(False).startswith("AVX-512F")
     monkeypatch.setenv("NFSIM_SHIPPED_KERNELS", "1")
-    assert kc._host_refusal(False) is None
+    assert kc.host_refusal(False) is None
     monkeypatch.setattr(llvm, "get_host_cpu_features", lambda: features)
     monkeypatch.delenv("NFSIM_SHIPPED_KERNELS")
-    assert kc._host_refusal(False) is None
+    assert kc.host_refusal(False) is None
 
 
 def _planted_archive(tmp_path, monkeypatch, **manifest_changes):
@@ -138,7 +138,7 @@ def _planted_archive(tmp_path, monkeypatch, **manifest_changes):
     with lzma.open(path, "wb") as fh:
         pickle.dump(archive, fh)
     monkeypatch.setattr(kc, "archive_path", lambda: path)
-    monkeypatch.setattr(kc, "_host_refusal", lambda user_target: None)
+    monkeypatch.setattr(kc, "host_refusal", lambda user_target: None)
     cache = tmp_path / "cache"
     cache.mkdir()
     return cache
@@ -158,7 +158,7 @@ def test_a_damaged_archive_is_not_used(tmp_path, monkeypatch):
     path = tmp_path / "bad.xz"
     path.write_bytes(b"not an archive")
     monkeypatch.setattr(kc, "archive_path", lambda: path)
-    monkeypatch.setattr(kc, "_host_refusal", lambda user_target: None)
+    monkeypatch.setattr(kc, "host_refusal", lambda user_target: None)
     reason = kc.seed(tmp_path, False)
     assert reason.startswith("not used: LZMAError"), reason
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([kc.MARKER, "bad.xz"])

@@ -570,7 +570,7 @@ def shipped_refusal() -> str | None:
 
     if not _kernel_cache.archive_path().is_file():
         return f"no archive for {sys.implementation.cache_tag}"
-    return _kernel_cache._host_refusal(False)
+    return _kernel_cache.host_refusal(False)
 
 
 def base_environment(root: Path) -> dict:
