@@ -21,6 +21,8 @@ from .mobility import (
     sampled_trajectory,
     straight_trajectory,
 )
+from .multi_bs import (HandoverParams, MultiBSConfig, MultiBSResult, handover_names, register_handover,
+                       simulate_multi_bs, unregister_handover)
 from .results import SUMMARY_FIELDS, RunResult, fixed_parameters, slot_sums, summaries
 from .schedulers import get_scheduler, register_scheduler, scheduler_names
 from .size import MAX_ELEMENTS, MAX_RUN_TTIS, RunSize, check_run_size, run_size
@@ -68,4 +70,11 @@ __all__ = [
     "straight_trajectory",
     "circle_trajectory",
     "sampled_trajectory",
+    "MultiBSConfig",
+    "MultiBSResult",
+    "HandoverParams",
+    "simulate_multi_bs",
+    "register_handover",
+    "unregister_handover",
+    "handover_names",
 ]

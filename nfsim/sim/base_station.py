@@ -309,8 +309,9 @@ class FrontEnd:
 class Tracker:
     """The BS's tracker of one UE: the UE's policy, its next scheduled slot and the slot log."""
 
-    def __init__(self, ue, policy, estimator, config) -> None:
+    def __init__(self, ue, policy, estimator, config, start=None) -> None:
         self.ue, self.policy, self.estimator, self.config = ue, policy, estimator, config
+        self.start = start  # None, or the two fixes of a track handed over by another BS (BaseStation.track)
         self.next_slot = 0
         self.due = 0  # the TTI the pending burst is requested for
         self.placed = 0  # the TTI its request was placed: the decision that scheduled it, or an outage's arrival
@@ -334,15 +335,16 @@ class Tracker:
             request.served = True
             self.pending = request
 
-    def log(self, k, trigger, out, decision, plan, due=None) -> None:
+    def log(self, k, trigger, out, decision, plan, due=None, fix=None) -> None:
         """One slot-table row: the outcome, the plan, and the decision's report and interval.
 
         Not the decision's state: a tracker's state may grow with its history (Algorithm 2 keeps
-        every measured speed), and the log would keep one copy per slot.
+        every measured speed), and the log would keep one copy per slot. ``fix``: the position of an
+        initial row that is not the UE's true one (a track handed over by another BS).
         """
         ue = self.ue
-        if out is None:  # an exactly known initial position
-            estimate = (float(ue.r[k]), float(ue.phi[k]), 0.0, 0.0, np.nan, np.nan)
+        if out is None:  # an initial position: exactly known, or handed over
+            estimate = ((float(ue.r[k]), float(ue.phi[k])) if fix is None else (fix.r, fix.phi)) + (0.0, 0.0, np.nan, np.nan)
             grid = (0, 0, 0)
         else:
             estimate = (out.r_hat, out.phi_hat, out.radius, out.air_time, out.scatterer[0], out.scatterer[1])
@@ -360,9 +362,10 @@ class BaseStation:
         self.front_end = FrontEnd(env, scheduler)
         self.trackers: list[Tracker] = []
 
-    def add(self, ue, policy, estimator, config) -> Tracker:
-        """Serve ``ue`` with ``policy``; starts its tracker process (and, if it estimates, the UE's watcher)."""
-        tracker = Tracker(ue, policy, estimator, config)
+    def add(self, ue, policy, estimator, config, start=None) -> Tracker:
+        """Serve ``ue`` with ``policy``; starts its tracker process. ``start``: the two fixes of a track
+        handed over by another BS instead of the two exactly known positions (:meth:`track`)."""
+        tracker = Tracker(ue, policy, estimator, config, start)
         self.trackers.append(tracker)
         tracker.process = self.env.process(self.track(tracker))
         return tracker
@@ -375,17 +378,29 @@ class BaseStation:
             t.next_slot = ue.n_tti
             yield env.timeout(0)
             return
-        k0, k1 = 0, cfg.initial_gap_ttis
-        ue.serve(k0, FixedFocus(float(ue.r[k0]), float(ue.phi[k0])))
-        t.log(k0, "initial", None, None, None)
-        t.next_slot = k1
-        yield env.timeout(k1)
-        decision = policy.start(Fix(float(ue.r[k0]), float(ue.phi[k0]), k0), Fix(float(ue.r[k1]), float(ue.phi[k1]), k1))
-        ue.serve(k1, decision.beam)  # Algorithm 2: the second known position
-        t.log(k1, "initial", None, decision, None)
-        state, busy, last = decision.state, 1, k1
-        interval = decision.interval_ttis
-        t.placed = k1
+        if t.start is not None:
+            # a track handed over by another BS (nfsim.sim.multi_bs): the policy starts from its last two fixes,
+            # in this BS's frame and at TTIs up to 0; their decision's beam serves TTI 0, and the first sweep,
+            # centred on the policy's prediction, comes at TTI 1 (a burst's beam serves from the TTI it ends in)
+            first, second = t.start
+            decision = policy.start(first, second)
+            ue.serve(0, decision.beam)
+            t.log(0, "initial", None, decision, None, fix=second)
+            state, busy, last, interval = decision.state, 1, 0, 0
+            t.placed = 0
+        else:
+            k0, k1 = 0, cfg.initial_gap_ttis
+            ue.serve(k0, FixedFocus(float(ue.r[k0]), float(ue.phi[k0])))
+            t.log(k0, "initial", None, None, None)
+            t.next_slot = k1
+            yield env.timeout(k1)
+            decision = policy.start(Fix(float(ue.r[k0]), float(ue.phi[k0]), k0),
+                                    Fix(float(ue.r[k1]), float(ue.phi[k1]), k1))
+            ue.serve(k1, decision.beam)  # Algorithm 2: the second known position
+            t.log(k1, "initial", None, decision, None)
+            state, busy, last = decision.state, 1, k1
+            interval = decision.interval_ttis
+            t.placed = k1
         while True:
             # never in the past: a decision applied after a report delay may have an interval shorter than it
             t.next_slot = max(last + max(interval, busy), int(env.now))

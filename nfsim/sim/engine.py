@@ -29,8 +29,8 @@ import time
 import numpy as np
 import simpy
 
-from .._validate import NfsimTypeError, NfsimValueError, check_output_file
-from ..algorithms.tracking import get_scheme
+from .._validate import NfsimTypeError, NfsimValueError, check_output_file, short_repr
+from ..algorithms.tracking import Fix, get_scheme
 from ..physics.draws import exponentials
 from .base_station import BaseStation, Estimator
 from .cell import CellConfig, CellResult, burst_columns, cell_tables
@@ -42,7 +42,7 @@ from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
 
 __all__ = ["simulate", "simulate_cell", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment",
-           "check_track", "min_run_duration"]
+           "check_track", "min_run_duration", "check_start", "seed_label"]
 
 
 class CountingEnvironment(simpy.Environment):
@@ -165,7 +165,7 @@ def _blockage_intervals(config: LinkConfig, rng: np.random.Generator, n_tti: int
     return [(a, b) for a, b in merged]
 
 
-def _seed_value(seed):
+def seed_label(seed):
     """The seed as the summary shows it: the int, or 'entropy:spawn,key' for a SeedSequence."""
     if isinstance(seed, np.random.SeedSequence):
         key = ",".join(str(k) for k in seed.spawn_key)
@@ -193,16 +193,32 @@ def _derive(config: LinkConfig, spec, seed, trajectory: Trajectory, duration: fl
         merged.setdefault(config.scheme, {}).update(options)
         fields["scheme_options"] = merged
     config = config.replace(**fields)
-    derived = dict(source=derivation.source, seed=_seed_value(seed), n_slots=sums["slots_n"],
+    derived = dict(source=derivation.source, seed=seed_label(seed), n_slots=sums["slots_n"],
                    source_wall_time_s=source.wall_time_s, **missing)
     return config, derived
 
 
-def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True):
+def check_start(start) -> tuple[Fix, Fix]:
+    """A handed-over start (:func:`simulate`'s ``start``), refused in one line where it is not two fixes
+    in front of the array (r > 0, 0 < phi < pi) at whole TTIs first < second <= 0."""
+    if not (isinstance(start, (tuple, list)) and len(start) == 2 and all(isinstance(f, Fix) for f in start)):
+        raise NfsimTypeError(f"'start' must be two Fix (got {short_repr(start)})")
+    for name, f in zip(("start[0]", "start[1]"), start):
+        if not (math.isfinite(f.r) and f.r > 0 and 0.0 < f.phi < math.pi and float(f.tti).is_integer()):
+            raise NfsimValueError(f"'{name}' must have a finite r > 0, 0 < phi < pi and a whole TTI (got {f})")
+    first, second = start
+    if not first.tti < second.tti <= 0:
+        raise NfsimValueError(f"'start' must be at TTIs first < second <= 0 (got {first.tti} and {second.tti})")
+    return (Fix(float(first.r), float(first.phi), int(first.tti)), Fix(float(second.r), float(second.phi), int(second.tti)))
+
+
+def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None):
     """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
 
     ``n_tti``: one number for every UE, or one per UE (a UE leaves when its track ends; the cell runs
-    until the last one does). Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
+    until the last one does). ``starts``: per member, None or the two fixes of a track handed over
+    (:meth:`BaseStation.track`). Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE
+    link is a cell of one.
     """
     env = CountingEnvironment()
     bs = BaseStation(env, scheduler=scheduler)
@@ -216,7 +232,7 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         grids: list[np.ndarray] | None = [] if keep_grids else None
         blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
-        tracker = bs.add(ue, policy, estimator, config)
+        tracker = bs.add(ue, policy, estimator, config, None if starts is None else starts[index])
         detection = getattr(policy, "failure_detection", None)
         if detection is not None:  # NR: beam-failure detection on the UE's SNR instead of the gain watcher
             env.process(ue.detect_beam_failure(detection, estimator.snr_base_db, config.blockage_loss_db))
@@ -230,7 +246,8 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
 
 
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
-             record=None, recorder=None, keep_grids: bool = True, check_memory: bool = True) -> RunResult:
+             record=None, recorder=None, keep_grids: bool = True, check_memory: bool = True,
+             start=None) -> RunResult:
     """Simulate one TDD link with beam tracking, TTI by TTI, event-driven (chapter Secs. 4.3-5).
 
     Parameters
@@ -256,6 +273,11 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         Refuse the run if its estimated memory exceeds what is free now (the TTI, element and user
         limits are always checked). A study checks its workers together before it starts, and its
         tasks pass False.
+    start : (Fix, Fix), optional
+        A track handed over by another base station (:mod:`nfsim.sim.multi_bs`): the tracker starts
+        from these two fixes (this run's frame; TTIs ``first.tti < second.tti <= 0``, i.e. before or
+        at this run's first TTI) instead of the exact positions of TTIs 0 and ``initial_gap_ttis``,
+        their decision's beam serves from TTI 0 and the first estimation slot comes at once.
 
     Returns
     -------
@@ -289,8 +311,10 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         raise NfsimTypeError(f"'config' must be a LinkConfig or a dict (got {type(config).__name__})")
     if record is not None:  # before any work: a recording that cannot be written is refused now, not after the run
         record = check_output_file("record", record, suffix=".rrd")
+    if start is not None:
+        start = check_start(start)
     streams = run_streams(seed)
-    seed_value = _seed_value(seed)
+    seed_value = seed_label(seed)
     custom = trajectory is not None
     if trajectory is None:
         trajectory = make_trajectory(config, streams["trajectory"])  # cheap whatever its length
@@ -312,7 +336,8 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     derived = None
     if spec.derivation is not None and spec.derivation.needed(config.params):
         config, derived = _derive(config, spec, seed, trajectory, duration)
-    env, bs, served = _run_cell([(config, trajectory, streams)], n_tti, keep_grids=keep_grids)
+    env, bs, served = _run_cell([(config, trajectory, streams)], n_tti, keep_grids=keep_grids,
+                                starts=None if start is None else [start])
     ue, tracker, grids = served[0]
     run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                        start_wall=start_wall, derived=derived)
@@ -377,7 +402,7 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
         members.append((cfg, track, s))
         derived.append(d)
     env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids)
-    seed_value = _seed_value(seed)
+    seed_value = seed_label(seed)
     runs = tuple(build_result(cfg, seed_value, track, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                               start_wall=start_wall, derived=d)
                  for (cfg, track, _), (ue, tracker, grids), d in zip(members, served, derived))

@@ -260,11 +260,12 @@ class LinearFocus(BeamSchedule):
         # the usual schedule (a policy's Python ints and finite floats) passes this test; the full checks
         # below convert and name a bad field (they cost ~6 us, a slot builds one schedule)
         st, ev, tti = self.start, self.every, self.tti
-        if (type(st) is int and 0 <= st < 2**63 and type(ev) is int and 1 <= ev < 2**63 and type(tti) is float
+        if (type(st) is int and -2**62 <= st < 2**62 and type(ev) is int and 1 <= ev < 2**63 and type(tti) is float
                 and 0.0 < tti < math.inf and _finite_floats(self.x0, self.y0, self.vx, self.vy)):
             return
         set_ = object.__setattr__
-        set_(self, "start", check_int("start", self.start, ge=0))
+        # start may precede the run's TTI 0: a prediction from a track handed over by another BS
+        set_(self, "start", check_int("start", self.start, ge=-2**62, le=2**62))
         for name in ("x0", "y0", "vx", "vy"):
             set_(self, name, check_scalar(name, getattr(self, name)))
         set_(self, "tti", check_scalar("tti", self.tti, gt=0.0))

@@ -1,0 +1,604 @@
+"""Several DMA base stations along a UE's track, one serving at a time, and the handover between them
+(chapter Sec. 6: "multi-BS coordination for joint near-field beam tracking ... and handover decisions
+across overlapping near-field regions").
+
+**The model.** A UE follows a :class:`~nfsim.sim.mobility.WorldTrack` through a
+:class:`~nfsim.physics.Deployment`. One site serves it at a time, with the link's tracking scheme
+(any registered one) in that site's own frame, where the chapter's formulas hold. A **service
+segment**, from the TTI a site starts serving to the TTI it stops, is a single link
+(:func:`~nfsim.sim.engine.simulate`) on the site-local track from that TTI on. The simulator is
+causal, so a segment run further than its end gives, up to the end, exactly the tables an online run
+would: a handover policy reads a segment's tables (its estimates, its SNR) to decide where it ends,
+and the segment is cut there. Segment 0 draws from the run's seed as :func:`simulate` does (a
+one-site deployment is the single link, bit for bit); segment i > 0 from its own child seed.
+
+Between two segments the UE has no link for the handover's **interruption** (its TTIs count with
+gain 0 and no rate); the next site's tracker then starts with two exactly known positions (its beam
+acquisition is inside the interruption), or, after a sensing-aided handover, from the source's last
+two estimates, sent over the inter-BS link and turned into its frame, with a sweep centred on its
+prediction at once (:func:`simulate`'s ``start``).
+
+**Handover policies** (a registry like the schemes: :func:`register_handover`):
+
+- ``genie``: the site with the best SNR (its best beam, :meth:`Deployment.snr_db`) at every TTI, no
+  interruption: the bound. A segment lasts at least ``initial_gap_ttis + 2`` TTIs (a run's minimum).
+- ``a3``: the 3GPP baseline. Every ``ssb_period_ms`` the UE measures each site's RSRP, the SNR of the
+  best beam of that site's SSB codebook (the ``nr`` scheme's P-1, :func:`ssb_codebook`) at its true
+  position plus a Gaussian error of ``rsrp_error_db``; layer-3 filtering and event A3
+  (:mod:`nfsim.algorithms.handover`); the report and the handover preparation over the inter-BS link
+  (request and acknowledgement: 2 ``latency_ms``), then the command: a handover failure if the
+  serving SNR is below ``qout_db`` then, else the interruption. Radio link failure (in-sync above
+  ``qin_db``, out-of-sync below ``qout_db``, every ``indication_ms``; T310, N310, N311) re-establishes
+  the link at the best site after ``reestablishment_ms``; so does leaving the serving site's area.
+- ``sensing``: sensing-aided. At each estimation slot of the serving tracker (every
+  ``indication_ms`` for a scheme that knows the position), the estimate is taken to the world frame and the SNR every site would give there with its best beam is compared: a site
+  better than the serving one by ``hysteresis_db`` gets the track over the inter-BS link (one
+  ``latency_ms`` after the slot's beam applies) and serves after the interruption, starting from
+  the track. Radio link failure as for ``a3``.
+
+**Interruption defaults** follow the structure of TS 38.133 Sec. 6.1.1.2.2 (NR FR1 handover to a
+known cell): T_interrupt = T_IU + T_processing + T_delta + T_margin, taken here as 10 ms (the next
+PRACH occasion of a 10 ms PRACH period), 20 ms, 20 ms (fine timing and the target's SSB beam: one
+SSB period) and 2 ms: 52 ms for ``a3``; ``sensing`` skips the target's beam acquisition (T_delta:
+the beam comes with the track): 32 ms; ``genie`` 0. Re-establishment after a failure: 200 ms (the
+order of TS 38.133 Sec. 6.2.1's RRC re-establishment delay). Each is a parameter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Callable
+
+import numpy as np
+
+from .._validate import NfsimTypeError, NfsimValueError, check_keys, check_scalar, short_repr
+from ..algorithms.handover import A3Params, A3Trigger, RadioLinkMonitor, RLFParams, l3_filter, ms_to_ticks, ping_pongs
+from ..algorithms.tracking import Fix, get_scheme
+from ..algorithms.tracking.nr import NRParams, ssb_codebook
+from ..physics import Deployment, PlaneWaveBank
+from ..physics.fmath import vlog10, vlog2, vpow
+from .config import LinkConfig
+from .engine import make_trajectory, seed_label, simulate
+from .mobility import CORRIDOR_TRACKS, WorldTrack, corridor_track, sampled_trajectory
+from .streams import run_streams
+
+__all__ = ["HandoverParams", "MultiBSConfig", "MultiBSResult", "simulate_multi_bs", "register_handover",
+           "unregister_handover", "get_handover", "handover_names", "HANDOVER_EVENTS"]
+
+HANDOVER_EVENTS = ("handover", "failure", "rlf", "coverage")  # how a segment ends (the events table's kind)
+_FLOOR_DB = -50.0  # the RSRP [dB] of a site that does not serve the UE (filtered RSRPs stay finite)
+_DEFAULT_INTERRUPTION_MS = {"genie": 0.0, "a3": 52.0, "sensing": 32.0}
+
+
+@dataclass(frozen=True)
+class HandoverParams:
+    """How the UE is handed from site to site (module docstring), 3GPP's names where it has them.
+
+    Parameters
+    ----------
+    policy : str
+        A registered handover policy: ``genie``, ``a3``, ``sensing`` or one of :func:`register_handover`.
+    interruption_ms : float or None
+        No link from the handover to the target's first TTI; None: the policy's default (module docstring).
+    latency_ms : float
+        The inter-BS link's one-way latency (default 1 ms).
+    hysteresis_db : float
+        ``sensing``: the margin by which a site must beat the serving one (default 3 dB).
+    a3 : A3Params
+        Event A3 and its layer-3 filter (default: a3-Offset 3 dB, hysteresis 1 dB, timeToTrigger 160 ms, fc4).
+    rlf : RLFParams
+        T310 / N310 / N311 (default 1000 ms, n1, n1).
+    ssb_period_ms : float
+        ``a3``: the period of the SSB measurements (default 20 ms).
+    rsrp_error_db : float
+        ``a3``: the standard deviation of each RSRP measurement's error [dB] (default 0).
+    qout_db, qin_db : float
+        The SNRs [dB] below which an indication is out-of-sync and above which it is in-sync (default -8 and
+        -6 dB, the hypothetical PDCCH's 10 % and 2 % BLER of TS 38.133 Sec. 8.1).
+    indication_ms : float
+        The period of the in-sync / out-of-sync indications (default 10 ms).
+    reestablishment_ms : float
+        No link after a radio link failure, a handover failure or leaving the serving site's area (200 ms).
+    """
+
+    policy: str = "sensing"
+    interruption_ms: float | None = None
+    latency_ms: float = 1.0
+    hysteresis_db: float = 3.0
+    a3: A3Params = field(default_factory=A3Params)
+    rlf: RLFParams = field(default_factory=RLFParams)
+    ssb_period_ms: float = 20.0
+    rsrp_error_db: float = 0.0
+    qout_db: float = -8.0
+    qin_db: float = -6.0
+    indication_ms: float = 10.0
+    reestablishment_ms: float = 200.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if not isinstance(self.policy, str) or self.policy not in _POLICIES:
+            raise NfsimValueError(f"'policy' must be one of {', '.join(handover_names())} (got {short_repr(self.policy)})")
+        if self.interruption_ms is not None:
+            set_(self, "interruption_ms", check_scalar("interruption_ms", self.interruption_ms, ge=0.0, le=1e6))
+        set_(self, "latency_ms", check_scalar("latency_ms", self.latency_ms, ge=0.0, le=1e4))
+        set_(self, "hysteresis_db", check_scalar("hysteresis_db", self.hysteresis_db, ge=0.0, le=60.0))
+        for name, cls in (("a3", A3Params), ("rlf", RLFParams)):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                value = cls(**value)
+            if not isinstance(value, cls):
+                raise NfsimTypeError(f"'{name}' must be an {cls.__name__} or a dict of its fields (got {short_repr(value)})")
+            set_(self, name, value)
+        set_(self, "ssb_period_ms", check_scalar("ssb_period_ms", self.ssb_period_ms, gt=0.0, le=1e4))
+        set_(self, "rsrp_error_db", check_scalar("rsrp_error_db", self.rsrp_error_db, ge=0.0, le=60.0))
+        set_(self, "qout_db", check_scalar("qout_db", self.qout_db, ge=-60.0, le=60.0))
+        set_(self, "qin_db", check_scalar("qin_db", self.qin_db, ge=self.qout_db, le=60.0))
+        set_(self, "indication_ms", check_scalar("indication_ms", self.indication_ms, gt=0.0, le=1e4))
+        set_(self, "reestablishment_ms", check_scalar("reestablishment_ms", self.reestablishment_ms, ge=0.0, le=1e6))
+
+    @property
+    def interruption(self) -> float:
+        """The handover's interruption [ms]: the given one or the policy's default."""
+        if self.interruption_ms is not None:
+            return self.interruption_ms
+        return _DEFAULT_INTERRUPTION_MS.get(self.policy, _POLICIES[self.policy].interruption_ms)
+
+
+@dataclass(frozen=True)
+class MultiBSConfig:
+    """A UE crossing the cells of a deployment (module docstring).
+
+    Parameters
+    ----------
+    link : LinkConfig
+        The tracking scheme and every per-link setting (each site's tracker runs it in its frame); its
+        ``speed`` is the UE's along the track, ``dma`` the sites' where a layout names none. ``duration``
+        caps the run.
+    deployment : Deployment
+        The sites (default: a corridor of 4, 20 m apart).
+    handover : HandoverParams
+    track : str
+        ``straight`` or ``bezier`` along the corridor (:func:`corridor_track`); a one-site deployment also
+        takes ``link``: the link's own track, in the site's frame (the single link itself).
+    lane, margin, wiggle : float
+        :func:`corridor_track`'s: metres in front of the sites, before the first and past the last, and a
+        Bezier track's spread about the lane.
+    """
+
+    link: LinkConfig = field(default_factory=lambda: LinkConfig(trajectory="straight"))
+    deployment: Deployment = field(default_factory=lambda: Deployment.corridor(4, 20.0))
+    handover: HandoverParams = field(default_factory=HandoverParams)
+    track: str = "straight"
+    lane: float = 10.0
+    margin: float = 10.0
+    wiggle: float = 3.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if isinstance(self.link, dict):
+            set_(self, "link", LinkConfig.from_dict(self.link))
+        if not isinstance(self.link, LinkConfig):
+            raise NfsimTypeError(f"'link' must be a LinkConfig (got {short_repr(self.link)})")
+        if isinstance(self.deployment, dict):
+            set_(self, "deployment", Deployment.from_dict(self.deployment, dma=self.link.dma))
+        if not isinstance(self.deployment, Deployment):
+            raise NfsimTypeError(f"'deployment' must be a Deployment (got {short_repr(self.deployment)})")
+        if isinstance(self.handover, dict):
+            set_(self, "handover", HandoverParams(**self.handover))
+        if not isinstance(self.handover, HandoverParams):
+            raise NfsimTypeError(f"'handover' must be a HandoverParams (got {short_repr(self.handover)})")
+        kinds = CORRIDOR_TRACKS + (("link",) if len(self.deployment) == 1 else ())
+        if self.track not in kinds:
+            raise NfsimValueError(f"'track' must be one of {', '.join(kinds)} (got {short_repr(self.track)})")
+        set_(self, "lane", check_scalar("lane", self.lane, gt=0.0))
+        set_(self, "margin", check_scalar("margin", self.margin, ge=0.0))
+        set_(self, "wiggle", check_scalar("wiggle", self.wiggle, ge=0.0, lt=self.lane))
+
+    @classmethod
+    def from_dict(cls, spec: dict) -> "MultiBSConfig":
+        """From a scenario's tables: ``link`` (LinkConfig fields), ``deployment`` (:meth:`Deployment.from_dict`),
+        ``handover`` (HandoverParams fields, ``a3`` and ``rlf`` as tables) and the track's keys."""
+        check_keys("multi_bs key", spec, {f.name for f in fields(cls)})
+        return cls(**spec)
+
+
+@dataclass(frozen=True)
+class _Policy:
+    name: str
+    decide: Callable  # (context, site, a, b, segment) -> (end TTI, kind, target) or None
+    interruption_ms: float
+    transfers_track: bool
+    description: str
+
+
+_POLICIES: dict[str, _Policy] = {}
+
+
+def register_handover(name: str, decide: Callable, *, interruption_ms: float = 0.0, transfers_track: bool = False,
+                      description: str = "") -> None:
+    """Register a handover policy under ``name``.
+
+    ``decide(ctx, site, a, b, segment)``: site ``site`` serves from TTI ``a``; ``segment`` is its single-link
+    run (:class:`~nfsim.sim.results.RunResult`) over TTIs ``a .. b`` (``b``: the last TTI the site can
+    serve); returns ``(end, kind, target)`` (the site serves TTIs ``a .. end - 1``; ``kind`` one of
+    :data:`HANDOVER_EVENTS`; ``target`` the next site, or None for the best one after a failure) or None
+    (it serves up to ``b``). ``ctx``: the run's :class:`_Context`. ``interruption_ms``: the default
+    interruption; ``transfers_track``: the target starts from the source's last two estimates.
+    """
+    if not isinstance(name, str) or not name.isidentifier():
+        raise NfsimValueError(f"'name' must be an identifier (got {short_repr(name)})")
+    if name in _POLICIES:
+        raise NfsimValueError(f"'name' must not be registered already (got {name!r})")
+    if not callable(decide):
+        raise NfsimTypeError(f"'decide' must be callable (got {short_repr(decide)})")
+    _POLICIES[name] = _Policy(name, decide, check_scalar("interruption_ms", interruption_ms, ge=0.0),
+                              bool(transfers_track), description)
+
+
+def get_handover(name: str) -> _Policy:
+    if name not in _POLICIES:
+        raise NfsimValueError(f"'policy' must be one of {', '.join(handover_names())} (got {short_repr(name)})")
+    return _POLICIES[name]
+
+
+def handover_names() -> tuple[str, ...]:
+    return tuple(_POLICIES)
+
+
+def unregister_handover(name: str) -> None:
+    """Remove a registered policy (the built-in ones stay)."""
+    if name in _DEFAULT_INTERRUPTION_MS:
+        raise NfsimValueError(f"'name' must not be a built-in policy (got {name!r})")
+    _POLICIES.pop(name, None)
+
+
+# ---------------------------------------------------------------------------------------------
+# the run's context: the track in every site's frame, per TTI
+
+
+@dataclass
+class _Context:
+    config: MultiBSConfig
+    n: int  # TTIs of the run
+    tti: float
+    x: np.ndarray  # world position per TTI
+    y: np.ndarray
+    r: np.ndarray  # (sites, n) each site's polar view
+    phi: np.ndarray
+    served: np.ndarray  # (sites, n) bool
+    best_db: np.ndarray  # (sites, n) SNR with each site's best beam, -inf where it does not serve
+    rng: np.random.Generator  # the handover's own draws (RSRP errors)
+    _rsrp: np.ndarray | None = None
+
+    def ticks(self, ms: float) -> int:
+        return ms_to_ticks(ms, self.tti)
+
+    def best_site(self, k: int) -> int:
+        return int(np.argmax(self.best_db[:, k]))
+
+    def filtered_rsrp(self) -> tuple[np.ndarray, np.ndarray]:
+        """(occasion TTIs, layer-3 filtered RSRP [dB] per site and occasion) of every site's SSB beams."""
+        if self._rsrp is None:
+            hp = self.config.handover
+            period = max(1, self.ticks(hp.ssb_period_ms))
+            ks = np.arange(0, self.n, period)
+            raw = np.full((len(self.config.deployment), ks.size), _FLOOR_DB)
+            nr = NRParams()
+            for i, site in enumerate(self.config.deployment.sites):
+                cb = ssb_codebook(site.dma, nr)
+                bank = PlaneWaveBank(site.dma, cb.active)
+                for j, k in enumerate(ks):
+                    if self.served[i, k]:
+                        g = float(np.max(bank.gains(float(self.r[i, k]), float(self.phi[i, k]), cb.ux, cb.uz)))
+                        raw[i, j] = max(float(self.best_db[i, k]) + 10 * float(vlog10(max(g, 1e-30))), _FLOOR_DB)
+            if hp.rsrp_error_db > 0:
+                raw = raw + hp.rsrp_error_db * self.rng.standard_normal(raw.shape)
+            a = 1.0 / 2.0 ** (hp.a3.filter_coefficient / 4.0)
+            self._rsrp = (ks, np.vstack([l3_filter(row, a) for row in raw]))
+        return self._rsrp
+
+
+def _rlf_end(ctx: _Context, a: int, seg) -> int | None:
+    """The TTI of the first radio link failure of a segment (indications on its SNR), or None."""
+    hp = ctx.config.handover
+    monitor = RadioLinkMonitor(hp.rlf, tti=ctx.tti)
+    step = max(1, ctx.ticks(hp.indication_ms))
+    snr = np.asarray(seg.tti["snr_db"])
+    for j in range(0, snr.size, step):
+        s = float(snr[j])
+        if s > hp.qout_db and s <= hp.qin_db:
+            continue  # neither indication
+        failed = monitor.indicate(a + j, s > hp.qin_db)
+        if failed is not None:
+            return failed
+    expiry = monitor.expiry()
+    return expiry if expiry is not None and expiry < a + snr.size else None
+
+
+def _first(*ends):
+    """The earliest of (end, kind, target) candidates (None skipped)."""
+    ends = [e for e in ends if e is not None]
+    return min(ends, key=lambda e: e[0]) if ends else None
+
+
+def _decide_genie(ctx: _Context, site: int, a: int, b: int, seg):
+    best = np.argmax(ctx.best_db[:, a:b + 1], axis=0)
+    lo = a + ctx.config.link.initial_gap_ttis + 2  # a segment's minimum
+    away = np.flatnonzero(best[max(0, lo - a):] != site)
+    if away.size == 0:
+        return None
+    end = max(lo, a) + int(away[0])
+    return end, "handover", int(best[end - a])
+
+
+def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
+    hp = ctx.config.handover
+    ks, filtered = ctx.filtered_rsrp()
+    trigger = A3Trigger(hp.a3, tti=ctx.tti, n_cells=filtered.shape[0])
+    snr = np.asarray(seg.tti["snr_db"])
+    prep = 2 * ctx.ticks(hp.latency_ms)
+    lo = a + ctx.config.link.initial_gap_ttis + 2
+    ho = None
+    for j in np.flatnonzero((ks >= a) & (ks <= b)):
+        target = trigger.step(int(ks[j]), filtered[:, j], site)
+        if target is not None:
+            command = max(int(ks[j]) + prep, lo)
+            if command > b:
+                break
+            failed = float(snr[command - a]) < hp.qout_db  # the command does not reach the UE
+            ho = (command, "failure" if failed else "handover", None if failed else target)
+            break
+    rlf = _rlf_end(ctx, a, seg)
+    return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
+
+
+def _decide_sensing(ctx: _Context, site: int, a: int, b: int, seg):
+    hp = ctx.config.handover
+    dep = ctx.config.deployment
+    slots = seg.slots
+    trig = np.asarray(slots["trigger"])
+    est = np.flatnonzero(trig != "initial")
+    lo = a + ctx.config.link.initial_gap_ttis + 2
+    ho = None
+    if not get_scheme(ctx.config.link.scheme).estimates:  # a tracker that knows the position (genie): every 10 ms
+        applied = np.arange(0, b - a + 1, max(1, ctx.ticks(hp.indication_ms)))
+        x, y = ctx.x[a + applied], ctx.y[a + applied]
+        est = applied
+    elif est.size:
+        applied = np.asarray(slots["applied_tti"])[est]
+        x, y = dep.sites[site].from_polar(np.asarray(slots["r_hat_m"])[est], np.asarray(slots["phi_hat_rad"])[est])
+    if est.size:
+        snr = dep.snr_db(x, y, tx_power_dbm=ctx.config.link.dl_power_dbm, noise_dbm=ctx.config.link.noise_dbm)
+        others = snr.copy()
+        others[site] = -np.inf
+        better = np.flatnonzero(np.max(others, axis=0) > snr[site] + hp.hysteresis_db)
+        if better.size:
+            j = int(better[0])
+            end = max(a + int(applied[j]) + ctx.ticks(hp.latency_ms), lo)
+            if end <= b:
+                ho = (end, "handover", int(np.argmax(others[:, j])))
+    rlf = _rlf_end(ctx, a, seg)
+    return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
+
+
+register_handover("genie", _decide_genie, description="the best site at every TTI, no interruption (the bound)")
+register_handover("a3", _decide_a3, interruption_ms=52.0,
+                  description="3GPP: L3-filtered SSB RSRP, event A3 with timeToTrigger, RLF by T310/N310/N311")
+register_handover("sensing", _decide_sensing, interruption_ms=32.0, transfers_track=True,
+                  description="sensing-aided: the tracker's estimates decide, the target receives the track")
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+
+
+@dataclass(frozen=True)
+class MultiBSResult:
+    """One UE's run across the sites: ``tti`` (per TTI), ``events`` (how each segment ended), ``segments``
+    (each site's single-link :class:`~nfsim.sim.results.RunResult` as it ran, up to its end), ``summary``.
+
+    ``tti`` columns: time_s, tti, x_m, y_m (world), serving (site, -1 while interrupted), gain (G/G_opt of
+    the serving site's beam, 0 while interrupted), snr_db (-inf while interrupted), best_snr_db (the best
+    site's with its best beam), pilot, segment. ``events``: tti, kind (:data:`HANDOVER_EVENTS`), source,
+    target, resumes_tti (the target's first TTI), ping_pong.
+    """
+
+    config: MultiBSConfig
+    seed: object
+    tti: dict
+    events: dict
+    segments: tuple
+    summary: dict
+
+
+def _segment_link(config: MultiBSConfig, site, a: int) -> LinkConfig:
+    link = config.link
+    shift = a * link.tti
+    blockages = tuple((s - shift, d) for s, d in link.blockages if s + d > shift)
+    return link.replace(dma=site.dma, duration=None, blockages=tuple((max(s, 0.0), d + min(s, 0.0))
+                                                                     for s, d in blockages))
+
+
+def _child_seed(seed, i: int):
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (0x6D42, i))
+
+
+def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, track: WorldTrack | None = None
+                      ) -> MultiBSResult:
+    """Simulate one UE crossing a deployment's cells, with handover (the model: module docstring).
+
+    Parameters
+    ----------
+    config : MultiBSConfig or dict, optional
+    seed : int or numpy.random.SeedSequence
+    track : WorldTrack, optional
+        The UE's track instead of the one ``config`` describes (refused where no site serves a point).
+
+    Returns
+    -------
+    MultiBSResult
+    """
+    if config is None:
+        config = MultiBSConfig()
+    elif isinstance(config, dict):
+        config = MultiBSConfig.from_dict(config)
+    elif not isinstance(config, MultiBSConfig):
+        raise NfsimTypeError(f"'config' must be a MultiBSConfig or a dict (got {type(config).__name__})")
+    dep, link, hp = config.deployment, config.link, config.handover
+    streams = run_streams(seed)
+    if track is None and config.track == "link":
+        # one site: the link's own track in its frame, drawn as simulate draws it
+        own = make_trajectory(link, streams["trajectory"])
+        ts = np.arange(math.floor(own.duration / link.tti + 1e-9) + 1) * link.tti
+        track = WorldTrack(ts, *dep.sites[0].to_world(*own.position(ts)), name=own.name)
+    elif track is None:
+        track = corridor_track(dep, speed=link.speed, lane=config.lane, margin=config.margin, kind=config.track,
+                               rng=streams["trajectory"], wiggle=config.wiggle)
+    elif not isinstance(track, WorldTrack):
+        raise NfsimTypeError(f"'track' must be a WorldTrack (got {short_repr(track)})")
+    duration = track.duration if link.duration is None else min(link.duration, track.duration)
+    n = math.floor(duration / link.tti + 1e-9) + 1
+    t = np.arange(n) * link.tti
+    x, y = track.position(t)
+    dep.check_track(x, y, name="track")
+    r, phi = dep.polar(x, y)
+    ctx = _Context(config, n, link.tti, x, y, r, phi, dep.serves(x, y),
+                   dep.snr_db(x, y, tx_power_dbm=link.dl_power_dbm, noise_dbm=link.noise_dbm),
+                   np.random.default_rng(_child_seed(seed, 0)))
+    policy = get_handover(hp.policy)
+    interruption = ctx.ticks(hp.interruption)
+    reestablish = ctx.ticks(hp.reestablishment_ms)
+    minimum = link.initial_gap_ttis + 2
+
+    serving = np.full(n, -1, dtype=np.int64)
+    gain = np.zeros(n)
+    snr = np.full(n, -np.inf)
+    pilot = np.zeros(n, dtype=bool)
+    segment_of = np.full(n, -1, dtype=np.int64)
+    events = {"tti": [], "kind": [], "source": [], "target": [], "resumes_tti": []}
+    segments = []
+    overhead_ttis = 0.0
+    a, site, start = 0, ctx.best_site(0), None
+    while a < n:
+        stretch = np.flatnonzero(~ctx.served[site, a:])
+        b = a + (int(stretch[0]) - 1 if stretch.size else n - 1 - a)
+        if b - a + 1 < minimum:  # too short a stay to track: no link until the best site can serve
+            nxt = a + max(1, b - a + 1)
+            a, site, start = nxt, (ctx.best_site(nxt) if nxt < n else site), None
+            continue
+        seg_link = _segment_link(config, dep.sites[site], a)
+        if a == 0 and config.track == "link":
+            run = simulate(seg_link.replace(duration=link.duration), seed)  # the single link itself
+        else:
+            local = sampled_trajectory(t[a:b + 1] - t[a], *dep.sites[site].to_local(x[a:b + 1], y[a:b + 1]),
+                                       name=track.name)
+            run = simulate(seg_link, seed if not segments else _child_seed(seed, len(segments) + 1),
+                           trajectory=local, start=start, keep_grids=False)
+        decision = policy.decide(ctx, site, a, b, run)
+        if decision is None and b < n - 1:
+            decision = (b + 1, "coverage", None)  # the UE leaves the site's area
+        end = n if decision is None else int(decision[0])
+        m = end - a
+        seg_gain = np.asarray(run.tti["gain"])[:m]
+        serving[a:end] = site
+        gain[a:end] = seg_gain
+        snr[a:end] = np.asarray(run.tti["snr_db"])[:m]
+        pilot[a:end] = np.asarray(run.tti["pilot"])[:m]
+        segment_of[a:end] = len(segments)
+        overhead_ttis += _segment_overhead(run, m) * m
+        segments.append(_cut(run, m))
+        if decision is None:
+            break
+        _, kind, target = decision
+        if kind == "handover":
+            resumes = end + interruption
+            nxt = int(target)
+        else:  # a failure: re-establishment at the best site
+            resumes = end + reestablish
+            nxt = ctx.best_site(min(resumes, n - 1))
+        start = None
+        if kind == "handover" and policy.transfers_track:
+            start = _transfer(dep, site, nxt, run, m, a, resumes)
+        events["tti"].append(end)
+        events["kind"].append(kind)
+        events["source"].append(site)
+        events["target"].append(nxt)
+        events["resumes_tti"].append(resumes)
+        a, site = resumes, nxt
+
+    return _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis)
+
+
+def _segment_overhead(run, m: int) -> float:
+    """The pilot overhead of a segment's first ``m`` TTIs (its estimation slots' air time in them, and its refocuses)."""
+    slots = run.slots
+    trig = np.asarray(slots["trigger"])
+    inside = (trig != "initial") & (np.asarray(slots["tti"]) < m)
+    air = float(np.asarray(slots["air_time_s"])[inside].sum())
+    refocus = int(np.asarray(run.tti["refocus"])[:m].sum()) * run.config.reconfiguration_time
+    return (air + refocus) / (m * run.config.tti)
+
+
+def _cut(run, m: int) -> dict:
+    """A segment's tables up to its end (TTIs 0 .. m - 1 of its run)."""
+    tti = {k: np.asarray(v)[:m] for k, v in run.tti.items()}
+    keep = np.asarray(run.slots["tti"]) < m
+    slots = {k: np.asarray(v)[keep] for k, v in run.slots.items()}
+    return {"tti": tti, "slots": slots, "scheme": run.config.scheme}
+
+
+def _transfer(dep: Deployment, source: int, target: int, run, m: int, a: int, resumes: int):
+    """The source's last two estimates before its end (TTI ``a + m``), in the target's frame, at TTIs relative
+    to the target's first one (``resumes``), or None if the source has fewer than two."""
+    slots = run.slots
+    ks = np.asarray(slots["tti"])
+    keep = np.flatnonzero(ks < m)[-2:]
+    if keep.size < 2:
+        return None
+    fixes = []
+    for j in keep:
+        wx, wy = dep.sites[source].from_polar(float(slots["r_hat_m"][j]), float(slots["phi_hat_rad"][j]))
+        rr, pp = dep.sites[target].polar(wx, wy)
+        pp = min(max(float(pp), 1e-6), math.pi - 1e-6)  # an estimate just behind the target's array: its edge
+        fixes.append(Fix(float(rr), pp, int(a + ks[j] - resumes)))
+    return fixes[0], fixes[1]
+
+
+def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis):
+    n, tti = ctx.n, ctx.tti
+    ev = {k: np.asarray(v, dtype=np.int64 if k != "kind" else object) for k, v in events.items()}
+    handover = ev["kind"] == "handover"
+    pp = np.zeros(ev["tti"].size, dtype=bool)
+    if handover.any():
+        idx = np.flatnonzero(handover)
+        pp[idx] = ping_pongs(ev["tti"][idx], ev["source"][idx], ev["target"][idx], tti=tti)
+    ev["ping_pong"] = pp
+    linked = serving >= 0
+    rate = np.where(linked, vlog2(1.0 + vpow(10.0, np.where(linked, snr, 0.0) / 10.0)), 0.0)
+    overhead = overhead_ttis / n
+    duration = n * tti
+    n_ho = int(handover.sum())
+    best = np.max(ctx.best_db, axis=0)
+    summary = dict(
+        scheme=config.link.scheme, handover=config.handover.policy, seed=seed_label(seed), n_sites=len(config.deployment),
+        duration_s=duration, n_tti=n, n_handovers=n_ho, handovers_per_s=n_ho / duration,
+        n_ping_pongs=int(pp.sum()), ping_pong_rate=float(pp.sum() / n_ho) if n_ho else 0.0,
+        n_handover_failures=int((ev["kind"] == "failure").sum()), n_rlf=int((ev["kind"] == "rlf").sum()),
+        n_coverage_losses=int((ev["kind"] == "coverage").sum()),
+        interruption_s=float((~linked).sum() * tti), interruption_share=float((~linked).mean()),
+        mean_gain=float(gain.mean()), p05_gain=float(np.percentile(gain, 5)),
+        pilot_overhead=overhead, spectral_efficiency=float((1.0 - overhead) * rate.mean()) if n else 0.0,
+        genie_spectral_efficiency=float(vlog2(1.0 + vpow(10.0, best / 10.0)).mean()),
+        mean_position_error_m=_position_error(segments),
+    )
+    table = dict(time_s=np.arange(n) * tti, tti=np.arange(n), x_m=ctx.x, y_m=ctx.y, serving=serving, gain=gain,
+                 snr_db=snr, best_snr_db=best, pilot=pilot, segment=segment_of)
+    return MultiBSResult(config, summary["seed"], table, ev, tuple(segments), summary)
+
+
+def _position_error(segments) -> float:
+    errs = [np.asarray(s["slots"]["position_error_m"])[np.asarray(s["slots"]["trigger"]) != "initial"] for s in segments]
+    errs = np.concatenate(errs) if errs else np.array([])
+    return float(errs.mean()) if errs.size else float("nan")

@@ -1,0 +1,180 @@
+"""Several base stations and the handover between them (nfsim.sim.multi_bs): planted crossings, A3's time to
+trigger, radio link failure, ping-pongs, the one-site deployment as the single link, every scheme under every
+policy, and bad input refused in one line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import nfsim
+from nfsim.algorithms.handover import ms_to_ticks
+from nfsim.algorithms.tracking import Fix
+from nfsim.physics import Deployment, Site
+from nfsim.sim import multi_bs
+from nfsim.sim.mobility import WorldTrack
+from nfsim.sim.multi_bs import HandoverParams, MultiBSConfig, simulate_multi_bs
+
+TTI = 0.5e-3
+
+
+def _corridor(n=2, spacing=20.0, *, scheme="adaptive", speed=10.0, policy="sensing", **handover):
+    return MultiBSConfig(link=nfsim.LinkConfig(scheme=scheme, speed=speed), deployment=Deployment.corridor(n, spacing),
+                         handover=HandoverParams(policy=policy, **handover))
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "predictive", "nr"])
+def test_a_one_site_deployment_is_the_single_link_bit_for_bit(scheme):
+    link = nfsim.LinkConfig(scheme=scheme, r0=12.0, duration=0.4)
+    single = nfsim.simulate(link, 7)
+    multi = simulate_multi_bs(MultiBSConfig(link=link, deployment=Deployment.single(link.dma), track="link"), 7)
+    assert multi.events["tti"].size == 0
+    (segment,) = multi.segments
+    for column in ("gain", "snr_db", "pilot", "r_m", "phi_rad"):
+        np.testing.assert_array_equal(segment["tti"][column], np.asarray(single.tti[column]), err_msg=column)
+    np.testing.assert_array_equal(multi.tti["gain"], np.asarray(single.tti["gain"]))
+    np.testing.assert_array_equal(multi.tti["snr_db"], np.asarray(single.tti["snr_db"]))
+    for column in ("tti", "r_hat_m", "phi_hat_rad", "pilots_used"):
+        np.testing.assert_array_equal(segment["slots"][column], np.asarray(single.slots[column]), err_msg=column)
+    assert multi.summary["mean_gain"] == single.summary["mean_gain"]
+    assert multi.summary["pilot_overhead"] == pytest.approx(single.summary["pilot_overhead"], rel=1e-12)
+    assert multi.summary["spectral_efficiency"] == pytest.approx(single.summary["spectral_efficiency"], rel=1e-12)
+
+
+def test_genie_hands_over_at_the_planted_midpoints():
+    # sites at x = 0, 20, 40 facing a lane 10 m in front; the UE from x = -10 at 10 m/s: equidistant from two
+    # sites (the same DMA: the same SNR) at x = 10 and 30, t = 2 and 4 s, TTIs 4000 and 8000; the tie goes
+    # to the lower index, so the next site serves from TTI 4001 and 8001
+    res = simulate_multi_bs(_corridor(3, policy="genie"), 0)
+    assert res.events["tti"].tolist() == [4001, 8001]
+    assert res.events["source"].tolist() == [0, 1] and res.events["target"].tolist() == [1, 2]
+    assert res.events["resumes_tti"].tolist() == [4001, 8001]  # no interruption
+    assert (res.tti["serving"] >= 0).all()
+    x = res.tti["x_m"]
+    assert x[4000] == pytest.approx(10.0, abs=1e-9) and x[8000] == pytest.approx(30.0, abs=1e-9)
+    assert res.summary["n_handovers"] == 2 and res.summary["ping_pong_rate"] == 0.0
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "predictive"])
+def test_sensing_hands_over_once_between_two_sites_near_the_crossing_with_the_track(scheme):
+    res = simulate_multi_bs(_corridor(2, scheme=scheme, hysteresis_db=0.0), 3)
+    assert res.events["kind"].tolist() == ["handover"]
+    (end,) = res.events["tti"]
+    crossing = 4000  # x = 10 m, equidistant
+    seg0 = res.segments[0]["slots"]
+    est = seg0["trigger"] != "initial"
+    gap = int(np.max(np.diff(seg0["tti"][est])))  # the tracker's longest interval between slots
+    assert crossing - 2 * gap <= end <= crossing + 2 * gap + ms_to_ticks(1.0, TTI), (end, gap)
+    # the target starts from the transferred track (not the true position) with a sweep at once
+    seg1 = res.segments[1]["slots"]
+    assert seg1["trigger"][0] == "initial" and seg1["position_error_m"][0] > 0.0
+    assert seg1["tti"][1] == 1 and seg1["trigger"][1] == "scheduled"
+    (resumes,) = res.events["resumes_tti"]
+    assert resumes - end == ms_to_ticks(32.0, TTI)
+    assert (res.tti["serving"][end:resumes] == -1).all() and (res.tti["gain"][end:resumes] == 0.0).all()
+
+
+def test_a3_fires_time_to_trigger_after_the_planted_crossing(monkeypatch):
+    # planted filtered RSRPs: site 1 exceeds site 0 by more than offset + hysteresis (3 + 1 dB) from TTI 3000 on
+    ttt_ms, period = 320, 40
+
+    def planted(self):
+        ks = np.arange(0, self.n, period)
+        f = np.vstack([np.full(ks.size, 20.0), np.where(ks >= 3000, 24.5, 23.5)])
+        return ks, f
+
+    monkeypatch.setattr(multi_bs._Context, "filtered_rsrp", planted)
+    res = simulate_multi_bs(_corridor(2, policy="a3", a3=dict(time_to_trigger_ms=ttt_ms), latency_ms=2.0), 0)
+    ttt = ms_to_ticks(ttt_ms, TTI)
+    report = 3000 + ttt  # an occasion: 3000 + 640
+    assert report % period == 0
+    assert res.events["tti"].tolist()[0] == report + 2 * ms_to_ticks(2.0, TTI)
+    assert res.events["kind"].tolist()[0] == "handover" and res.events["target"].tolist()[0] == 1
+
+
+def test_a3_on_real_rsrps_hands_over_late_but_once():
+    res = simulate_multi_bs(_corridor(2, policy="a3"), 1)
+    assert res.events["kind"].tolist() == ["handover"]
+    assert res.events["tti"][0] > 4000  # the offset and hysteresis and timeToTrigger: after the crossing
+
+
+def test_radio_link_failure_after_n310_out_of_sync_and_t310(monkeypatch):
+    # a 60 dB blockage from 1.0 s to 1.3 s: out-of-sync indications every 10 ms (20 TTIs) from TTI 2000;
+    # n310 = 2: T310 starts at the second (2020), 200 ms (400 TTIs) later the radio link fails
+    cfg = _corridor(2, policy="a3", rlf=dict(t310_ms=200, n310=2))
+    link = cfg.link.replace(blockages=((1.0, 0.3),), blockage_loss_db=60.0)
+    res = simulate_multi_bs(MultiBSConfig(link=link, deployment=cfg.deployment, handover=cfg.handover), 2)
+    assert res.events["kind"][0] == "rlf" and res.events["tti"][0] == 2020 + 400
+    assert res.events["resumes_tti"][0] == 2420 + ms_to_ticks(200.0, TTI)
+    assert res.summary["n_rlf"] >= 1
+
+
+def test_a_planted_back_and_forth_counts_its_ping_pongs():
+    def bounce(ctx, site, a, b, segment):
+        end = a + 400  # 0.2 s a stay
+        return (end, "handover", 1 - site) if end <= b else None
+
+    multi_bs.register_handover("bounce", bounce)
+    try:
+        res = simulate_multi_bs(_corridor(2, policy="bounce", interruption_ms=0.0), 0)
+    finally:
+        multi_bs.unregister_handover("bounce")
+    kinds = res.events["kind"].tolist()
+    n = kinds.count("handover")
+    assert n >= 5
+    # every handover after the first returns to the site the previous one left, 0.2 s later
+    assert res.events["ping_pong"].tolist()[:n] == [False] + [True] * (n - 1)
+    assert res.summary["n_ping_pongs"] == n - 1
+
+
+@pytest.mark.parametrize("policy", ["genie", "a3", "sensing"])
+@pytest.mark.parametrize("scheme", nfsim.scheme_names())
+def test_every_scheme_runs_under_every_policy(scheme, policy):
+    res = simulate_multi_bs(_corridor(2, 15.0, scheme=scheme, speed=20.0, policy=policy), 4)
+    s = res.summary
+    assert s["n_handovers"] >= 1
+    for key in ("mean_gain", "p05_gain", "spectral_efficiency", "pilot_overhead", "interruption_s"):
+        assert math.isfinite(s[key]), (key, s[key])
+    assert np.isfinite(res.tti["gain"]).all() and (res.tti["gain"] >= 0).all()
+    assert s["spectral_efficiency"] <= s["genie_spectral_efficiency"] + 1e-9
+
+
+def test_the_handed_over_start_is_checked():
+    link = nfsim.LinkConfig(duration=0.05)
+    with pytest.raises(nfsim.NfsimValueError, match="first < second <= 0"):
+        nfsim.simulate(link, 0, start=(Fix(10.0, 1.5, -2), Fix(10.0, 1.5, 3)))
+    with pytest.raises(nfsim.NfsimValueError, match=r"'start\[0\]' must have a finite r > 0"):
+        nfsim.simulate(link, 0, start=(Fix(float("nan"), 1.5, -4), Fix(10.0, 1.5, -2)))
+    with pytest.raises(nfsim.NfsimTypeError, match="'start' must be two Fix"):
+        nfsim.simulate(link, 0, start=(1, 2))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(policy="nearest"), "'policy' must be one of genie, a3, sensing"),
+    (dict(hysteresis_db=float("nan")), "'hysteresis_db'"),
+    (dict(interruption_ms=-1.0), "'interruption_ms' must be >= 0"),
+    (dict(a3=dict(time_to_trigger_ms=33)), "TimeToTrigger"),
+    (dict(rlf=dict(n310=5)), "n310"),
+    (dict(qout_db=-6.0, qin_db=-8.0), "'qin_db' must be >= -6"),
+])
+def test_bad_handover_settings_are_refused_in_one_line(kwargs, match):
+    with pytest.raises((nfsim.NfsimValueError, nfsim.NfsimTypeError), match=match) as info:
+        HandoverParams(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_deployments_and_tracks_are_refused_in_one_line():
+    with pytest.raises(nfsim.NfsimValueError, match="'track' must be one of straight, bezier"):
+        MultiBSConfig(track="link")  # the link's own track needs one site
+    with pytest.raises(nfsim.NfsimValueError, match="must stand at least"):
+        Deployment((Site(), Site(x=0.01)))
+    behind = WorldTrack(np.array([0.0, 1.0]), np.array([0.0, 5.0]), np.array([-5.0, -5.0]))
+    with pytest.raises(nfsim.NfsimValueError, match="track") as info:
+        simulate_multi_bs(_corridor(2), 0, track=behind)
+    assert "\n" not in str(info.value)
+    with pytest.raises(nfsim.NfsimTypeError, match="unknown multi_bs key 'sites' "):
+        MultiBSConfig.from_dict({"handover": {}, "sites": 3})
+    with pytest.raises(nfsim.NfsimValueError, match="'name' must not be a built-in"):
+        multi_bs.unregister_handover("a3")
