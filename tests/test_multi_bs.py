@@ -178,3 +178,58 @@ def test_bad_deployments_and_tracks_are_refused_in_one_line():
         MultiBSConfig.from_dict({"handover": {}, "sites": 3})
     with pytest.raises(nfsim.NfsimValueError, match="'name' must not be a built-in"):
         multi_bs.unregister_handover("a3")
+
+
+def test_a_segment_run_to_its_horizon_equals_one_run_to_the_end_of_its_service():
+    """The policies' horizons (run a segment only as far as its decision needs) change no bit: runs are causal."""
+    for name, decide, transfers in (("a3_full", multi_bs._decide_a3, False), ("sensing_full", multi_bs._decide_sensing, True),
+                                    ("genie_full", multi_bs._decide_genie, False)):
+        multi_bs.register_handover(name, decide, transfers_track=transfers)
+    try:
+        for scheme in ("adaptive", "predictive", "nr"):
+            for policy in ("a3", "sensing", "genie"):
+                kw = dict(interruption_ms=32.0)
+                short = simulate_multi_bs(_corridor(3, scheme=scheme, policy=policy, **kw), 5)
+                full = simulate_multi_bs(_corridor(3, scheme=scheme, policy=f"{policy}_full", **kw), 5)
+                for key in ("gain", "snr_db", "pilot", "serving"):
+                    np.testing.assert_array_equal(short.tti[key], full.tti[key], err_msg=f"{scheme} {policy} {key}")
+                assert short.events["tti"].tolist() == full.events["tti"].tolist()
+                assert short.summary["pilot_overhead"] == full.summary["pilot_overhead"], (scheme, policy)
+    finally:
+        for name in ("a3_full", "sensing_full", "genie_full"):
+            multi_bs.unregister_handover(name)
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "predictive"])
+def test_the_target_keeps_the_ue_it_receives_at_speed(scheme):
+    # the handed-over track: two fixes 50 ms apart (a velocity, not the noise of two estimates a TTI apart), in
+    # the target's frame; the target's tracker keeps the UE focused from its first sweep on
+    res = simulate_multi_bs(_corridor(3, 40.0, scheme=scheme, speed=30.0), 1)
+    assert res.summary["n_handovers"] == 2 and res.summary["n_ping_pongs"] == 0
+    for segment in res.segments[1:]:
+        assert segment["tti"]["gain"].mean() > 0.9
+        assert segment["slots"]["position_error_m"][1:4].max() < 1.0  # its first sweeps find the UE
+
+
+def test_a_several_bs_study_runs_from_a_scenario_and_refuses_bad_keys(tmp_path):
+    from nfsim.study.scenario import ScenarioError, scenario_from_dict
+    from nfsim.study.tasks import plan_tasks, run_task
+
+    raw = {"study": {"name": "mb", "seed": 3, "trajectories": 2, "batch": 2, "schemes": ["adaptive"],
+                     "figure": "multi_bs"},
+           "link": {"speed": 20.0}, "multi_bs": {"sites": 2},
+           "sweep": {"multi_bs.policy": ["genie", "sensing"]}}
+    scenario = scenario_from_dict(raw)
+    tasks = plan_tasks(scenario)
+    rows = [run_task(scenario, t) for t in tasks]
+    assert [len(r) for r in rows] == [2, 2]
+    # every policy sees the same tracks (common random numbers): the genie's and sensing's tracks start alike
+    assert rows[0].n_tti.tolist() == rows[1].n_tti.tolist()
+    assert (rows[0].n_handovers == 1).all() and (rows[1].n_handovers == 1).all()
+    for bad, match in (({"multi_bs": {"sitez": 2}}, "unknown key 'multi_bs.sitez'"),
+                       ({"multi_bs": {"policy": "nearest"}}, r"\[multi_bs\] 'policy' must be one of"),
+                       ({"multi_bs": {"sites": 0}}, r"\[multi_bs\] 'sites' must be >= 1"),
+                       ({"sweep": {"multi_bs.spacing": [20.0, 0.01]}}, "multi_bs.spacing=0.01.*'spacing'")):
+        with pytest.raises(ScenarioError, match=match) as info:
+            scenario_from_dict({**raw, **bad})
+        assert "\n" not in str(info.value)

@@ -30,11 +30,12 @@ prediction at once (:func:`simulate`'s ``start``).
   serving SNR is below ``qout_db`` then, else the interruption. Radio link failure (in-sync above
   ``qin_db``, out-of-sync below ``qout_db``, every ``indication_ms``; T310, N310, N311) re-establishes
   the link at the best site after ``reestablishment_ms``; so does leaving the serving site's area.
-- ``sensing``: sensing-aided. At each estimation slot of the serving tracker (every
-  ``indication_ms`` for a scheme that knows the position), the estimate is taken to the world frame and the SNR every site would give there with its best beam is compared: a site
+- ``sensing``: sensing-aided. Every ``indication_ms``, where the serving tracker puts the UE (its
+  beam's focus, a moving beam's prediction; its last estimate under a plane-wave beam) is taken to
+  the world frame and the SNR every site would give there with its best beam is compared: a site
   better than the serving one by ``hysteresis_db`` gets the track over the inter-BS link (one
-  ``latency_ms`` after the slot's beam applies) and serves after the interruption, starting from
-  the track. Radio link failure as for ``a3``.
+  ``latency_ms`` later) and serves after the interruption, starting from the track. Radio link
+  failure as for ``a3``.
 
 **Interruption defaults** follow the structure of TS 38.133 Sec. 6.1.1.2.2 (NR FR1 handover to a
 known cell): T_interrupt = T_IU + T_processing + T_delta + T_margin, taken here as 10 ms (the next
@@ -52,23 +53,30 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_keys, check_scalar, short_repr
+from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_scalar, short_repr
 from ..algorithms.handover import A3Params, A3Trigger, RadioLinkMonitor, RLFParams, l3_filter, ms_to_ticks, ping_pongs
 from ..algorithms.tracking import Fix, get_scheme
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
-from ..physics.fmath import vlog10, vlog2, vpow
+from ..physics.fmath import cos as _cos, sin as _sin, vlog10, vlog2, vpow
 from .config import LinkConfig
 from .engine import make_trajectory, seed_label, simulate
 from .mobility import CORRIDOR_TRACKS, WorldTrack, corridor_track, sampled_trajectory
 from .streams import run_streams
 
 __all__ = ["HandoverParams", "MultiBSConfig", "MultiBSResult", "simulate_multi_bs", "register_handover",
-           "unregister_handover", "get_handover", "handover_names", "HANDOVER_EVENTS"]
+           "unregister_handover", "get_handover", "handover_names", "HANDOVER_EVENTS", "MULTI_BS_KEYS"]
 
 HANDOVER_EVENTS = ("handover", "failure", "rlf", "coverage")  # how a segment ends (the events table's kind)
 _FLOOR_DB = -50.0  # the RSRP [dB] of a site that does not serve the UE (filtered RSRPs stay finite)
 _DEFAULT_INTERRUPTION_MS = {"genie": 0.0, "a3": 52.0, "sensing": 32.0}
+_A3_KEYS = ("a3_offset_db", "a3_hysteresis_db", "time_to_trigger_ms", "filter_coefficient")
+# a scenario's [multi_bs] keys (MultiBSConfig.from_flat)
+MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wiggle", "policy", "interruption_ms",
+                 "latency_ms", "hysteresis_db", "ssb_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
+                 "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
+_TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
+_PAD_MS = 20.0  # a segment runs this much past where it may end: longer than any burst and its report
 
 
 @dataclass(frozen=True)
@@ -195,6 +203,27 @@ class MultiBSConfig:
         set_(self, "margin", check_scalar("margin", self.margin, ge=0.0))
         set_(self, "wiggle", check_scalar("wiggle", self.wiggle, ge=0.0, lt=self.lane))
 
+    def track_length(self) -> float:
+        """The corridor track's length [m] along the street (a Bezier track's is a little longer)."""
+        sites = self.deployment.sites
+        span = math.hypot(sites[-1].x - sites[0].x, sites[-1].y - sites[0].y)
+        return span + 2 * self.margin
+
+    @classmethod
+    def from_flat(cls, link: LinkConfig, values: dict) -> "MultiBSConfig":
+        """From a scenario's ``[multi_bs]`` keys (:data:`MULTI_BS_KEYS`, one flat table): a corridor of ``sites``
+        every ``spacing`` m, the track's, the handover's, A3's and RLF's fields (A3's hysteresis as
+        ``a3_hysteresis_db``)."""
+        check_keys("multi_bs key", values, MULTI_BS_KEYS)
+        v = dict(values)
+        deployment = Deployment.corridor(check_int("sites", v.pop("sites", 4), ge=1), v.pop("spacing", 20.0), dma=link.dma,
+                                         max_range=v.pop("max_range", 200.0))
+        track = {k: v.pop(k) for k in ("track", "lane", "margin", "wiggle") if k in v}
+        a3 = {("hysteresis_db" if k == "a3_hysteresis_db" else k): v.pop(k) for k in _A3_KEYS if k in v}
+        rlf = {k: v.pop(k) for k in ("t310_ms", "n310", "n311") if k in v}
+        return cls(link=link, deployment=deployment, handover=HandoverParams(**v, a3=A3Params(**a3), rlf=RLFParams(**rlf)),
+                   **track)
+
     @classmethod
     def from_dict(cls, spec: dict) -> "MultiBSConfig":
         """From a scenario's tables: ``link`` (LinkConfig fields), ``deployment`` (:meth:`Deployment.from_dict`),
@@ -210,13 +239,14 @@ class _Policy:
     interruption_ms: float
     transfers_track: bool
     description: str
+    horizon: Callable | None  # (context, site, a, b) -> the last TTI a segment must run to first
 
 
 _POLICIES: dict[str, _Policy] = {}
 
 
 def register_handover(name: str, decide: Callable, *, interruption_ms: float = 0.0, transfers_track: bool = False,
-                      description: str = "") -> None:
+                      description: str = "", horizon: Callable | None = None) -> None:
     """Register a handover policy under ``name``.
 
     ``decide(ctx, site, a, b, segment)``: site ``site`` serves from TTI ``a``; ``segment`` is its single-link
@@ -225,6 +255,10 @@ def register_handover(name: str, decide: Callable, *, interruption_ms: float = 0
     :data:`HANDOVER_EVENTS`; ``target`` the next site, or None for the best one after a failure) or None
     (it serves up to ``b``). ``ctx``: the run's :class:`_Context`. ``interruption_ms``: the default
     interruption; ``transfers_track``: the target starts from the source's last two estimates.
+
+    ``horizon(ctx, site, a, b)``, optional: how far to run a segment first (a TTI <= ``b``); where
+    ``decide`` finds nothing up to it, the segment is run again twice as long (the same tables up to
+    the old end: runs are causal), until ``b``. Without it every segment runs to ``b``.
     """
     if not isinstance(name, str) or not name.isidentifier():
         raise NfsimValueError(f"'name' must be an identifier (got {short_repr(name)})")
@@ -232,8 +266,10 @@ def register_handover(name: str, decide: Callable, *, interruption_ms: float = 0
         raise NfsimValueError(f"'name' must not be registered already (got {name!r})")
     if not callable(decide):
         raise NfsimTypeError(f"'decide' must be callable (got {short_repr(decide)})")
+    if horizon is not None and not callable(horizon):
+        raise NfsimTypeError(f"'horizon' must be callable or None (got {short_repr(horizon)})")
     _POLICIES[name] = _Policy(name, decide, check_scalar("interruption_ms", interruption_ms, ge=0.0),
-                              bool(transfers_track), description)
+                              bool(transfers_track), description, horizon)
 
 
 def get_handover(name: str) -> _Policy:
@@ -299,12 +335,12 @@ class _Context:
         return self._rsrp
 
 
-def _rlf_end(ctx: _Context, a: int, seg) -> int | None:
-    """The TTI of the first radio link failure of a segment (indications on its SNR), or None."""
+def _rlf_end(ctx: _Context, a: int, b: int, seg) -> int | None:
+    """The TTI of the first radio link failure of a segment up to TTI ``b`` (indications on its SNR), or None."""
     hp = ctx.config.handover
     monitor = RadioLinkMonitor(hp.rlf, tti=ctx.tti)
     step = max(1, ctx.ticks(hp.indication_ms))
-    snr = np.asarray(seg.tti["snr_db"])
+    snr = np.asarray(seg.tti["snr_db"])[:b - a + 1]
     for j in range(0, snr.size, step):
         s = float(snr[j])
         if s > hp.qout_db and s <= hp.qin_db:
@@ -322,70 +358,107 @@ def _first(*ends):
     return min(ends, key=lambda e: e[0]) if ends else None
 
 
-def _decide_genie(ctx: _Context, site: int, a: int, b: int, seg):
-    best = np.argmax(ctx.best_db[:, a:b + 1], axis=0)
+def _decide_genie(ctx: _Context, site: int, a: int, b: int, seg=None):
+    best = np.argmax(ctx.best_db[:, a:b + 2], axis=0)  # up to b + 1: the site may serve to b
     lo = a + ctx.config.link.initial_gap_ttis + 2  # a segment's minimum
-    away = np.flatnonzero(best[max(0, lo - a):] != site)
+    away = np.flatnonzero(best[lo - a:] != site)
     if away.size == 0:
         return None
-    end = max(lo, a) + int(away[0])
+    end = lo + int(away[0])
     return end, "handover", int(best[end - a])
 
 
-def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
+def _horizon_genie(ctx: _Context, site: int, a: int, b: int) -> int:
+    decision = _decide_genie(ctx, site, a, b)
+    return b if decision is None else decision[0] - 1
+
+
+def _a3_command(ctx: _Context, site: int, a: int, b: int) -> tuple[int, int] | None:
+    """(the TTI of the handover command, the target) of event A3 on the measurements from TTI ``a``, or None
+    up to ``b``: the measurement report, then the preparation over the inter-BS link (request and
+    acknowledgement)."""
     hp = ctx.config.handover
     ks, filtered = ctx.filtered_rsrp()
     trigger = A3Trigger(hp.a3, tti=ctx.tti, n_cells=filtered.shape[0])
-    snr = np.asarray(seg.tti["snr_db"])
     prep = 2 * ctx.ticks(hp.latency_ms)
     lo = a + ctx.config.link.initial_gap_ttis + 2
-    ho = None
     for j in np.flatnonzero((ks >= a) & (ks <= b)):
         target = trigger.step(int(ks[j]), filtered[:, j], site)
         if target is not None:
             command = max(int(ks[j]) + prep, lo)
-            if command > b:
-                break
-            failed = float(snr[command - a]) < hp.qout_db  # the command does not reach the UE
-            ho = (command, "failure" if failed else "handover", None if failed else target)
-            break
-    rlf = _rlf_end(ctx, a, seg)
+            return (command, target) if command <= b else None
+    return None
+
+
+def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
+    hp = ctx.config.handover
+    lo = a + ctx.config.link.initial_gap_ttis + 2
+    ho = None
+    command = _a3_command(ctx, site, a, b)
+    if command is not None:
+        tick, target = command
+        failed = float(np.asarray(seg.tti["snr_db"])[tick - a]) < hp.qout_db  # the command does not reach the UE
+        ho = (tick, "failure" if failed else "handover", None if failed else target)
+    rlf = _rlf_end(ctx, a, b, seg)
     return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
 
 
+def _horizon_a3(ctx: _Context, site: int, a: int, b: int) -> int:
+    command = _a3_command(ctx, site, a, b)
+    return b if command is None else command[0]
+
+
 def _decide_sensing(ctx: _Context, site: int, a: int, b: int, seg):
+    """Every ``indication_ms``, where the serving tracker puts the UE: its beam's focus at that TTI (a moving
+    beam's is its prediction), or its last estimate for a beam with no focus (a plane wave)."""
     hp = ctx.config.handover
     dep = ctx.config.deployment
-    slots = seg.slots
-    trig = np.asarray(slots["trigger"])
-    est = np.flatnonzero(trig != "initial")
     lo = a + ctx.config.link.initial_gap_ttis + 2
-    ho = None
-    if not get_scheme(ctx.config.link.scheme).estimates:  # a tracker that knows the position (genie): every 10 ms
-        applied = np.arange(0, b - a + 1, max(1, ctx.ticks(hp.indication_ms)))
-        x, y = ctx.x[a + applied], ctx.y[a + applied]
-        est = applied
-    elif est.size:
+    ks = np.arange(0, b - a + 1, max(1, ctx.ticks(hp.indication_ms)))
+    r = np.asarray(seg.tti["focus_r_m"])[ks].copy()
+    phi = np.asarray(seg.tti["focus_phi_rad"])[ks].copy()
+    loose = ~np.isfinite(r)
+    if loose.any():
+        slots = seg.slots
+        est = np.flatnonzero(np.asarray(slots["trigger"]) != "initial")
         applied = np.asarray(slots["applied_tti"])[est]
-        x, y = dep.sites[site].from_polar(np.asarray(slots["r_hat_m"])[est], np.asarray(slots["phi_hat_rad"])[est])
-    if est.size:
+        j = np.searchsorted(applied, ks[loose], side="right") - 1
+        known = j >= 0
+        idx = np.flatnonzero(loose)
+        r[idx[known]] = np.asarray(slots["r_hat_m"])[est][j[known]]
+        phi[idx[known]] = np.asarray(slots["phi_hat_rad"])[est][j[known]]
+    keep = np.isfinite(r)
+    ks, r, phi = ks[keep], r[keep], phi[keep]
+    ho = None
+    if ks.size:
+        x, y = dep.sites[site].from_polar(r, phi)
         snr = dep.snr_db(x, y, tx_power_dbm=ctx.config.link.dl_power_dbm, noise_dbm=ctx.config.link.noise_dbm)
         others = snr.copy()
         others[site] = -np.inf
         better = np.flatnonzero(np.max(others, axis=0) > snr[site] + hp.hysteresis_db)
         if better.size:
             j = int(better[0])
-            end = max(a + int(applied[j]) + ctx.ticks(hp.latency_ms), lo)
+            end = max(a + int(ks[j]) + ctx.ticks(hp.latency_ms), lo)
             if end <= b:
                 ho = (end, "handover", int(np.argmax(others[:, j])))
-    rlf = _rlf_end(ctx, a, seg)
+    rlf = _rlf_end(ctx, a, b, seg)
     return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
 
 
-register_handover("genie", _decide_genie, description="the best site at every TTI, no interruption (the bound)")
-register_handover("a3", _decide_a3, interruption_ms=52.0,
+def _horizon_sensing(ctx: _Context, site: int, a: int, b: int) -> int:
+    """Where the true position would hand over (the estimates are near it), and a quarter of a second more."""
+    hp = ctx.config.handover
+    others = ctx.best_db[:, a:b + 1].copy()
+    others[site] = -np.inf
+    better = np.flatnonzero(np.max(others, axis=0) > ctx.best_db[site, a:b + 1] + hp.hysteresis_db)
+    return b if better.size == 0 else min(b, a + int(better[0]) + ctx.ticks(250.0))
+
+
+register_handover("genie", _decide_genie, horizon=_horizon_genie,
+                  description="the best site at every TTI, no interruption (the bound)")
+register_handover("a3", _decide_a3, interruption_ms=52.0, horizon=_horizon_a3,
                   description="3GPP: L3-filtered SSB RSRP, event A3 with timeToTrigger, RLF by T310/N310/N311")
-register_handover("sensing", _decide_sensing, interruption_ms=32.0, transfers_track=True,
+register_handover("sensing", _decide_sensing, interruption_ms=32.0, transfers_track=True, horizon=_horizon_sensing,
                   description="sensing-aided: the tracker's estimates decide, the target receives the track")
 
 
@@ -471,6 +544,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     interruption = ctx.ticks(hp.interruption)
     reestablish = ctx.ticks(hp.reestablishment_ms)
     minimum = link.initial_gap_ttis + 2
+    derived = get_scheme(link.scheme).derivation is not None
+    pad = ctx.ticks(_PAD_MS)
 
     serving = np.full(n, -1, dtype=np.int64)
     gain = np.zeros(n)
@@ -489,14 +564,20 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
             a, site, start = nxt, (ctx.best_site(nxt) if nxt < n else site), None
             continue
         seg_link = _segment_link(config, dep.sites[site], a)
-        if a == 0 and config.track == "link":
-            run = simulate(seg_link.replace(duration=link.duration), seed)  # the single link itself
-        else:
-            local = sampled_trajectory(t[a:b + 1] - t[a], *dep.sites[site].to_local(x[a:b + 1], y[a:b + 1]),
-                                       name=track.name)
-            run = simulate(seg_link, seed if not segments else _child_seed(seed, len(segments) + 1),
-                           trajectory=local, start=start, keep_grids=False)
-        decision = policy.decide(ctx, site, a, b, run)
+        seg_seed = seed if not segments else _child_seed(seed, len(segments) + 1)
+        # how far to run first: a derived benchmark (fixed) takes its parameters from its whole run, so it runs to b
+        horizon = b if policy.horizon is None or derived else max(a + minimum - 1, min(b, policy.horizon(ctx, site, a, b)))
+        while True:
+            if a == 0 and config.track == "link":
+                run = simulate(seg_link.replace(duration=link.duration), seed)  # the single link itself
+            else:  # past the horizon by a pad: a slot under way there is in the tables (its report comes later)
+                sl = slice(a, min(b, horizon + pad) + 1)
+                local = sampled_trajectory(t[sl] - t[a], *dep.sites[site].to_local(x[sl], y[sl]), name=track.name)
+                run = simulate(seg_link, seg_seed, trajectory=local, start=start, keep_grids=False)
+            decision = policy.decide(ctx, site, a, horizon, run)
+            if decision is not None or horizon >= b:
+                break
+            horizon = min(b, a + 2 * (horizon - a + 1))
         if decision is None and b < n - 1:
             decision = (b + 1, "coverage", None)  # the UE leaves the site's area
         end = n if decision is None else int(decision[0])
@@ -520,7 +601,7 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
             nxt = ctx.best_site(min(resumes, n - 1))
         start = None
         if kind == "handover" and policy.transfers_track:
-            start = _transfer(dep, site, nxt, run, m, a, resumes)
+            start = _transfer(ctx, site, nxt, run, m, a, resumes)
         events["tti"].append(end)
         events["kind"].append(kind)
         events["source"].append(site)
@@ -549,20 +630,41 @@ def _cut(run, m: int) -> dict:
     return {"tti": tti, "slots": slots, "scheme": run.config.scheme}
 
 
-def _transfer(dep: Deployment, source: int, target: int, run, m: int, a: int, resumes: int):
-    """The source's last two estimates before its end (TTI ``a + m``), in the target's frame, at TTIs relative
-    to the target's first one (``resumes``), or None if the source has fewer than two."""
+def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resumes: int):
+    """The track the source sends: two fixes in the target's frame, at TTIs relative to the target's first
+    one (``resumes``), from the source's slots before its end (TTI ``a + m``).
+
+    The second is the last estimate (a motion filter's mean there, where the scheme reports one); the first
+    lies :data:`_TRACK_SPAN_MS` before it: on the filter's velocity, or the last estimate at least that
+    much older (two estimates a TTI apart would make a velocity of their noise). None if the source has
+    no estimate to send."""
     slots = run.slots
+    dep = ctx.config.deployment
     ks = np.asarray(slots["tti"])
-    keep = np.flatnonzero(ks < m)[-2:]
-    if keep.size < 2:
+    before = np.flatnonzero(ks < m)
+    if before.size == 0:
         return None
+    j2 = int(before[-1])
+    span = ctx.ticks(_TRACK_SPAN_MS)
+    site = dep.sites[source]
+    if "filter_x_m" in slots and np.isfinite(slots["filter_x_m"][j2]):
+        x2, y2 = float(slots["filter_x_m"][j2]), float(slots["filter_y_m"][j2])
+        dt = span * ctx.tti
+        x1, y1 = x2 - float(slots["filter_vx_mps"][j2]) * dt, y2 - float(slots["filter_vy_mps"][j2]) * dt
+        t2 = int(slots["filter_tti"][j2])
+        points = ((x1, y1, t2 - span), (x2, y2, t2))
+    else:
+        older = np.flatnonzero(ks[:j2] <= ks[j2] - span)
+        j1 = int(older[-1]) if older.size else 0
+        if j1 == j2:
+            return None
+        points = tuple((float(slots["r_hat_m"][j]) * _cos(float(slots["phi_hat_rad"][j])),
+                        float(slots["r_hat_m"][j]) * _sin(float(slots["phi_hat_rad"][j])), int(ks[j])) for j in (j1, j2))
     fixes = []
-    for j in keep:
-        wx, wy = dep.sites[source].from_polar(float(slots["r_hat_m"][j]), float(slots["phi_hat_rad"][j]))
-        rr, pp = dep.sites[target].polar(wx, wy)
-        pp = min(max(float(pp), 1e-6), math.pi - 1e-6)  # an estimate just behind the target's array: its edge
-        fixes.append(Fix(float(rr), pp, int(a + ks[j] - resumes)))
+    for lx, ly, k in points:
+        rr, pp = dep.sites[target].polar(*site.to_world(lx, ly))
+        pp = min(max(float(pp), 1e-6), math.pi - 1e-6)  # a point just behind the target's array: its edge
+        fixes.append(Fix(float(rr), pp, int(a + k - resumes)))
     return fixes[0], fixes[1]
 
 
@@ -589,6 +691,7 @@ def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, se
         n_coverage_losses=int((ev["kind"] == "coverage").sum()),
         interruption_s=float((~linked).sum() * tti), interruption_share=float((~linked).mean()),
         mean_gain=float(gain.mean()), p05_gain=float(np.percentile(gain, 5)),
+        frac_below_kappa=float(np.mean(gain < config.link.kappa)),
         pilot_overhead=overhead, spectral_efficiency=float((1.0 - overhead) * rate.mean()) if n else 0.0,
         genie_spectral_efficiency=float(vlog2(1.0 + vpow(10.0, best / 10.0)).mean()),
         mean_position_error_m=_position_error(segments),

@@ -9,7 +9,7 @@ from .scenario import Scenario
 from .storage import StudyError
 from .tasks import GAIN_BINS
 
-__all__ = ["summary_table", "aggregate", "aggregate_cells", "capacity", "derive", "derive_fixed", "hist_quantile"]
+__all__ = ["summary_table", "aggregate", "aggregate_cells", "aggregate_multi_bs", "capacity", "derive", "derive_fixed", "hist_quantile"]
 
 # a scheduler's capacity: the largest K at which this share of the UEs keep kappa
 CAPACITY_SHARE = 0.95
@@ -47,6 +47,8 @@ def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     """One row per scheme and parameter point: means, percentile bands of the per-TTI gain, counts."""
     if scenario.cell is not None:
         return aggregate_cells(frame, scenario)
+    if scenario.multi_bs is not None:
+        return aggregate_multi_bs(frame, scenario)
     rows = []
     frame = _sorted(frame, scenario)
     for (point, scheme), grp in frame.groupby(["point", "scheme"], sort=False):
@@ -139,6 +141,41 @@ def aggregate_cells(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         for col in ("mean_lateness_s", "max_lateness_s", "mean_queue_s", "max_queue_s", "front_end_busy",
                     "pilot_overhead", "sum_spectral_efficiency"):
             row[col if col.startswith(("mean_", "max_")) else f"mean_{col}"] = float(grp[col].mean())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def aggregate_multi_bs(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """A several-BS study: one row per scheme and point, over its UE tracks (nfsim.sim.multi_bs).
+
+    Rates per second over the pooled duration (handovers, failures, RLFs); ping_pong_rate: ping-pongs over
+    handovers; interruption_share: TTIs without a link over all TTIs; gain percentiles pooled over every
+    TTI (0 while interrupted); spectral_efficiency: the mean over tracks; cell_edge_spectral_efficiency:
+    the 5th percentile of the tracks' spectral efficiencies (the worst 5 % of UEs).
+    """
+    rows = []
+    frame = _sorted(frame, scenario)
+    for (point, scheme), grp in frame.groupby(["point", "scheme"], sort=False):
+        hist = np.sum(np.stack(grp.gain_hist.to_numpy()), axis=0)
+        seconds = float(grp.duration_s.sum())
+        n_ho = int(grp.n_handovers.sum())
+        row = {"scheme": scheme, **{k: grp[k].iloc[0] for k in scenario.swept}, "n_trajectories": len(grp),
+               "n_tti": int(grp.n_tti.sum()), "n_handovers": n_ho}
+        row["handovers_per_s"] = n_ho / seconds
+        row["ping_pong_rate"] = float(grp.n_ping_pongs.sum() / n_ho) if n_ho else 0.0
+        row["failures_per_s"] = float(grp.n_handover_failures.sum() / seconds)
+        row["rlf_per_s"] = float(grp.n_rlf.sum() / seconds)
+        row["coverage_losses_per_s"] = float(grp.n_coverage_losses.sum() / seconds)
+        row["interruption_share"] = float(np.average(grp.interruption_share, weights=grp.n_tti))
+        row["mean_gain"] = float(np.average(grp.mean_gain, weights=grp.n_tti))
+        for q, name in ((0.05, "gain_p05"), (0.5, "gain_p50")):
+            row[name] = hist_quantile(hist, q)
+        row["frac_below_kappa"] = float(np.average(grp.frac_below_kappa, weights=grp.n_tti))
+        row["mean_pilot_overhead"] = float(grp.pilot_overhead.mean())
+        row["mean_spectral_efficiency"] = float(grp.spectral_efficiency.mean())
+        row["cell_edge_spectral_efficiency"] = float(grp.spectral_efficiency.quantile(0.05))
+        row["mean_genie_spectral_efficiency"] = float(grp.genie_spectral_efficiency.mean())
+        row["mean_position_error_m"] = float(grp.mean_position_error_m.mean())
         rows.append(row)
     return pd.DataFrame(rows)
 

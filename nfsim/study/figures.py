@@ -301,6 +301,50 @@ def _nr(agg, manifest, plt):
     return {"nr_vs_r0.png": fig}
 
 
+_POLICY_COLORS = {"genie": "0.35", "a3": "tab:orange", "sensing": "tab:green"}
+_SCHEME_LS = {"adaptive": "-", "predictive": "--", "nr": ":", "nr_near": "-."}
+
+
+def _multi_bs(agg, manifest, plt):
+    """Several BSs with handover: versus the UE's speed, the spectral efficiency (interruptions counted),
+    the share of time without a link, handovers per second and radio link failures per second; colour:
+    the handover policy, line style: the tracking scheme, marker: the site spacing."""
+    if "handovers_per_s" not in agg.columns:
+        raise StudyError("figure 'multi_bs' needs a several-BS study (a [multi_bs] table or a swept 'multi_bs.' key)")
+    x = "speed" if "speed" in agg.columns else None
+    spacing = "multi_bs.spacing" if "multi_bs.spacing" in agg.columns else None
+    policy = "multi_bs.policy" if "multi_bs.policy" in agg.columns else None
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.8))
+    keys = ["scheme"] + [k for k in (policy, spacing) if k]
+    spacings = sorted(agg[spacing].unique()) if spacing else [None]
+    panels = (("mean_spectral_efficiency", 1.0, "spectral efficiency [bit/s/Hz]"),
+              ("interruption_share", 100.0, "time without a link [%]"),
+              ("handovers_per_s", 1.0, "handovers per second"),
+              ("rlf_per_s", 1.0, "radio link failures per second"))
+    for values, grp in agg.groupby(keys, sort=False):
+        values = values if isinstance(values, tuple) else (values,)
+        label = dict(zip(keys, values))
+        color = _POLICY_COLORS.get(label.get(policy), _style(label["scheme"])[0])
+        ls = _SCHEME_LS.get(label["scheme"], "-")
+        marker = _MARKERS[spacings.index(label[spacing]) % len(_MARKERS)] if spacing else "o"
+        grp = grp.sort_values(x) if x else grp
+        xs = grp[x] if x else np.zeros(len(grp))
+        text = ", ".join(str(v) if not isinstance(v, float) else f"{v:g} m" for v in values)
+        for ax, (col, scale, _) in zip(axes, panels):
+            ax.plot(xs, scale * grp[col], color=color, ls=ls, marker=marker, ms=4, label=text if col == panels[0][0] else None)
+    for ax, (_, _, ylabel) in zip(axes, panels):
+        ax.set_ylabel(ylabel)
+        ax.set_xlabel("UE speed [m/s]" if x else "")
+        if x:
+            ax.set_xscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower left", title=" / ".join(keys), title_fontsize=7)
+    fig.suptitle(f"{manifest['name']}: spectral efficiency, interruption, handovers and RLFs vs speed (colour: "
+                 "policy; line: scheme adaptive -, predictive --, nr :; marker: spacing)")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    return {"multi_bs_vs_speed.png": fig}
+
+
 def _legend(ax, ax2):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -315,7 +359,7 @@ def draw_figures(folder) -> list[Path]:
     kind = manifest.get("figure", "none")
     plt = _plt()
     makers = {"kappa": _kappa, "r0": _r0, "overhead": _overhead, "tracking": _tracking, "multi_user": _multi_user,
-              "nr": _nr}
+              "nr": _nr, "multi_bs": _multi_bs}
     if kind not in makers:
         raise StudyError(f"the study in {folder} names no figure (study.figure = {kind!r})")
     need = {"kappa": "kappa", "r0": "r0", "tracking": "r0", "nr": "r0"}.get(kind)

@@ -15,7 +15,8 @@ Layout (every table but [study] optional)::
     batch = 20                   # trajectories per task (>= ~1 s of work each)
     schemes = ["adaptive", "fixed"]  # registered scheme names (nfsim.scheme_names())
     plugins = ["mypackage.schemes"]  # modules that register schemes, imported here and by every worker
-    figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "tracking", "none"
+    figure = "r0"                # which figure `nfsim figures` draws: "kappa", "r0", "overhead", "tracking",
+                                 # "multi_user", "nr", "multi_bs", "none"
 
     [dma]                        # nfsim.DMA fields
     [link]                       # nfsim.LinkConfig fields (the base point)
@@ -32,6 +33,10 @@ Layout (every table but [study] optional)::
     [cell]                       # a many-user study (nfsim.sim.cell.CellConfig): each "trajectory" is a
     users = 8                    # cell of K UEs, every one on the task's scheme; sweep "cell.users",
     scheduler = "edf"            # "cell.scheduler", "cell.layout", "cell.azimuth_span" like any key
+
+    [multi_bs]                   # several base stations (nfsim.sim.multi_bs): each "trajectory" is one UE
+    sites = 4                    # crossing a corridor of sites with handover; sweep "multi_bs.spacing",
+    policy = "sensing"           # "multi_bs.policy" (genie, a3, sensing) or any [multi_bs] key
 
 Schemes come from the registry (:mod:`nfsim.algorithms.tracking.registry`): a scheme registered
 in the process (or through the ``nfsim.schemes`` entry point) is a valid name. A scheme whose
@@ -55,11 +60,19 @@ from .._validate import NfsimTypeError, NfsimValueError, short_repr
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
-FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "none")
+FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "multi_bs", "none")
 CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span")
+_MULTI_BS_DEFAULTS = {"sites": 4, "spacing": 20.0, "max_range": 200.0, "track": "straight", "lane": 10.0, "margin": 10.0,
+                      "wiggle": 3.0, "policy": "sensing"}
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
-_TABLES = {"study", "dma", "link", "sweep", "schemes", "cell"}
+_TABLES = {"study", "dma", "link", "sweep", "schemes", "cell", "multi_bs"}
+
+
+def _multi_bs_keys() -> tuple[str, ...]:
+    from ..sim.multi_bs import MULTI_BS_KEYS
+
+    return MULTI_BS_KEYS
 
 
 def _derived_tables() -> set[str]:
@@ -94,6 +107,7 @@ class Scenario:
     max_run_bytes: float = 0.0  # the largest memory estimate of one run over the sweep (nfsim.sim.size)
     also: tuple = ()  # more grids ([[sweep.also]]), each like ``sweep``
     cell: dict | None = None  # a many-user study's [cell] table (None: one UE per run)
+    multi_bs: dict | None = None  # a several-BS study's [multi_bs] table (None: one BS)
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -126,6 +140,8 @@ class Scenario:
         """The value of a swept key at the base point ([link], [dma], [schemes.<name>] or their defaults)."""
         if key.startswith("cell."):
             return getattr(self.cell_config({}, self.schemes[0]), key[5:])
+        if key.startswith("multi_bs."):
+            return (self.multi_bs or {}).get(key[9:], _MULTI_BS_DEFAULTS.get(key[9:]))
         if key.startswith("dma."):
             return getattr(self.link_config({}, self.schemes[0]).dma, key[4:])
         if "." in key:
@@ -141,8 +157,8 @@ class Scenario:
         dma = dict(self.dma)
         options = {name: dict(opts) for name, opts in (self.scheme_options or {}).items()}
         for key, value in point.items():
-            if key.startswith("cell."):
-                continue  # the cell's own (cell_config)
+            if key.startswith(("cell.", "multi_bs.")):
+                continue  # the cell's own (cell_config), the several BSs' (multi_bs_config)
             if key.startswith("dma."):
                 dma[key[4:]] = value
             elif "." in key:  # <scheme>.<parameter>
@@ -169,6 +185,14 @@ class Scenario:
         values.update({k[5:]: v for k, v in point.items() if k.startswith("cell.")})
         return CellConfig(self.link_config(point, scheme, derived=derived), **values)
 
+    def multi_bs_config(self, point: dict, scheme: str):
+        """The MultiBSConfig of one point and scheme of a several-BS study."""
+        from ..sim import MultiBSConfig
+
+        values = dict(self.multi_bs or {})
+        values.update({k[9:]: v for k, v in point.items() if k.startswith("multi_bs.")})
+        return MultiBSConfig.from_flat(self.link_config(point, scheme), values)
+
     def fingerprint(self) -> str:
         """A hash of everything that changes results (not the description), for safe resumption."""
         body = {
@@ -188,6 +212,8 @@ class Scenario:
             body["also"] = [[[k, list(v)] for k, v in grid] for grid in self.also]
         if self.cell is not None:
             body["cell"] = self.cell
+        if self.multi_bs is not None:
+            body["multi_bs"] = self.multi_bs
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -218,6 +244,7 @@ class Scenario:
             **{name: {"derive": self.derive} for name in self.schemes if name in _derived_tables()},
             **({"schemes": {k: dict(v) for k, v in self.scheme_options.items()}} if self.scheme_options else {}),
             **({"cell": dict(self.cell)} if self.cell is not None else {}),
+            **({"multi_bs": dict(self.multi_bs)} if self.multi_bs is not None else {}),
         }
 
 
@@ -296,6 +323,9 @@ def _grid(source: str, where: str, table: dict, schemes) -> tuple:
         if key.startswith("cell."):
             if key[5:] not in CELL_KEYS:
                 raise ScenarioError(f"{source}: unknown key '{where}.{key}' (cell keys: {', '.join(CELL_KEYS)})")
+        elif key.startswith("multi_bs."):
+            if key[9:] not in _multi_bs_keys():
+                raise ScenarioError(f"{source}: unknown key '{where}.{key}' (multi_bs keys: {', '.join(_multi_bs_keys())})")
         elif key.startswith("dma."):
             if key[4:] not in dma_fields:
                 raise ScenarioError(f"{source}: unknown key '{where}.{key}' (DMA fields: {', '.join(sorted(dma_fields))})")
@@ -417,11 +447,21 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         cell = dict(cell)
     elif any(k.startswith("cell.") for grid in (sweep, *also) for k, _ in grid):
         cell = {}  # a swept cell key makes it a many-user study
+    multi_bs = raw.get("multi_bs")
+    if multi_bs is not None:
+        for key in multi_bs:
+            if key not in _multi_bs_keys():
+                raise ScenarioError(f"{source}: unknown key 'multi_bs.{key}' (known: {', '.join(_multi_bs_keys())})")
+        multi_bs = dict(multi_bs)
+    elif any(k.startswith("multi_bs.") for grid in (sweep, *also) for k, _ in grid):
+        multi_bs = {}  # a swept multi_bs key makes it a several-BS study
+    if multi_bs is not None and cell is not None:
+        raise ScenarioError(f"{source}: [cell] and [multi_bs] cannot be combined (one UE crosses the sites)")
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
                         derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins), also=also,
-                        cell=cell)
+                        cell=cell, multi_bs=multi_bs)
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
@@ -436,6 +476,11 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             scenario.cell_config({}, schemes[0])
         except (NfsimValueError, NfsimTypeError) as exc:
             raise ScenarioError(f"{source}: [cell] {exc}") from None
+    if multi_bs is not None:
+        try:
+            scenario.multi_bs_config({}, schemes[0])
+        except (NfsimValueError, NfsimTypeError) as exc:
+            raise ScenarioError(f"{source}: [multi_bs] {exc}") from None
     n_points = sum(math.prod(len(v) for _, v in grid) for grid in (sweep, *also))
     if n_points > 100_000:
         raise _err(source, "sweep", "at most 100000 points", n_points)
@@ -454,8 +499,12 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
             try:
                 config = scenario.link_config(point, scheme)
                 users = scenario.cell_config(point, scheme).configs if cell is not None else (config,)
-                for user in users:  # the track of each UE: its box, its length (no draw needed)
-                    check_track(user)
+                if multi_bs is not None:  # the corridor's track: its length at the UE's speed (no draw needed)
+                    several = scenario.multi_bs_config(point, scheme)
+                    config = config.replace(duration=None, track_duration=several.track_length() / config.speed)
+                else:
+                    for user in users:  # the track of each UE: its box, its length (no draw needed)
+                        check_track(user)
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise ScenarioError(f"{source}: {at}: {exc}") from None
             n_users = len(users)

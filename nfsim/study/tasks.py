@@ -66,6 +66,8 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
 # keys that do not change what a cell draws: every scheduler and every K of a point sees the same cells
 # (cell j's UE u has the same streams whatever the scheduler and K; common random numbers)
 CELL_CRN_KEYS = ("cell.scheduler", "cell.users")
+# nor what a UE crossing several BSs draws: every handover policy of a point sees the same tracks
+MULTI_BS_CRN_KEYS = ("multi_bs.policy",)
 
 
 def trajectory_seed(seed: int, point: dict, trajectory: int) -> np.random.SeedSequence:
@@ -98,6 +100,8 @@ def run_task(scenario: Scenario, task: Task, *, fixed: dict | None = None, recor
         import_plugin(module)
     if scenario.cell is not None:
         return _cell_rows(scenario, task, record_dir, record_first)
+    if scenario.multi_bs is not None:
+        return _multi_bs_rows(scenario, task)
     config = scenario.link_config(task.point, task.scheme, derived=fixed)
     rows = []
     for j in task.trajectories:
@@ -149,6 +153,24 @@ def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) ->
             "gain_hist": counts.astype(np.int64),
             "wall_time_s": wall,
         })
+    return pd.DataFrame(rows)
+
+
+def _multi_bs_rows(scenario: Scenario, task: Task) -> pd.DataFrame:
+    """A several-BS task: one row per UE track (its summary and pooled gains; nfsim.sim.multi_bs)."""
+    from ..sim import simulate_multi_bs
+
+    config = scenario.multi_bs_config(task.point, task.scheme)
+    crn = {k: v for k, v in task.point.items() if k not in MULTI_BS_CRN_KEYS}
+    rows = []
+    for j in task.trajectories:
+        result = simulate_multi_bs(config, seed=trajectory_seed(scenario.seed, crn, j))
+        s = dict(result.summary)
+        s.pop("seed", None)
+        counts, _ = np.histogram(result.tti["gain"], bins=GAIN_BINS, range=(0.0, 1.0))
+        rows.append({"point": task.point_index, **{k: task.point[k] for k in scenario.swept}, "scheme": task.scheme,
+                     "trajectory_index": j, "seed": scenario.seed, **s, "gain_hist": counts.astype(np.int64),
+                     "wall_time_s": s.pop("wall_time_s", float("nan"))})
     return pd.DataFrame(rows)
 
 
