@@ -162,3 +162,15 @@ def test_the_monitor_refuses_time_going_backwards_and_an_indication_at_expiry_is
     assert mon.expiry() is None
     with pytest.raises(TypeError, match=r"'in_sync' must be a bool"):
         mon.indicate(300, 1)
+
+
+def test_the_adapted_filter_keeps_its_time_constant_at_another_rate():
+    # ten samples at a tenth of the period decay a step exactly as one sample at the period does
+    from nfsim.algorithms.handover import adapted_weight, filter_weight, l3_filter
+
+    for k in (1, 4, 11):
+        slow = l3_filter([0.0, 10.0], filter_weight(k))[-1]
+        fast = l3_filter([0.0] + [10.0] * 10, adapted_weight(k, 20.0, 200.0))[-1]
+        assert fast == pytest.approx(slow, rel=1e-12)
+    assert adapted_weight(0, 20.0, 200.0) == 1.0  # fc0: no filtering at any rate
+    assert adapted_weight(4, 200.0, 200.0) == filter_weight(4)

@@ -30,7 +30,8 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, check_enumerated, check_int, check_real, check_scalar, short_repr
 from ..physics.fmath import pow as _pow
 
-__all__ = ["A3Params", "A3Trigger", "RLFParams", "RadioLinkMonitor", "l3_filter", "filter_weight", "ping_pongs",
+__all__ = ["A3Params", "A3Trigger", "RLFParams", "RadioLinkMonitor", "l3_filter", "filter_weight", "adapted_weight",
+           "ping_pongs",
            "genie_serving", "TIME_TO_TRIGGER_MS", "T310_MS", "N310_VALUES", "N311_VALUES", "FILTER_COEFFICIENTS",
            "ms_to_ticks"]
 
@@ -64,6 +65,16 @@ def filter_weight(k: int) -> float:
     k = check_enumerated("filter_coefficient", k, FILTER_COEFFICIENTS, prefix="fc", field="FilterCoefficient",
                          default=4)
     return float(_pow(2.0, -k / 4.0))
+
+
+def adapted_weight(k: int, sample_ms: float, period_ms: float) -> float:
+    """The weight of fc``k`` for samples every ``sample_ms`` when k assumes one every ``period_ms`` (the L1
+    measurement period, TS 38.133; 200 ms in FR1 without DRX): 1 - (1 - a)^(sample / period), so that the
+    filter keeps its time constant (TS 38.331 Sec. 5.5.3.2: "the UE shall adapt the filter such that the
+    time characteristics of the filter are preserved at different input rates")."""
+    a = filter_weight(k)
+    ratio = check_scalar("sample_ms", sample_ms, gt=0.0) / check_scalar("period_ms", period_ms, gt=0.0)
+    return a if a == 1.0 else float(1.0 - _pow(1.0 - a, ratio))
 
 
 def l3_filter(m_db, a: float) -> np.ndarray:

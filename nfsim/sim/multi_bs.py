@@ -24,9 +24,10 @@ prediction at once (:func:`simulate`'s ``start``).
   interruption: the bound. A segment lasts at least ``initial_gap_ttis + 2`` TTIs (a run's minimum).
 - ``a3``: the 3GPP baseline. Every ``ssb_period_ms`` the UE measures each site's RSRP, the SNR of the
   best beam of that site's SSB codebook (the ``nr`` scheme's P-1, :func:`ssb_codebook`) at its true
-  position plus a Gaussian error of ``rsrp_error_db``; layer-3 filtering and event A3
-  (:mod:`nfsim.algorithms.handover`); the report and the handover preparation over the inter-BS link
-  (request and acknowledgement: 2 ``latency_ms``), then the command: a handover failure if the
+  position plus a Gaussian error of ``rsrp_error_db``; layer-3 filtering (its coefficient adapted to
+  the samples' rate from the 200 ms L1 period it assumes) and event A3
+  (:mod:`nfsim.algorithms.handover`); the report and the handover preparation over the inter-BS
+  link (request and acknowledgement: 2 ``latency_ms``), then the command: a handover failure if the
   serving SNR is below ``qout_db`` then, else the interruption. Radio link failure (in-sync above
   ``qin_db``, out-of-sync below ``qout_db``, every ``indication_ms``; T310, N310, N311) re-establishes
   the link at the best site after ``reestablishment_ms``; so does leaving the serving site's area.
@@ -54,7 +55,8 @@ from typing import Callable
 import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_scalar, short_repr
-from ..algorithms.handover import A3Params, A3Trigger, RadioLinkMonitor, RLFParams, l3_filter, ms_to_ticks, ping_pongs
+from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFParams, adapted_weight, l3_filter,
+                                   ms_to_ticks, ping_pongs)
 from ..algorithms.tracking import Fix, get_scheme
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
@@ -73,7 +75,7 @@ _DEFAULT_INTERRUPTION_MS = {"genie": 0.0, "a3": 52.0, "sensing": 32.0}
 _A3_KEYS = ("a3_offset_db", "a3_hysteresis_db", "time_to_trigger_ms", "filter_coefficient")
 # a scenario's [multi_bs] keys (MultiBSConfig.from_flat)
 MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wiggle", "policy", "interruption_ms",
-                 "latency_ms", "hysteresis_db", "ssb_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
+                 "latency_ms", "hysteresis_db", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
 _PAD_MS = 20.0  # a segment runs this much past where it may end: longer than any burst and its report
@@ -98,7 +100,10 @@ class HandoverParams:
     rlf : RLFParams
         T310 / N310 / N311 (default 1000 ms, n1, n1).
     ssb_period_ms : float
-        ``a3``: the period of the SSB measurements (default 20 ms).
+        ``a3``: the period of the SSB measurements (default 20 ms): one RSRP sample of every site each.
+    l1_period_ms : float
+        ``a3``: the L1 measurement period the filter coefficient assumes one sample per (TS 38.133 Sec.
+        9.2.5.1: 200 ms in FR1 without DRX); the filter is adapted to the SSB samples' rate.
     rsrp_error_db : float
         ``a3``: the standard deviation of each RSRP measurement's error [dB] (default 0).
     qout_db, qin_db : float
@@ -117,6 +122,7 @@ class HandoverParams:
     a3: A3Params = field(default_factory=A3Params)
     rlf: RLFParams = field(default_factory=RLFParams)
     ssb_period_ms: float = 20.0
+    l1_period_ms: float = 200.0
     rsrp_error_db: float = 0.0
     qout_db: float = -8.0
     qin_db: float = -6.0
@@ -139,6 +145,7 @@ class HandoverParams:
                 raise NfsimTypeError(f"'{name}' must be an {cls.__name__} or a dict of its fields (got {short_repr(value)})")
             set_(self, name, value)
         set_(self, "ssb_period_ms", check_scalar("ssb_period_ms", self.ssb_period_ms, gt=0.0, le=1e4))
+        set_(self, "l1_period_ms", check_scalar("l1_period_ms", self.l1_period_ms, gt=0.0, le=1e5))
         set_(self, "rsrp_error_db", check_scalar("rsrp_error_db", self.rsrp_error_db, ge=0.0, le=60.0))
         set_(self, "qout_db", check_scalar("qout_db", self.qout_db, ge=-60.0, le=60.0))
         set_(self, "qin_db", check_scalar("qin_db", self.qin_db, ge=self.qout_db, le=60.0))
@@ -330,7 +337,8 @@ class _Context:
                         raw[i, j] = max(float(self.best_db[i, k]) + 10 * float(vlog10(max(g, 1e-30))), _FLOOR_DB)
             if hp.rsrp_error_db > 0:
                 raw = raw + hp.rsrp_error_db * self.rng.standard_normal(raw.shape)
-            a = 1.0 / 2.0 ** (hp.a3.filter_coefficient / 4.0)
+            # k of fc<k> assumes one sample per L1 measurement period: adapted to the SSB samples' rate
+            a = adapted_weight(hp.a3.filter_coefficient, period * self.tti * 1e3, hp.l1_period_ms)
             self._rsrp = (ks, np.vstack([l3_filter(row, a) for row in raw]))
         return self._rsrp
 
