@@ -30,6 +30,13 @@ once, each UE in its own colour), plus the front end's occupancy:
     frontend/bursts       one line per burst: whose, when, its wait and its lateness (TextLog)
 and a blueprint with the scene, every UE's gain, the occupancy and the events.
 
+A UE crossing several sites (``RerunRecorder.record_multi_bs``, a :class:`nfsim.sim.MultiBSResult`) logs
+in the world frame: ``world/site<i>/array`` (each site's array, a colour each), ``world/track``,
+``world/ue``, ``world/link`` (a line from the serving site to the UE, every 20 TTIs and at each change;
+none while interrupted), ``world/beam`` (the serving beam's focus), ``metrics/gain``, ``metrics/snr_db``,
+``metrics/best_snr_db`` (the best site's with its best beam), ``metrics/serving`` (the site, -1 without
+a link) and ``events`` (each handover, failure and radio link failure).
+
 Rerun is imported only here, and only when a :class:`RerunRecorder` records: saving to a file
 opens no socket. (The ``rerun`` viewer CLI sends analytics unless the environment sets ``CI``.)
 This module imports nothing of nfsim: it reads a run's tables by their column names, so the
@@ -45,7 +52,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["Recorder", "NullRecorder", "MemoryRecorder", "RerunRecorder", "ENTITIES", "FILTER_ENTITIES",
-           "CELL_ENTITIES", "ue_entity"]
+           "CELL_ENTITIES", "MULTI_BS_ENTITIES", "ue_entity"]
 
 ENTITIES = (
     "world/array", "world/track", "world/ue", "world/beam", "world/grid", "world/search_circle",
@@ -124,6 +131,73 @@ def _log_cell(cell, sink) -> None:
                  for u, s, n, q, d in zip(ue, start, ttis, b["queue_ttis"][order], b["lateness_ttis"][order])]
         levels = ["WARN" if d else "INFO" for d in b["lateness_ttis"][order]]
         sink.texts("frontend/bursts", start, tti_s, lines, levels)
+
+
+MULTI_BS_ENTITIES = ("world/site<i>/array", "world/track", "world/ue", "world/link", "world/beam",
+                     "metrics/gain", "metrics/snr_db", "metrics/best_snr_db", "metrics/serving", "events")
+_LINK_EVERY = 20  # TTIs between two drawings of the serving link (a line from the site to the UE)
+
+
+def _log_multi_bs(result, sink) -> None:
+    """A UE crossing several sites (module docstring): every site's array in the world frame in its colour, the
+    track, the UE and the serving link in the serving site's colour (grey while it has none), the serving
+    beam's focus, the gain / SNR / serving-site series and the handover events."""
+    dep = result.config.deployment
+    tti_s = result.config.link.tti
+    t = result.tti
+    k = np.asarray(t["tti"])
+    x, y = np.asarray(t["x_m"], dtype=float), np.asarray(t["y_m"], dtype=float)
+    serving = np.asarray(t["serving"])
+    grey = (150, 150, 150)
+    colours = np.array([_PALETTE[i % len(_PALETTE)] for i in range(len(dep.sites))] + [grey], dtype=np.uint8)
+    for i, site in enumerate(dep.sites):
+        e = np.asarray(site.dma.element_positions, dtype=float)
+        wx, wy = site.to_world(e[:, 0], e[:, 1])
+        sink.static_points(f"world/site{i}/array", np.column_stack([wx, wy, e[:, 2]]), radius=0.01,
+                           color=tuple(int(c) for c in colours[i]))
+    track = np.column_stack([x, y, np.zeros(x.size)])
+    sink.static_strip("world/track", track, color=(90, 160, 255))
+    sink.points("world/ue", k, tti_s, track, radius=0.08, color=(40, 200, 80))
+    # the serving link every _LINK_EVERY TTIs and at each change of site: a line from the site to the UE
+    change = np.flatnonzero(np.r_[True, serving[1:] != serving[:-1]])
+    at = np.union1d(np.arange(0, k.size, _LINK_EVERY), change)
+    strips = []
+    for j in at:
+        s = int(serving[j])
+        if s < 0:
+            strips.append(np.zeros((0, 3)))
+        else:
+            strips.append(np.array([[dep.sites[s].x, dep.sites[s].y, 0.0], [x[j], y[j], 0.0]]))
+    sink.strips("world/link", k[at], tti_s, strips, color=(40, 200, 80))
+    # the serving beam's focus in the world frame, at each change
+    foci, when = [], []
+    for seg, segment in enumerate(result.segments):
+        rows = np.flatnonzero(np.asarray(t["segment"]) == seg)
+        if rows.size == 0:
+            continue
+        fr, fp = np.asarray(segment["tti"]["focus_r_m"]), np.asarray(segment["tti"]["focus_phi_rad"])
+        starts = np.flatnonzero(np.r_[True, (fr[1:] != fr[:-1]) | (fp[1:] != fp[:-1])])
+        starts = starts[np.isfinite(fr[starts])]
+        site = dep.sites[int(serving[rows[0]])]
+        fx, fy = site.from_polar(fr[starts], fp[starts]) if starts.size else (np.zeros(0), np.zeros(0))
+        foci.append(np.column_stack([fx, fy, np.zeros(starts.size)]))
+        when.append(rows[0] + starts)
+    if foci:
+        sink.points("world/beam", k[np.concatenate(when)], tti_s, np.concatenate(foci), radius=0.1,
+                    color=(255, 80, 60))
+    sink.scalars("metrics/gain", k, tti_s, np.asarray(t["gain"], dtype=float))
+    snr = np.asarray(t["snr_db"], dtype=float)
+    linked = np.isfinite(snr)
+    sink.scalars("metrics/snr_db", k[linked], tti_s, snr[linked])
+    sink.scalars("metrics/best_snr_db", k, tti_s, np.asarray(t["best_snr_db"], dtype=float))
+    sink.scalars("metrics/serving", k[change], tti_s, serving[change].astype(float))
+    ev = result.events
+    lines = [f"{kind}: site {src} -> {'site ' + str(dst)}, link again at TTI {res}"
+             + (" (ping-pong)" if pp else "")
+             for kind, src, dst, res, pp in zip(ev["kind"], ev["source"], ev["target"], ev["resumes_tti"], ev["ping_pong"])]
+    levels = ["INFO" if kind == "handover" and not pp else "WARN" for kind, pp in zip(ev["kind"], ev["ping_pong"])]
+    if lines:
+        sink.texts("events", np.asarray(ev["tti"]), tti_s, lines, levels)
 
 
 @runtime_checkable
@@ -309,6 +383,15 @@ class RerunRecorder:
                                  recording_id=f"cell-{s['n_users']}-{s['scheduler']}-seed_{cell.seed}")
         self._write(rr, rec, _cell_blueprint(s["n_users"]), lambda: _log_cell(cell, self))
 
+    def record_multi_bs(self, result) -> None:
+        """Write a UE's run across several sites (a :class:`nfsim.sim.MultiBSResult`; module docstring)."""
+        import rerun as rr
+
+        s = result.summary
+        rec = rr.RecordingStream(self.application_id,
+                                 recording_id=f"multi_bs-{s['n_sites']}-{s['scheme']}-{s['handover']}-seed_{s['seed']}")
+        self._write(rr, rec, _multi_bs_blueprint(len(result.config.deployment)), lambda: _log_multi_bs(result, self))
+
     def record(self, run) -> None:
         import rerun as rr
 
@@ -426,6 +509,43 @@ def _blueprint(run=None):
             rrb.TextLogView(origin="events", name="events: estimation slots, UE requests, blockages",
                             columns=rrb.TextLogColumns(text_log_columns=[
                                 rrb.encodings.TextLogColumn("entitypath", visible=False), "loglevel", "body"])),
+            row_shares=[3, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _multi_bs_blueprint(n_sites: int):
+    """A several-site run's layout: the street from above beside the gain, the SNRs and the serving site, the
+    handover events below."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    marks = {"/world/ue": rr.Points3D.from_fields(radii=rr.Radius.ui_points(6.0)),
+             "/world/beam": rr.Points3D.from_fields(radii=rr.Radius.ui_points(4.0))}
+    for i in range(n_sites):
+        marks[f"/world/site{i}/array"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(2.0))
+    series = {"/metrics/gain": rr.SeriesLines.from_fields(colors=[(31, 119, 180)], names=["gain G/G_opt (0: no link)"]),
+              "/metrics/snr_db": rr.SeriesLines.from_fields(colors=[(44, 160, 44)], names=["SNR [dB]"]),
+              "/metrics/best_snr_db": rr.SeriesLines.from_fields(colors=[(150, 150, 150)], names=["best site's SNR [dB]"]),
+              "/metrics/serving": rr.SeriesLines.from_fields(colors=[(214, 39, 40)], names=["serving site (-1: none)"])}
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name=f"street: {n_sites} sites (a colour each), track, UE (green), "
+                                  "serving link, beam focus (red)", overrides=marks),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="metrics/gain", name="gain G/G_opt",
+                                       overrides={"/metrics/gain": series["/metrics/gain"]}),
+                    rrb.TimeSeriesView(origin="metrics", contents=["metrics/snr_db", "metrics/best_snr_db"],
+                                       name="DL SNR and the best site's [dB]",
+                                       overrides={k: series[k] for k in ("/metrics/snr_db", "/metrics/best_snr_db")}),
+                    rrb.TimeSeriesView(origin="metrics/serving", name="serving site",
+                                       overrides={"/metrics/serving": series["/metrics/serving"]}),
+                ),
+                column_shares=[1, 1],
+            ),
+            rrb.TextLogView(origin="events", name="handovers, failures, radio link failures"),
             row_shares=[3, 1],
         ),
         collapse_panels=True,

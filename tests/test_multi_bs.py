@@ -233,3 +233,40 @@ def test_a_several_bs_study_runs_from_a_scenario_and_refuses_bad_keys(tmp_path):
         with pytest.raises(ScenarioError, match=match) as info:
             scenario_from_dict({**raw, **bad})
         assert "\n" not in str(info.value)
+
+
+def test_a_several_bs_run_is_recorded_with_every_site_the_link_and_its_handovers(tmp_path):
+    import rerun.chunk as rc
+
+    path = tmp_path / "mbs.rrd"
+    res = simulate_multi_bs(_corridor(3, scheme="predictive"), 2, record=path)
+    chunks = {}
+    for chunk in rc.RrdReader(path).stream().to_chunks():
+        chunks.setdefault(chunk.entity_path.lstrip("/"), []).append(chunk)
+    expected = {"world/site0/array", "world/site1/array", "world/site2/array", "world/track", "world/ue", "world/link",
+                "world/beam", "metrics/gain", "metrics/snr_db", "metrics/best_snr_db", "metrics/serving", "events"}
+    assert expected <= set(chunks), sorted(set(chunks))
+    texts = [t for c in chunks["events"] for t in c.to_record_batch().column("TextLog:text").to_pylist()]
+    assert len(texts) == res.events["tti"].size == 2
+    assert all(str(t[0] if isinstance(t, list) else t).startswith("handover: site") for t in texts)
+    serving = [v for c in chunks["metrics/serving"] for v in c.to_record_batch().column("Scalars:scalars").to_pylist()]
+    flat = [x[0] if isinstance(x, list) else x for x in serving]
+    assert flat == [0.0, -1.0, 1.0, -1.0, 2.0]  # site, interruption, site, ...
+    with pytest.raises(nfsim.NfsimValueError, match="'record'"):
+        simulate_multi_bs(_corridor(2), 0, record=tmp_path / "missing" / "x.rrd")
+
+
+def test_the_cli_simulates_several_sites_and_refuses_bad_flags_in_one_line(capsys, tmp_path):
+    from nfsim.cli import main
+
+    assert main(["simulate", "--sites", "2", "--speed", "20", "--handover", "genie"]) == 0
+    out = capsys.readouterr().out
+    assert "n_handovers                1" in out and "TTI 2001: handover, site 0 -> site 1" in out  # x = 10 m after 1 s
+    for argv, match in ((["--handover", "nearest"], "'--handover' must be one of genie, a3, sensing"),
+                        (["--sites", "0"], "'--sites' must be >= 1"),
+                        (["--spacing", "nan"], "'--spacing' must be a finite number"),
+                        (["--users", "3"], "'--users' must be 1 with '--sites'")):
+        full = ["simulate", "--sites", "2", *argv] if argv[0] != "--sites" else ["simulate", *argv]
+        assert main(full) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[0], err

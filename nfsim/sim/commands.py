@@ -23,6 +23,7 @@ from ..algorithms.tracking import get_scheme, scheme_names, schemes
 from .cell import CellConfig
 from .config import TRAJECTORIES, LinkConfig
 from .engine import simulate, simulate_cell
+from .multi_bs import MultiBSConfig, get_handover, handover_names, simulate_multi_bs
 from .schedulers import scheduler_names
 
 __all__ = ["add_sim_commands", "compare_schemes", "compare_schedulers", "format_summary", "COMPARE_COLUMNS",
@@ -129,6 +130,23 @@ def _simulate(args) -> int:
     record = None
     if args.record is not None:  # before any work: not after a long run
         record = check_output_file("--record", args.record, suffix=".rrd")
+    if args.sites is not None:
+        if args.users != 1:
+            raise NfsimValueError(f"'--users' must be 1 with '--sites' (one UE crosses the sites; got {args.users})")
+        if args.handover not in handover_names():
+            raise NfsimValueError(f"'--handover' must be one of {', '.join(handover_names())} (got {args.handover!r})")
+        if args.sites < 1:
+            raise NfsimValueError(f"'--sites' must be >= 1 (got {args.sites})")
+        if not (math.isfinite(args.spacing) and args.spacing > 0):
+            raise NfsimValueError(f"'--spacing' must be a finite number of metres > 0 (got {args.spacing!r})")
+        config = MultiBSConfig.from_flat(_config(args, args.scheme), dict(sites=args.sites, spacing=args.spacing,
+                                                                          policy=args.handover, track=args.track))
+        result = simulate_multi_bs(config, seed=args.seed)
+        print(format_summary(result.summary))
+        ev = result.events
+        for tti, kind, src, dst, res in zip(ev["tti"], ev["kind"], ev["source"], ev["target"], ev["resumes_tti"]):
+            print(f"TTI {tti}: {kind}, site {src} -> site {dst}, link again at TTI {res}")
+        return 0 if record is None else _record(args.record, lambda recorder: recorder.record_multi_bs(result))
     if args.users != 1:
         cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler)
         result = simulate_cell(cell, seed=args.seed, keep_grids=record is not None)
@@ -294,6 +312,15 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
                      help="simulate a cell of K UEs on one DMA base station (boxes spread in azimuth)")
     sim.add_argument("--scheduler", default="fifo", metavar="NAME",
                      help="the front end's scheduler of a cell: " + ", ".join(scheduler_names()))
+    several = sim.add_argument_group("several base stations (a corridor of sites, the UE walks past them)")
+    several.add_argument("--sites", type=int, default=None, metavar="N",
+                         help="simulate N sites along a street, one serving at a time, with handover")
+    several.add_argument("--spacing", type=float, default=20.0, metavar="M", help="metres between sites (default 20)")
+    several.add_argument("--handover", default="sensing", metavar="POLICY",
+                         help="handover policy: " + "; ".join(f"{n}: {get_handover(n).description}"
+                                                               for n in handover_names()))
+    several.add_argument("--track", default="straight", choices=("straight", "bezier"),
+                         help="the UE's track along the sites, 10 m in front of them (default straight)")
     sim.set_defaults(func=_simulate, make_dma=make_dma)
     cmp_ = sub.add_parser("compare", help="the schemes on one track, as a table (the default command)")
     add_dma_args(cmp_)

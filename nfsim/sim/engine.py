@@ -42,7 +42,7 @@ from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
 
 __all__ = ["simulate", "simulate_cell", "make_trajectory", "make_policy", "run_streams", "CountingEnvironment",
-           "check_track", "min_run_duration", "check_start", "seed_label"]
+           "check_track", "min_run_duration", "check_start", "seed_label", "write_recording"]
 
 
 class CountingEnvironment(simpy.Environment):
@@ -342,7 +342,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                        start_wall=start_wall, derived=derived)
     if record is not None:
-        _write_recording(record, lambda recorder: recorder.record(run))
+        write_recording(record, lambda recorder: recorder.record(run))
     if recorder is not None:
         recorder.record(run)
     return run
@@ -411,11 +411,11 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     summary["wall_time_s"] = time.perf_counter() - start_wall
     result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
     if record is not None:
-        _write_recording(record, lambda recorder: recorder.record_cell(result))
+        write_recording(record, lambda recorder: recorder.record_cell(result))
     return result
 
 
-def _write_recording(path, write) -> None:
+def write_recording(path, write) -> None:
     """``write(RerunRecorder(path))``, a failure to write (a full disk, a folder gone since the check) in one line."""
     from ..recording import RerunRecorder
 

@@ -54,7 +54,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_scalar, short_repr
+from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_output_file, check_scalar, short_repr
 from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFParams, adapted_weight, l3_filter,
                                    ms_to_ticks, ping_pongs)
 from ..algorithms.tracking import Fix, get_scheme
@@ -62,7 +62,7 @@ from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
 from ..physics.fmath import cos as _cos, sin as _sin, vlog10, vlog2, vpow
 from .config import LinkConfig
-from .engine import make_trajectory, seed_label, simulate
+from .engine import make_trajectory, seed_label, simulate, write_recording
 from .mobility import CORRIDOR_TRACKS, WorldTrack, corridor_track, sampled_trajectory
 from .streams import run_streams
 
@@ -506,8 +506,8 @@ def _child_seed(seed, i: int):
     return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (0x6D42, i))
 
 
-def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, track: WorldTrack | None = None
-                      ) -> MultiBSResult:
+def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, track: WorldTrack | None = None,
+                      record=None) -> MultiBSResult:
     """Simulate one UE crossing a deployment's cells, with handover (the model: module docstring).
 
     Parameters
@@ -516,6 +516,9 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     seed : int or numpy.random.SeedSequence
     track : WorldTrack, optional
         The UE's track instead of the one ``config`` describes (refused where no site serves a point).
+    record : str or path, optional
+        Write a Rerun recording of the run (every site, the serving link, the handovers) to this ``.rrd``
+        file; checked before the run.
 
     Returns
     -------
@@ -527,6 +530,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         config = MultiBSConfig.from_dict(config)
     elif not isinstance(config, MultiBSConfig):
         raise NfsimTypeError(f"'config' must be a MultiBSConfig or a dict (got {type(config).__name__})")
+    if record is not None:  # before any work
+        record = check_output_file("record", record, suffix=".rrd")
     dep, link, hp = config.deployment, config.link, config.handover
     streams = run_streams(seed)
     if track is None and config.track == "link":
@@ -617,7 +622,10 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         events["resumes_tti"].append(resumes)
         a, site = resumes, nxt
 
-    return _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis)
+    result = _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis)
+    if record is not None:
+        write_recording(record, lambda recorder: recorder.record_multi_bs(result))
+    return result
 
 
 def _segment_overhead(run, m: int) -> float:
