@@ -270,3 +270,24 @@ def test_the_cli_simulates_several_sites_and_refuses_bad_flags_in_one_line(capsy
         assert main(full) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
+
+
+def test_cooperative_localisation_fuses_the_neighbours_sweeps_of_each_burst():
+    # adaptive at 10 m/s past 3 sites 20 m apart, 3 seeds: the fused estimates are closer to the UE than the
+    # estimates without cooperation (measured: 0.060 m against 0.078 m), at no extra air time
+    with_, without = [], []
+    for seed in range(3):
+        for coop, out in ((True, with_), (False, without)):
+            cfg = MultiBSConfig.from_flat(nfsim.LinkConfig(scheme="adaptive"), dict(sites=3, policy="sensing",
+                                                                                   cooperative=coop))
+            res = simulate_multi_bs(cfg, seed)
+            out.append((res.summary["mean_position_error_m"], res.summary["mean_own_position_error_m"],
+                        res.summary["pilot_overhead"]))
+    fused = np.mean([e for e, _, _ in with_])
+    alone = np.mean([e for e, _, _ in without])
+    assert fused < 0.9 * alone, (fused, alone)
+    # the serving site's own estimates, before the fusion, are no better than the fused ones
+    assert np.mean([own for _, own, _ in with_]) > fused
+    assert all(own == e for e, own, _ in without)  # without cooperation the two are one number
+    with pytest.raises(nfsim.NfsimTypeError, match="'cooperative' must be true or false"):
+        MultiBSConfig(cooperative="yes")

@@ -212,13 +212,13 @@ def check_start(start) -> tuple[Fix, Fix]:
     return (Fix(float(first.r), float(first.phi), int(first.tti)), Fix(float(second.r), float(second.phi), int(second.tti)))
 
 
-def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None):
+def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None, wrap=None):
     """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
 
     ``n_tti``: one number for every UE, or one per UE (a UE leaves when its track ends; the cell runs
     until the last one does). ``starts``: per member, None or the two fixes of a track handed over
-    (:meth:`BaseStation.track`). Returns (env, base station, [(ue, tracker, grids) per member]). A one-UE
-    link is a cell of one.
+    (:meth:`BaseStation.track`); ``wrap``: :func:`simulate`'s ``estimator``. Returns (env, base station,
+    [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
     """
     env = CountingEnvironment()
     bs = BaseStation(env, scheduler=scheduler)
@@ -232,6 +232,8 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         grids: list[np.ndarray] | None = [] if keep_grids else None
         blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
+        if wrap is not None and estimator is not None:
+            estimator = wrap(estimator)
         tracker = bs.add(ue, policy, estimator, config, None if starts is None else starts[index])
         detection = getattr(policy, "failure_detection", None)
         if detection is not None:  # NR: beam-failure detection on the UE's SNR instead of the gain watcher
@@ -247,7 +249,7 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
 
 def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Trajectory | None = None,
              record=None, recorder=None, keep_grids: bool = True, check_memory: bool = True,
-             start=None) -> RunResult:
+             start=None, estimator=None) -> RunResult:
     """Simulate one TDD link with beam tracking, TTI by TTI, event-driven (chapter Secs. 4.3-5).
 
     Parameters
@@ -278,6 +280,10 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         from these two fixes (this run's frame; TTIs ``first.tti < second.tti <= 0``, i.e. before or
         at this run's first TTI) instead of the exact positions of TTIs 0 and ``initial_gap_ttis``,
         their decision's beam serves from TTI 0 and the first estimation slot comes at once.
+    estimator : callable, optional
+        ``estimator(own)`` returns the estimator the BS uses instead of its own (``own(plan, k, los)``
+        -> ``(SlotOutcome, grid)``), e.g. one that fuses the sweeps of several base stations
+        (:mod:`nfsim.sim.multi_bs`).
 
     Returns
     -------
@@ -337,7 +343,7 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     if spec.derivation is not None and spec.derivation.needed(config.params):
         config, derived = _derive(config, spec, seed, trajectory, duration)
     env, bs, served = _run_cell([(config, trajectory, streams)], n_tti, keep_grids=keep_grids,
-                                starts=None if start is None else [start])
+                                starts=None if start is None else [start], wrap=estimator)
     ue, tracker, grids = served[0]
     run = build_result(config, seed_value, trajectory, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                        start_wall=start_wall, derived=derived)

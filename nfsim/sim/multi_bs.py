@@ -49,7 +49,7 @@ order of TS 38.133 Sec. 6.2.1's RRC re-establishment delay). Each is a parameter
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Callable
 
 import numpy as np
@@ -57,7 +57,9 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_output_file, check_scalar, short_repr
 from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFParams, adapted_weight, l3_filter,
                                    ms_to_ticks, ping_pongs)
+from ..algorithms.fusion import fuse_information
 from ..algorithms.tracking import Fix, get_scheme
+from ..algorithms.tracking.predictive import measurement_covariance
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
 from ..physics.fmath import cos as _cos, sin as _sin, vlog10, vlog2, vpow
@@ -74,7 +76,8 @@ _FLOOR_DB = -50.0  # the RSRP [dB] of a site that does not serve the UE (filtere
 _DEFAULT_INTERRUPTION_MS = {"genie": 0.0, "a3": 52.0, "sensing": 32.0}
 _A3_KEYS = ("a3_offset_db", "a3_hysteresis_db", "time_to_trigger_ms", "filter_coefficient")
 # a scenario's [multi_bs] keys (MultiBSConfig.from_flat)
-MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wiggle", "policy", "interruption_ms",
+MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wiggle", "cooperative", "policy",
+                 "interruption_ms",
                  "latency_ms", "hysteresis_db", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
@@ -179,6 +182,11 @@ class MultiBSConfig:
     lane, margin, wiggle : float
         :func:`corridor_track`'s: metres in front of the sites, before the first and past the last, and a
         Bezier track's spread about the lane.
+    cooperative : bool
+        Cooperative localisation: every other site that serves the UE sweeps the serving site's UL bursts
+        too (no extra air time: the same pilots) around the same circle in its own frame, and the estimates
+        are fused (:func:`~nfsim.algorithms.fusion.fuse_information`, each with the covariance of its
+        decision region) before the serving tracker takes them.
     """
 
     link: LinkConfig = field(default_factory=lambda: LinkConfig(trajectory="straight"))
@@ -188,6 +196,7 @@ class MultiBSConfig:
     lane: float = 10.0
     margin: float = 10.0
     wiggle: float = 3.0
+    cooperative: bool = False
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -209,6 +218,9 @@ class MultiBSConfig:
         set_(self, "lane", check_scalar("lane", self.lane, gt=0.0))
         set_(self, "margin", check_scalar("margin", self.margin, ge=0.0))
         set_(self, "wiggle", check_scalar("wiggle", self.wiggle, ge=0.0, lt=self.lane))
+        if not isinstance(self.cooperative, (bool, np.bool_)):
+            raise NfsimTypeError(f"'cooperative' must be true or false (got {short_repr(self.cooperative)})")
+        set_(self, "cooperative", bool(self.cooperative))
 
     def track_length(self) -> float:
         """The corridor track's length [m] along the street (a Bezier track's is a little longer)."""
@@ -225,7 +237,7 @@ class MultiBSConfig:
         v = dict(values)
         deployment = Deployment.corridor(check_int("sites", v.pop("sites", 4), ge=1), v.pop("spacing", 20.0), dma=link.dma,
                                          max_range=v.pop("max_range", 200.0))
-        track = {k: v.pop(k) for k in ("track", "lane", "margin", "wiggle") if k in v}
+        track = {k: v.pop(k) for k in ("track", "lane", "margin", "wiggle", "cooperative") if k in v}
         a3 = {("hysteresis_db" if k == "a3_hysteresis_db" else k): v.pop(k) for k in _A3_KEYS if k in v}
         rlf = {k: v.pop(k) for k in ("t310_ms", "n310", "n311") if k in v}
         return cls(link=link, deployment=deployment, handover=HandoverParams(**v, a3=A3Params(**a3), rlf=RLFParams(**rlf)),
@@ -471,6 +483,80 @@ register_handover("sensing", _decide_sensing, interruption_ms=32.0, transfers_tr
 
 
 # ---------------------------------------------------------------------------------------------
+# cooperative localisation: the other sites sweep the serving site's bursts
+
+
+class _Cooperative:
+    """The serving site's estimator, its estimates fused with those of every other site that serves the UE at the
+    burst's TTI and sweeps the same burst around the same circle (:class:`MultiBSConfig` ``cooperative``).
+    A DL beam sweep (NR) is the UE's report, not a UL burst: it is passed through."""
+
+    def __init__(self, own, ctx: _Context, site: int, a: int, n: int, seed) -> None:
+        from .base_station import Estimator
+
+        self._own, self._ctx, self._site, self._a = own, ctx, site, a
+        dep = ctx.config.deployment
+        self._neighbours = []
+        for j, other in enumerate(dep.sites):
+            if j == site:
+                continue
+            view = _View(ctx.r[j, a:a + n], ctx.phi[j, a:a + n])
+            streams = run_streams(np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + (0x636F, j)))
+            self._neighbours.append((j, Estimator(_segment_link(ctx.config, other, a), streams, None, view)))
+        self.own_errors: list[tuple[int, float]] = []  # (TTI, the serving site's own error) per fused slot
+
+    def __getattr__(self, name):
+        return getattr(self._own, name)
+
+    def __call__(self, plan, k: int, los: bool):
+        out, grid = self._own(plan, k, los)
+        if grid is None:
+            return out, grid
+        ctx, dep = self._ctx, self._ctx.config.deployment
+        home = dep.sites[self._site]
+        means, covs = [_world_point(home, out.r_hat, out.phi_hat)], [_world_cov(home, grid, out.r_hat, out.phi_hat)]
+        cx, cy = home.from_polar(plan.r_hat, plan.phi_hat)
+        for j, estimator in self._neighbours:
+            if not ctx.served[j, self._a + k]:
+                continue
+            rj, pj = dep.sites[j].polar(cx, cy)
+            if not 0.0 < float(pj) < math.pi:
+                continue  # the circle's centre behind this array
+            theirs, their_grid = estimator(replace(plan, r_hat=float(rj), phi_hat=float(pj)), k, los)
+            means.append(_world_point(dep.sites[j], theirs.r_hat, theirs.phi_hat))
+            covs.append(_world_cov(dep.sites[j], their_grid, theirs.r_hat, theirs.phi_hat))
+        if len(means) == 1:
+            return out, grid
+        mean, _ = fuse_information(np.array(means), np.array(covs))
+        r, phi = home.polar(mean[0], mean[1])
+        phi = min(max(float(phi), 1e-9), math.pi - 1e-9)
+        tx, ty = ctx.x[self._a + k], ctx.y[self._a + k]
+        self.own_errors.append((k, float(math.hypot(means[0][0] - tx, means[0][1] - ty))))
+        return replace(out, r_hat=float(r), phi_hat=phi), grid
+
+
+@dataclass
+class _View:
+    """The UE as a neighbour's estimator sees it: its polar track in that site's frame."""
+
+    r: np.ndarray
+    phi: np.ndarray
+
+
+def _world_point(site, r: float, phi: float) -> np.ndarray:
+    x, y = site.from_polar(r, phi)
+    return np.array([float(x), float(y)])
+
+
+def _world_cov(site, grid, r: float, phi: float) -> np.ndarray:
+    """An estimate's covariance from its decision region (:func:`measurement_covariance`), turned to the world."""
+    c = measurement_covariance(grid, r, phi, 1.0)
+    cs, sn = _cos(site.yaw), _sin(site.yaw)
+    rot = np.array([[cs, -sn], [sn, cs]])
+    return rot @ c @ rot.T
+
+
+# ---------------------------------------------------------------------------------------------
 # the run
 
 
@@ -568,6 +654,7 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     events = {"tti": [], "kind": [], "source": [], "target": [], "resumes_tti": []}
     segments = []
     overhead_ttis = 0.0
+    cooperation, own_errors = None, []  # the fusing estimator of the segment run last, its own estimates' errors
     a, site, start = 0, ctx.best_site(0), None
     while a < n:
         stretch = np.flatnonzero(~ctx.served[site, a:])
@@ -586,7 +673,15 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
             else:  # past the horizon by a pad: a slot under way there is in the tables (its report comes later)
                 sl = slice(a, min(b, horizon + pad) + 1)
                 local = sampled_trajectory(t[sl] - t[a], *dep.sites[site].to_local(x[sl], y[sl]), name=track.name)
-                run = simulate(seg_link, seg_seed, trajectory=local, start=start, keep_grids=False)
+                wrap = None
+                if config.cooperative and len(dep) > 1:
+                    coop_seed = _child_seed(seed, 1000 + len(segments))
+
+                    def wrap(own, _site=site, _a=a, _n=sl.stop - sl.start, _seed=coop_seed):
+                        nonlocal cooperation
+                        cooperation = _Cooperative(own, ctx, _site, _a, _n, _seed)
+                        return cooperation
+                run = simulate(seg_link, seg_seed, trajectory=local, start=start, keep_grids=False, estimator=wrap)
             decision = policy.decide(ctx, site, a, horizon, run)
             if decision is not None or horizon >= b:
                 break
@@ -603,6 +698,9 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         segment_of[a:end] = len(segments)
         overhead_ttis += _segment_overhead(run, m) * m
         segments.append(_cut(run, m))
+        if cooperation is not None:
+            own_errors += [e for k, e in cooperation.own_errors if k < m]
+            cooperation = None
         if decision is None:
             break
         _, kind, target = decision
@@ -622,7 +720,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         events["resumes_tti"].append(resumes)
         a, site = resumes, nxt
 
-    result = _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis)
+    result = _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis,
+                     own_errors)
     if record is not None:
         write_recording(record, lambda recorder: recorder.record_multi_bs(result))
     return result
@@ -684,7 +783,7 @@ def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resu
     return fixes[0], fixes[1]
 
 
-def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis):
+def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis, own_errors):
     n, tti = ctx.n, ctx.tti
     ev = {k: np.asarray(v, dtype=np.int64 if k != "kind" else object) for k, v in events.items()}
     handover = ev["kind"] == "handover"
@@ -711,6 +810,9 @@ def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, se
         pilot_overhead=overhead, spectral_efficiency=float((1.0 - overhead) * rate.mean()) if n else 0.0,
         genie_spectral_efficiency=float(vlog2(1.0 + vpow(10.0, best / 10.0)).mean()),
         mean_position_error_m=_position_error(segments),
+        # with cooperation: the serving site's own estimates' error, before the fusion (else the same as above)
+        mean_own_position_error_m=(float(np.mean(own_errors)) if own_errors else _position_error(segments))
+        if config.cooperative else _position_error(segments),
     )
     table = dict(time_s=np.arange(n) * tti, tti=np.arange(n), x_m=ctx.x, y_m=ctx.y, serving=serving, gain=gain,
                  snr_db=snr, best_snr_db=best, pilot=pilot, segment=segment_of)
