@@ -32,7 +32,7 @@ import nfsim  # noqa: E402
 
 # a built-in scheme's slot within 2x of its compiled floor: the bar for a Python scheme seam
 TARGETS = {"slot_vs_floor": 2.0, "cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
-           "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0}
+           "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0, "multi_bs_vs_one_bs": 1.5}
 
 
 def _cpu_model() -> str:
@@ -321,6 +321,37 @@ def bench_cell(results, quick):
     results["cell_s_per_ue_simulated_s"] = out
 
 
+def bench_multi_bs(results, quick):
+    """Several base stations: a UE crossing a corridor of 4 sites 20 m apart (straight, 10 m/s, 8 s) against the
+    same track served by one site (target: within 1.5x), per scheme and handover policy, best of 3 (1 quick),
+    seeds 0-1. The UE is never more than ~14 m from a site of the corridor and up to ~71 m from the single
+    one, so the corridor makes more estimation slots: the ratio per slot is shown beside it."""
+    try:
+        from nfsim.physics import Deployment
+        from nfsim.sim import HandoverParams, MultiBSConfig, simulate_multi_bs
+        from nfsim.sim.mobility import corridor_track
+    except ImportError:  # an nfsim without several base stations
+        return
+    corridor = Deployment.corridor(4, 20.0)
+    track = corridor_track(corridor, speed=10.0)
+    repeats, seeds = (1, range(1)) if quick else (3, range(2))
+    out = {}
+    for scheme in ("adaptive", "predictive"):
+        for policy in ("genie", "a3", "sensing"):
+            times, slots = {}, {}
+            for name, dep in (("four", corridor), ("one", Deployment.single())):
+                cfg = MultiBSConfig(link=nfsim.LinkConfig(scheme=scheme), deployment=dep,
+                                    handover=HandoverParams(policy=policy))
+                runs = [simulate_multi_bs(cfg, s, track=track) for s in seeds]
+                slots[name] = sum(int(np.sum(seg["slots"]["trigger"] != "initial")) for r in runs for seg in r.segments)
+                times[name] = best(lambda: [simulate_multi_bs(cfg, s, track=track) for s in seeds], repeats)
+            key = f"{scheme}_{policy}"
+            out[f"ratio_{key}"] = times["four"] / times["one"]
+            out[f"per_slot_ratio_{key}"] = (times["four"] / max(slots["four"], 1)) / (times["one"] / max(slots["one"], 1))
+            out[f"four_sites_s_{key}"] = times["four"]
+    results["multi_bs_vs_one_bs"] = out
+
+
 def _kernel_worker(args):
     """One process's share of the scaling measurement: the gain kernel over the bench track, timed after a barrier."""
     start, repeats = args
@@ -415,6 +446,7 @@ def main(argv=None) -> int:
     bench_predictive(results, args.quick)
     bench_cell(results, args.quick)
     bench_nr(results, args.quick)
+    bench_multi_bs(results, args.quick)
     bench_machine_scaling(results, args.quick)
     if not args.skip_study:
         bench_study(results, args.quick)
@@ -450,6 +482,9 @@ def main(argv=None) -> int:
     if "nr_s_per_simulated_s" in results:
         checks["nr and nr_near cost no more than every_tti"] = all(
             v <= TARGETS["nr_vs_every_tti"] for k, v in results["nr_s_per_simulated_s"].items() if k.startswith("ratio"))
+    if "multi_bs_vs_one_bs" in results:
+        checks[f"4-BS corridor within {TARGETS['multi_bs_vs_one_bs']:g}x of one BS on the same track"] = all(
+            v <= TARGETS["multi_bs_vs_one_bs"] for k, v in results["multi_bs_vs_one_bs"].items() if k.startswith("ratio"))
     results["targets_met"] = checks
     results["slot_not_judged"] = not_judged
     if args.json:  # first: a bench of several minutes is never lost to the printing
@@ -491,6 +526,8 @@ def print_table(results: dict) -> None:
           for k, v in results.get("predictive_s_per_simulated_s", {}).items()],
         *[(f"{k} [s wall / s simulated]" if not k.startswith("ratio") else f"{k[6:]} / every_tti", v)
           for k, v in results.get("nr_s_per_simulated_s", {}).items()],
+        *[(f"4 BS / 1 BS {k[6:]}" if k.startswith("ratio") else (f"4 BS / 1 BS per slot {k[15:]}"
+           if k.startswith("per_slot") else f"{k} [s]"), v) for k, v in results.get("multi_bs_vs_one_bs", {}).items()],
         *[(f"study {k} [trajectories / s]" if k.startswith("workers") else f"study 2 / 1 workers ({k})", v)
           for k, v in results.get("study_trajectories_per_s", {}).items()],
         ("bench wall time [s]", results["bench_wall_s"]),
