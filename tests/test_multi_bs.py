@@ -289,5 +289,11 @@ def test_cooperative_localisation_fuses_the_neighbours_sweeps_of_each_burst():
     # the serving site's own estimates, before the fusion, are no better than the fused ones
     assert np.mean([own for _, own, _ in with_]) > fused
     assert all(own == e for e, own, _ in without)  # without cooperation the two are one number
+    # predictive's refined estimates are far better than a neighbour's: the gate keeps the fusion from spoiling them
+    errors = {}
+    for coop in (False, True):
+        cfg = MultiBSConfig.from_flat(nfsim.LinkConfig(scheme="predictive"), dict(sites=3, cooperative=coop))
+        errors[coop] = np.mean([simulate_multi_bs(cfg, seed).summary["mean_position_error_m"] for seed in range(3)])
+    assert errors[True] <= 1.25 * errors[False], errors
     with pytest.raises(nfsim.NfsimTypeError, match="'cooperative' must be true or false"):
         MultiBSConfig(cooperative="yes")

@@ -307,7 +307,9 @@ def test_a_linear_focus_takes_numpy_scalars_as_python_ones_and_names_a_bad_field
     assert dataclasses.astuple(converted) == dataclasses.astuple(plain)
     assert all(type(v) is type(w) for v, w in zip(dataclasses.astuple(converted), dataclasses.astuple(plain)))
     np.testing.assert_array_equal(converted.focus_at(np.arange(7, 40)), plain.focus_at(np.arange(7, 40)))
-    bad = {"start": -1, "x0": math.nan, "y0": math.inf, "vx": -math.inf, "vy": math.nan, "tti": 0.0, "every": 0}
+    # a start before TTI 0 is a prediction from a track handed over by another BS: allowed, within 2^62
+    assert LinearFocus(**(dataclasses.asdict(plain) | {"start": -40})).start == -40
+    bad = {"start": 2**63, "x0": math.nan, "y0": math.inf, "vx": -math.inf, "vy": math.nan, "tti": 0.0, "every": 0}
     for field, value in bad.items():
         args = dataclasses.asdict(plain) | {field: value}
         with pytest.raises(NfsimValueError, match=f"'{field}'"):

@@ -57,8 +57,9 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, check_output_file, check_scalar, short_repr
 from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFParams, adapted_weight, l3_filter,
                                    ms_to_ticks, ping_pongs)
-from ..algorithms.fusion import fuse_information
+from ..algorithms.fusion import fuse_information, nees
 from ..algorithms.tracking import Fix, get_scheme
+from ..algorithms.tracking.calibration import MEASUREMENT_SCALE
 from ..algorithms.tracking.predictive import measurement_covariance
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
@@ -80,6 +81,7 @@ MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wi
                  "interruption_ms",
                  "latency_ms", "hysteresis_db", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
+_GATE = 9.21  # the chi-square(2) 99 % point: cooperative estimates farther apart (Mahalanobis) are not fused
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
 _PAD_MS = 20.0  # a segment runs this much past where it may end: longer than any burst and its report
 
@@ -186,7 +188,8 @@ class MultiBSConfig:
         Cooperative localisation: every other site that serves the UE sweeps the serving site's UL bursts
         too (no extra air time: the same pilots) around the same circle in its own frame, and the estimates
         are fused (:func:`~nfsim.algorithms.fusion.fuse_information`, each with the covariance of its
-        decision region) before the serving tracker takes them.
+        decision region) before the serving tracker takes them; a neighbour's estimate outside the joint
+        99 % ellipse around the serving site's is left out.
     """
 
     link: LinkConfig = field(default_factory=lambda: LinkConfig(trajectory="straight"))
@@ -514,7 +517,12 @@ class _Cooperative:
             return out, grid
         ctx, dep = self._ctx, self._ctx.config.deployment
         home = dep.sites[self._site]
-        means, covs = [_world_point(home, out.r_hat, out.phi_hat)], [_world_cov(home, grid, out.r_hat, out.phi_hat)]
+        # a refined sweep's errors are a fraction of its decision region (the calibrated scale predictive's
+        # filter uses); a grid point's are uniform over it
+        refine = ctx.config.link.refine if plan.refine is None else plan.refine
+        scale = MEASUREMENT_SCALE if refine else 1.0
+        means = [_world_point(home, out.r_hat, out.phi_hat)]
+        covs = [_world_cov(home, grid, out.r_hat, out.phi_hat, scale)]
         cx, cy = home.from_polar(plan.r_hat, plan.phi_hat)
         for j, estimator in self._neighbours:
             if not ctx.served[j, self._a + k]:
@@ -523,8 +531,12 @@ class _Cooperative:
             if not 0.0 < float(pj) < math.pi:
                 continue  # the circle's centre behind this array
             theirs, their_grid = estimator(replace(plan, r_hat=float(rj), phi_hat=float(pj)), k, los)
-            means.append(_world_point(dep.sites[j], theirs.r_hat, theirs.phi_hat))
-            covs.append(_world_cov(dep.sites[j], their_grid, theirs.r_hat, theirs.phi_hat))
+            m_j = _world_point(dep.sites[j], theirs.r_hat, theirs.phi_hat)
+            c_j = _world_cov(dep.sites[j], their_grid, theirs.r_hat, theirs.phi_hat, scale)
+            # a gate: an estimate that disagrees with the serving site's beyond its 99 % ellipse is not fused
+            if float(nees([m_j - means[0]], [c_j + covs[0]])[0]) <= _GATE:
+                means.append(m_j)
+                covs.append(c_j)
         if len(means) == 1:
             return out, grid
         mean, _ = fuse_information(np.array(means), np.array(covs))
@@ -548,9 +560,9 @@ def _world_point(site, r: float, phi: float) -> np.ndarray:
     return np.array([float(x), float(y)])
 
 
-def _world_cov(site, grid, r: float, phi: float) -> np.ndarray:
+def _world_cov(site, grid, r: float, phi: float, scale: float) -> np.ndarray:
     """An estimate's covariance from its decision region (:func:`measurement_covariance`), turned to the world."""
-    c = measurement_covariance(grid, r, phi, 1.0)
+    c = measurement_covariance(grid, r, phi, scale)
     cs, sn = _cos(site.yaw), _sin(site.yaw)
     rot = np.array([[cs, -sn], [sn, cs]])
     return rot @ c @ rot.T
@@ -563,7 +575,8 @@ def _world_cov(site, grid, r: float, phi: float) -> np.ndarray:
 @dataclass(frozen=True)
 class MultiBSResult:
     """One UE's run across the sites: ``tti`` (per TTI), ``events`` (how each segment ended), ``segments``
-    (each site's single-link :class:`~nfsim.sim.results.RunResult` as it ran, up to its end), ``summary``.
+    (per service segment, its single link's ``tti`` and ``slots`` columns up to its end, as dicts of arrays
+    in the site's frame and the segment's TTIs, and its ``scheme``), ``summary``.
 
     ``tti`` columns: time_s, tti, x_m, y_m (world), serving (site, -1 while interrupted), gain (G/G_opt of
     the serving site's beam, 0 while interrupted), snr_db (-inf while interrupted), best_snr_db (the best
