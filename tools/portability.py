@@ -27,6 +27,9 @@ honoured, so the comparison would prove nothing). ``tests/test_portability.py`` 
   columns); ``--quick`` caps each one's ``duration`` / ``track_duration`` at its ``QUICK_DURATIONS``
   entry (0.005-0.3 s, a few estimation slots each). The comparison is target against target, not
   against tests/data/fingerprints.json;
+- ``multi_bs_a3_coop``, ``multi_bs_sensing_predictive``: a UE past 3 small sites with a3 (RSRP errors,
+  cooperative fusion) and with sensing (a handed-over predictive track): every per-TTI, event, segment
+  and summary value;
 - ``cell_k3``: a cell of 3 adaptive UEs (fifo); ``cell_k3_mixed``: 3 UEs on predictive, adaptive and
   nr_near (edf, random blockages, the small array of ``adaptive_small_array``); both
   ``nfsim.CellConfig`` run by ``nfsim.simulate``, hashing each UE's run as the fingerprints do
@@ -148,6 +151,17 @@ CELL_CASES = {
                                   {"scheme": "nr_near", "r0": 30.0}), scheduler="edf"), 32, 0.1),
 }
 
+MULTI_BS_CASES = {
+    # name -> (MultiBSConfig.from_flat's link fields and [multi_bs] keys, seed, --quick's duration): a Bezier track
+    # past 3 small sites, a3 with RSRP errors and cooperative fusion, and sensing with a handed-over track
+    "multi_bs_a3_coop": (dict(link=dict(scheme="adaptive", speed=30.0, dma=SMALL_DMA),
+                              flat=dict(sites=3, spacing=10.0, lane=5.0, margin=5.0, wiggle=1.0, track="bezier",
+                                        policy="a3", rsrp_error_db=1.0, cooperative=True)), 41, 0.4),
+    "multi_bs_sensing_predictive": (dict(link=dict(scheme="predictive", speed=30.0, dma=SMALL_DMA),
+                                         flat=dict(sites=3, spacing=10.0, lane=5.0, margin=5.0, policy="sensing")),
+                                    42, 0.4),
+}
+
 STUDY_CASES = {
     # name -> (scenario mapping, --quick's duration): adaptive and the fixed benchmark derived from it
     "study_r0": (dict(study=dict(name="portability", seed=11, trajectories=2, batch=1, schemes=["adaptive", "fixed"],
@@ -215,7 +229,7 @@ def _cap(fields: dict, cap: float | None) -> dict:
 
 def case_names() -> list[str]:
     fp = _fingerprint_module()
-    return [*fp.CASES, *CELL_CASES, *STUDY_CASES]
+    return [*fp.CASES, *CELL_CASES, *MULTI_BS_CASES, *STUDY_CASES]
 
 
 def _run_fingerprints(fp, names: list[str], quick: bool) -> dict:
@@ -244,6 +258,24 @@ def _run_cell(fp, name: str, quick: bool) -> dict:
     out["users"] = _frame_hashes(fp, cell.users)
     out["bursts"] = _frame_hashes(fp, cell.bursts)
     out["summary"] = {k: _hash_value(v) for k, v in cell.summary.items() if not _skip(k)}
+    return out
+
+
+def _run_multi_bs(fp, name: str, quick: bool) -> dict:
+    import nfsim
+    from nfsim.sim import MultiBSConfig, simulate_multi_bs
+
+    fields, seed, quick_duration = MULTI_BS_CASES[name]
+    link = dict(fields["link"])
+    if quick:
+        link["duration"] = quick_duration
+    result = simulate_multi_bs(MultiBSConfig.from_flat(nfsim.LinkConfig.from_dict(link), dict(fields["flat"])), seed)
+    out = {"tti": {c: _hash_column(fp, v) for c, v in result.tti.items()},
+           "events": {c: _hash_column(fp, v) for c, v in result.events.items()},
+           "summary": {k: _hash_value(v) for k, v in result.summary.items() if not _skip(k)}}
+    for i, segment in enumerate(result.segments):
+        for table in ("tti", "slots"):
+            out[f"segment{i}.{table}"] = {c: _hash_column(fp, v) for c, v in segment[table].items()}
     return out
 
 
@@ -417,6 +449,7 @@ def worker(cases: list[str], quick: bool, plant: bool, out: Path) -> int:
     fp = _fingerprint_module()
     todo = [(n, "fp") for n in cases if n in fp.CASES]
     todo += [(n, "cell") for n in cases if n in CELL_CASES]
+    todo += [(n, "multi_bs") for n in cases if n in MULTI_BS_CASES]
     todo += [(n, "study") for n in cases if n in STUDY_CASES]
     if plant:
         todo.append((PLANT, "plant"))
@@ -427,6 +460,8 @@ def worker(cases: list[str], quick: bool, plant: bool, out: Path) -> int:
                 result["cases"][name] = _run_fingerprints(fp, [name], quick)[name]
             elif kind == "cell":
                 result["cases"][name] = _run_cell(fp, name, quick)
+            elif kind == "multi_bs":
+                result["cases"][name] = _run_multi_bs(fp, name, quick)
             elif kind == "study":
                 result["cases"][name] = _run_study(fp, name, quick)
             else:

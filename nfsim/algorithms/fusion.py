@@ -12,8 +12,8 @@ Each estimate is a 2-D position with a covariance (in one common frame, the worl
   w in [0, 1] minimising the trace of C (Julier and Uhlmann, 1997). Consistent whatever the correlation,
   never worse than the better input (w = 0 or 1 return an input).
 
-Pure and vectorised over the estimates; the 2x2 inverses in closed form (no LAPACK: the same bits on
-every machine).
+Pure; the 2x2 inverses and products in closed form and the sums in order (no BLAS or LAPACK, whose
+kernels follow the CPU: the same bits on every machine).
 """
 
 from __future__ import annotations
@@ -33,6 +33,17 @@ def _inverse(c: np.ndarray) -> np.ndarray:
     out[..., 0, 0] = d / det
     out[..., 1, 1] = a / det
     out[..., 0, 1] = out[..., 1, 0] = -b / det
+    return out
+
+
+def _apply(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """a @ v for a 2x2 matrix and a 2-vector, in plain products and sums (no BLAS: the same bits everywhere)."""
+    return np.array([a[0, 0] * v[0] + a[0, 1] * v[1], a[1, 0] * v[0] + a[1, 1] * v[1]])
+
+
+def _symmetric(c: np.ndarray) -> np.ndarray:
+    out = c.copy()
+    out[0, 1] = out[1, 0] = 0.5 * (c[0, 1] + c[1, 0])
     return out
 
 
@@ -65,11 +76,14 @@ def fuse_information(means, covs) -> tuple[np.ndarray, np.ndarray]:
     if m.shape[0] == 1:  # nothing to fuse: the estimate itself
         return m[0].copy(), c[0].copy()
     info = _inverse(c)
-    total = info.sum(axis=0)
+    total = info[0].copy()
+    for i in range(1, m.shape[0]):  # in order: no reassociating reduction
+        total += info[i]
     cov = _inverse(total)
-    weighted = np.einsum("nij,nj->i", info, m)
-    mean = cov @ weighted
-    return mean, 0.5 * (cov + cov.T)
+    weighted = _apply(info[0], m[0])
+    for i in range(1, m.shape[0]):
+        weighted += _apply(info[i], m[i])
+    return _apply(cov, weighted), _symmetric(cov)
 
 
 def covariance_intersection(means, covs, *, steps: int = 64) -> tuple[np.ndarray, np.ndarray, float]:
@@ -86,10 +100,11 @@ def covariance_intersection(means, covs, *, steps: int = 64) -> tuple[np.ndarray
     def fused(w: float):
         total = w * info[0] + (1.0 - w) * info[1]
         cov = _inverse(total)
-        return cov @ (w * info[0] @ m[0] + (1.0 - w) * info[1] @ m[1]), cov
+        return _apply(cov, w * _apply(info[0], m[0]) + (1.0 - w) * _apply(info[1], m[1])), cov
 
     def trace(w: float) -> float:
-        return float(np.trace(fused(w)[1]))
+        cov = fused(w)[1]
+        return float(cov[0, 0] + cov[1, 1])
 
     lo, hi = 0.0, 1.0
     g = 0.5 * (5 ** 0.5 - 1)
@@ -106,12 +121,13 @@ def covariance_intersection(means, covs, *, steps: int = 64) -> tuple[np.ndarray
             f2 = trace(x2)
     w = min((0.0, 1.0, 0.5 * (lo + hi)), key=trace)
     mean, cov = fused(w)
-    return mean, 0.5 * (cov + cov.T), float(w)
+    return mean, _symmetric(cov), float(w)
 
 
 def nees(errors, covs) -> np.ndarray:
     """Normalised estimation error squared e^T C^-1 e of each (n, 2) error with its (n, 2, 2) covariance: mean 2
     (chi-square, 2 degrees of freedom) for a consistent Gaussian estimator."""
     e = check_real("errors", errors)
-    c = check_real("covs", covs)
-    return np.einsum("ni,nij,nj->n", e, _inverse(c), e)
+    inv = _inverse(check_real("covs", covs))
+    x, y = e[:, 0], e[:, 1]
+    return x * x * inv[:, 0, 0] + 2.0 * x * y * inv[:, 0, 1] + y * y * inv[:, 1, 1]

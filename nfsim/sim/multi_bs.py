@@ -63,7 +63,8 @@ from ..algorithms.tracking.calibration import MEASUREMENT_SCALE
 from ..algorithms.tracking.predictive import measurement_covariance
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
-from ..physics.fmath import cos as _cos, sin as _sin, vlog10, vlog2, vpow
+from ..physics.draws import standard_normals
+from ..physics.fmath import cos as _cos, hypot as _hypot, sin as _sin, vlog10, vlog2, vpow
 from .config import LinkConfig
 from .engine import make_trajectory, seed_label, simulate, write_recording
 from .mobility import CORRIDOR_TRACKS, WorldTrack, corridor_track, sampled_trajectory
@@ -350,8 +351,8 @@ class _Context:
                     if self.served[i, k]:
                         g = float(np.max(bank.gains(float(self.r[i, k]), float(self.phi[i, k]), cb.ux, cb.uz)))
                         raw[i, j] = max(float(self.best_db[i, k]) + 10 * float(vlog10(max(g, 1e-30))), _FLOOR_DB)
-            if hp.rsrp_error_db > 0:
-                raw = raw + hp.rsrp_error_db * self.rng.standard_normal(raw.shape)
+            if hp.rsrp_error_db > 0:  # Box-Muller normals from exact uniforms (numpy's ziggurat calls libm)
+                raw = raw + hp.rsrp_error_db * standard_normals(self.rng, raw.shape)
             # k of fc<k> assumes one sample per L1 measurement period: adapted to the SSB samples' rate
             a = adapted_weight(hp.a3.filter_coefficient, period * self.tti * 1e3, hp.l1_period_ms)
             self._rsrp = (ks, np.vstack([l3_filter(row, a) for row in raw]))
@@ -543,7 +544,7 @@ class _Cooperative:
         r, phi = home.polar(mean[0], mean[1])
         phi = min(max(float(phi), 1e-9), math.pi - 1e-9)
         tx, ty = ctx.x[self._a + k], ctx.y[self._a + k]
-        self.own_errors.append((k, float(math.hypot(means[0][0] - tx, means[0][1] - ty))))
+        self.own_errors.append((k, float(_hypot(means[0][0] - tx, means[0][1] - ty))))
         return replace(out, r_hat=float(r), phi_hat=phi), grid
 
 
@@ -564,8 +565,12 @@ def _world_cov(site, grid, r: float, phi: float, scale: float) -> np.ndarray:
     """An estimate's covariance from its decision region (:func:`measurement_covariance`), turned to the world."""
     c = measurement_covariance(grid, r, phi, scale)
     cs, sn = _cos(site.yaw), _sin(site.yaw)
-    rot = np.array([[cs, -sn], [sn, cs]])
-    return rot @ c @ rot.T
+    a, b, d = c[0, 0], c[0, 1], c[1, 1]
+    # R C R^T in plain products (no BLAS: its kernels follow the CPU)
+    xx = cs * cs * a - 2.0 * cs * sn * b + sn * sn * d
+    yy = sn * sn * a + 2.0 * cs * sn * b + cs * cs * d
+    xy = cs * sn * (a - d) + (cs * cs - sn * sn) * b
+    return np.array([[xx, xy], [xy, yy]])
 
 
 # ---------------------------------------------------------------------------------------------
