@@ -190,7 +190,9 @@ def _log_multi_bs(result, sink) -> None:
     linked = np.isfinite(snr)
     sink.scalars("metrics/snr_db", k[linked], tti_s, snr[linked])
     sink.scalars("metrics/best_snr_db", k, tti_s, np.asarray(t["best_snr_db"], dtype=float))
-    sink.scalars("metrics/serving", k[change], tti_s, serving[change].astype(float))
+    # the serving site as a step: its value at each drawing of the link and on both sides of each change
+    steps = np.union1d(at, np.maximum(change - 1, 0))
+    sink.scalars("metrics/serving", k[steps], tti_s, serving[steps].astype(float))
     ev = result.events
     lines = [f"{kind}: site {src} -> {'site ' + str(dst)}, link again at TTI {res}"
              + (" (ping-pong)" if pp else "")
@@ -390,7 +392,8 @@ class RerunRecorder:
         s = result.summary
         rec = rr.RecordingStream(self.application_id,
                                  recording_id=f"multi_bs-{s['n_sites']}-{s['scheme']}-{s['handover']}-seed_{s['seed']}")
-        self._write(rr, rec, _multi_bs_blueprint(len(result.config.deployment)), lambda: _log_multi_bs(result, self))
+        self._write(rr, rec, _multi_bs_blueprint(len(result.config.deployment), result),
+                    lambda: _log_multi_bs(result, self))
 
     def record(self, run) -> None:
         import rerun as rr
@@ -515,25 +518,46 @@ def _blueprint(run=None):
     )
 
 
-def _multi_bs_blueprint(n_sites: int):
+def _street_eye(result):
+    """A camera above the street, behind the sites, looking across it (the whole corridor in view)."""
+    import rerun.blueprint as rrb
+
+    x = np.asarray(result.tti["x_m"], dtype=float)
+    y = np.asarray(result.tti["y_m"], dtype=float)
+    sites = result.config.deployment.sites
+    xs = np.r_[x, [s.x for s in sites]]
+    ys = np.r_[y, [s.y for s in sites]]
+    if not (xs.size and np.isfinite(xs).all() and np.isfinite(ys).all()):
+        return None
+    cx, cy = 0.5 * (xs.min() + xs.max()), 0.5 * (ys.min() + ys.max())
+    reach = max(float(np.ptp(xs)), float(np.ptp(ys)), 1.0)
+    return rrb.EyeControls3D(position=(cx, cy - 0.6 * reach, 0.7 * reach), look_target=(cx, cy, 0.0),
+                             eye_up=(0.0, 0.0, 1.0))
+
+
+def _multi_bs_blueprint(n_sites: int, result=None):
     """A several-site run's layout: the street from above beside the gain, the SNRs and the serving site, the
     handover events below."""
     import rerun as rr
     import rerun.blueprint as rrb
 
-    marks = {"/world/ue": rr.Points3D.from_fields(radii=rr.Radius.ui_points(6.0)),
-             "/world/beam": rr.Points3D.from_fields(radii=rr.Radius.ui_points(4.0))}
+    # the beam's focus drawn larger than the UE: a tracker that keeps it on the UE shows a red ring round the green
+    marks = {"/world/ue": rr.Points3D.from_fields(radii=rr.Radius.ui_points(4.0)),
+             "/world/beam": rr.Points3D.from_fields(radii=rr.Radius.ui_points(7.0))}
     for i in range(n_sites):
         marks[f"/world/site{i}/array"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(2.0))
     series = {"/metrics/gain": rr.SeriesLines.from_fields(colors=[(31, 119, 180)], names=["gain G/G_opt (0: no link)"]),
               "/metrics/snr_db": rr.SeriesLines.from_fields(colors=[(44, 160, 44)], names=["SNR [dB]"]),
               "/metrics/best_snr_db": rr.SeriesLines.from_fields(colors=[(150, 150, 150)], names=["best site's SNR [dB]"]),
-              "/metrics/serving": rr.SeriesLines.from_fields(colors=[(214, 39, 40)], names=["serving site (-1: none)"])}
+              "/metrics/serving": rr.SeriesLines.from_fields(colors=[(214, 39, 40)], names=["serving site (-1: none)"],
+                                                             widths=[2.5],
+                                                             interpolation_mode=rr.components.InterpolationMode.StepAfter)}
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
                 rrb.Spatial3DView(origin="world", name=f"street: {n_sites} sites (a colour each), track, UE (green), "
-                                  "serving link, beam focus (red)", overrides=marks),
+                                  "serving link, beam focus (red)", overrides=marks,
+                                  eye_controls=None if result is None else _street_eye(result)),
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="metrics/gain", name="gain G/G_opt",
                                        overrides={"/metrics/gain": series["/metrics/gain"]}),

@@ -251,7 +251,8 @@ def test_a_several_bs_run_is_recorded_with_every_site_the_link_and_its_handovers
     assert all(str(t[0] if isinstance(t, list) else t).startswith("handover: site") for t in texts)
     serving = [v for c in chunks["metrics/serving"] for v in c.to_record_batch().column("Scalars:scalars").to_pylist()]
     flat = [x[0] if isinstance(x, list) else x for x in serving]
-    assert flat == [0.0, -1.0, 1.0, -1.0, 2.0]  # site, interruption, site, ...
+    # a step: site 0, the interruption, site 1, the interruption, site 2 (each value repeated, none between)
+    assert [v for i, v in enumerate(flat) if i == 0 or v != flat[i - 1]] == [0.0, -1.0, 1.0, -1.0, 2.0]
     with pytest.raises(nfsim.NfsimValueError, match="'record'"):
         simulate_multi_bs(_corridor(2), 0, record=tmp_path / "missing" / "x.rrd")
 

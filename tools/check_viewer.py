@@ -2,6 +2,7 @@
 """Render a recording in headless Chromium through ``nfsim view --web`` and check what shows.
 
     python tools/check_viewer.py [--rrd FILE.rrd] [--out DIR] [--timeout S] [--chromium PATH]
+    python tools/check_viewer.py --layout multi_bs     # a UE past 3 sites (nfsim simulate --sites 3 ...)
 
 Not part of the test suite: CI machines have no Chromium (``apt-get install chromium`` on Debian).
 Steps, each timed in the report:
@@ -128,6 +129,32 @@ def _text_lines(img: np.ndarray) -> int:
     return int(np.count_nonzero(ink[1:] & ~ink[:-1]) + ink[0])
 
 
+# a several-site run's recording (RerunRecorder.record_multi_bs): the same grid of panels, its own colours
+MULTI_BS_SCENE = {"track": (90, 160, 255), "UE": (40, 200, 80), "beam focus": (255, 80, 60),
+                  "site 0": (31, 119, 180), "site 1": (255, 127, 14)}
+MULTI_BS_SERIES = {"gain": ((31, 119, 180),), "SNR": ((44, 160, 44), (150, 150, 150)), "serving": ((214, 39, 40),)}
+MULTI_BS_COMMAND = ["simulate", "--sites", "3", "--spacing", "20", "--handover", "sensing", "--scheme", "predictive",
+                    "--speed", "20", "--seed", "1"]
+
+
+def judge_multi_bs(png: Path) -> dict:
+    """What of a several-site recording's layout shows: the street (track, UE, beam, two sites' arrays), the gain,
+    the two SNR series, the serving site, and the handover log."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB"))
+    scene = _crop(img, REGIONS["scene"])
+    found = {"scene": {name: int(_near(scene, c).sum()) for name, c in MULTI_BS_SCENE.items()}}
+    for panel, region in (("gain", "gain"), ("SNR", "SNR"), ("serving", "T_c")):
+        found[panel] = {f"{panel} {i}": int(_near(_crop(img, REGIONS[region]), c).sum())
+                        for i, c in enumerate(MULTI_BS_SERIES[panel])}
+    found["events"] = {"text lines": _text_lines(_crop(img, REGIONS["events"]))}
+    # the serving site is a step on a grid line for most of the run: a thin line, few pixels of its own colour
+    need = {"track": 50, "UE": 8, "beam focus": 8, "site 0": 4, "site 1": 4, "serving 0": 20, "text lines": 2}
+    return {panel: {"visible": all(n >= need.get(k, 100) for k, n in counts.items()), **counts}
+            for panel, counts in found.items()}
+
+
 def judge(png: Path) -> dict:
     """What of the default layout shows in a screenshot: per panel, the counts behind the verdict."""
     from PIL import Image
@@ -169,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rrd", type=Path, help="a recording to show (default: record the one-UE run)")
     ap.add_argument("--out", type=Path, default=None, help="folder for run.rrd, viewer.png, report.json")
     ap.add_argument("--timeout", type=float, default=240.0, help="seconds to wait for the panels to show")
+    ap.add_argument("--layout", choices=("run", "multi_bs"), default="run",
+                    help="the recording's layout: one link (default) or a UE past several sites")
     ap.add_argument("--chromium", default=shutil.which("chromium") or shutil.which("chromium-browser"),
                     help="the Chromium binary")
     args = ap.parse_args(argv)
@@ -187,8 +216,9 @@ def main(argv=None) -> int:
     rrd = args.rrd
     if rrd is None:
         rrd = out / "run.rrd"
-        cmd = [sys.executable, "-m", "nfsim.cli", "simulate", "--scheme", "adaptive", "--r0", "25", "--seed", "1",
-               "--duration", "0.5", "--record", str(rrd)]
+        run = (MULTI_BS_COMMAND if args.layout == "multi_bs" else
+               ["simulate", "--scheme", "adaptive", "--r0", "25", "--seed", "1", "--duration", "0.5"])
+        cmd = [sys.executable, "-m", "nfsim.cli", *run, "--record", str(rrd)]
         subprocess.run(cmd, cwd=ROOT, env=env, check=True, stdout=subprocess.DEVNULL, timeout=600)
         report["times_s"]["record"] = round(time.perf_counter() - t0, 1)
     report["rrd"] = str(rrd)
@@ -230,7 +260,7 @@ def main(argv=None) -> int:
             time.sleep(4)
             shot = browser.call("Page.captureScreenshot", session=session, format="png")["data"]
             png.write_bytes(base64.b64decode(shot))
-            verdict = judge(png)
+            verdict = (judge_multi_bs if args.layout == "multi_bs" else judge)(png)
             elapsed = time.perf_counter() - t2
             report["shots"].append((round(elapsed, 1), [k for k, v in verdict.items() if v["visible"]]))
             if all(p["visible"] for p in verdict.values()) or elapsed > args.timeout:
