@@ -298,3 +298,82 @@ def test_cooperative_localisation_fuses_the_neighbours_sweeps_of_each_burst():
     assert errors[True] <= 1.25 * errors[False], errors
     with pytest.raises(nfsim.NfsimTypeError, match="'cooperative' must be true or false"):
         MultiBSConfig(cooperative="yes")
+
+
+def test_long_bursts_keep_the_horizon_exact_and_the_estimates_causal():
+    # bursts of 100 TTIs (pilots of 0.25 ms): a segment run only to its decision and a pad must still hold every
+    # slot whose estimate applied before the segment's end, and none after it
+    link = nfsim.LinkConfig(scheme="adaptive", speed=10.0, pilot_symbol_time=2.5e-4)
+    multi_bs.register_handover("a3_whole", multi_bs._decide_a3)
+    try:
+        for seed in range(3):
+            cut = simulate_multi_bs(MultiBSConfig(link=link, deployment=Deployment.corridor(2, 20.0),
+                                                  handover=HandoverParams(policy="a3", interruption_ms=52.0)), seed)
+            whole = simulate_multi_bs(MultiBSConfig(link=link, deployment=Deployment.corridor(2, 20.0),
+                                                    handover=HandoverParams(policy="a3_whole", interruption_ms=52.0)),
+                                      seed)
+            for key in ("pilot_overhead", "mean_position_error_m", "spectral_efficiency"):
+                assert cut.summary[key] == whole.summary[key], (seed, key)
+            end = int(cut.events["tti"][0])
+            assert (cut.segments[0]["slots"]["applied_tti"] < end).all()  # the estimates the source had in time
+    finally:
+        multi_bs.unregister_handover("a3_whole")
+
+
+def test_a_track_hovering_at_the_midpoint_with_long_bursts_runs():
+    t = np.arange(0, 0.5, 1e-3)
+    track = WorldTrack(t, 10.0 + 0.3 * np.sin(2 * np.pi * t / 0.04), np.full(t.size, 10.0))
+    cfg = MultiBSConfig(link=nfsim.LinkConfig(pilot_symbol_time=3e-4), deployment=Deployment.corridor(2, 20.0),
+                        handover=HandoverParams(policy="genie"))
+    res = simulate_multi_bs(cfg, 0, track=track)
+    assert res.summary["n_handovers"] >= 1 and np.isfinite(res.summary["spectral_efficiency"])
+
+
+def test_the_ping_pong_stay_starts_when_the_ue_arrives():
+    # stays of 0.2 s after 0.9 s interruptions: 1.1 s between handovers, but 0.2 s in the cell: ping-pongs
+    def bounce(ctx, site, a, b, segment):
+        end = a + 400
+        return (end, "handover", 1 - site) if end <= b else None
+
+    multi_bs.register_handover("bounce_slow", bounce)
+    try:
+        cfg = MultiBSConfig(link=nfsim.LinkConfig(speed=5.0), deployment=Deployment.corridor(2, 20.0),
+                            handover=HandoverParams(policy="bounce_slow", interruption_ms=900.0))
+        res = simulate_multi_bs(cfg, 0)
+    finally:
+        multi_bs.unregister_handover("bounce_slow")
+    assert np.diff(res.events["tti"]).min() > 2000  # more than 1 s between handovers
+    assert res.events["ping_pong"].tolist()[1:] == [True] * (res.events["tti"].size - 1)
+
+
+def test_bad_policy_decisions_estimators_and_keys_are_refused_in_one_line():
+    multi_bs.register_handover("broken", lambda ctx, site, a, b, segment: (a, "handover", 7))
+    try:
+        with pytest.raises(nfsim.NfsimValueError, match="handover policy 'broken' must return None or") as info:
+            simulate_multi_bs(_corridor(2, policy="broken"), 0)
+        assert "\n" not in str(info.value)
+    finally:
+        multi_bs.unregister_handover("broken")
+    with pytest.raises(nfsim.NfsimTypeError, match="unknown handover key 'polcy'"):
+        MultiBSConfig.from_dict({"handover": {"polcy": "a3"}})
+    with pytest.raises(nfsim.NfsimTypeError, match="unknown a3 key 'ttt'"):
+        HandoverParams(a3={"ttt": 160})
+    with pytest.raises(nfsim.NfsimTypeError, match="'estimator' must be callable"):
+        nfsim.simulate(nfsim.LinkConfig(duration=0.05), 0, estimator=5)
+    from nfsim.algorithms.fusion import nees
+
+    with pytest.raises(nfsim.NfsimValueError, match=r"'errors' must be \(n, 2\)"):
+        nees([1.0, 2.0], [[[1.0, 0.0], [0.0, 1.0]]])
+
+
+def test_a_fixed_benchmark_runs_in_a_several_bs_study():
+    from nfsim.study.scenario import scenario_from_dict
+    from nfsim.study.tasks import plan_tasks, run_task
+
+    raw = {"study": {"name": "mbf", "seed": 3, "trajectories": 1, "batch": 1, "schemes": ["adaptive", "fixed"]},
+           "link": {"speed": 20.0}, "multi_bs": {"sites": 2}}
+    scenario = scenario_from_dict(raw)
+    tasks = plan_tasks(scenario)
+    assert {t.stage for t in tasks} == {0}  # each segment derives its own benchmark
+    rows = [run_task(scenario, t) for t in tasks]
+    assert all(len(r) == 1 and r.n_handovers.iloc[0] == 1 and np.isfinite(r.wall_time_s.iloc[0]) for r in rows)

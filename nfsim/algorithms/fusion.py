@@ -47,11 +47,11 @@ def _symmetric(c: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check(means, covs) -> tuple[np.ndarray, np.ndarray]:
-    m = check_real("means", means)
+def _check(means, covs, name: str = "means") -> tuple[np.ndarray, np.ndarray]:
+    m = check_real(name, means)
     c = check_real("covs", covs)
     if m.ndim != 2 or m.shape[1] != 2 or m.shape[0] < 1 or c.shape != (m.shape[0], 2, 2):
-        raise NfsimValueError(f"'means' must be (n, 2) and 'covs' (n, 2, 2) with n >= 1 (got shapes {m.shape} and "
+        raise NfsimValueError(f"'{name}' must be (n, 2) and 'covs' (n, 2, 2) with n >= 1 (got shapes {m.shape} and "
                               f"{c.shape})")
     a, b, d = c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]
     if not (np.array_equal(c[:, 0, 1], c[:, 1, 0]) and np.all(a > 0) and np.all(a * d - b * b > 0)):
@@ -127,7 +127,7 @@ def covariance_intersection(means, covs, *, steps: int = 64) -> tuple[np.ndarray
 def nees(errors, covs) -> np.ndarray:
     """Normalised estimation error squared e^T C^-1 e of each (n, 2) error with its (n, 2, 2) covariance: mean 2
     (chi-square, 2 degrees of freedom) for a consistent Gaussian estimator."""
-    e = check_real("errors", errors)
-    inv = _inverse(check_real("covs", covs))
+    e, c = _check(errors, covs, "errors")
+    inv = _inverse(c)
     x, y = e[:, 0], e[:, 1]
     return x * x * inv[:, 0, 0] + 2.0 * x * y * inv[:, 0, 1] + y * y * inv[:, 1, 1]

@@ -267,7 +267,7 @@ class RadioLinkMonitor:
         self.started = None
 
 
-def ping_pongs(ticks, sources, targets, *, tti: float, min_stay_s: float = 1.0) -> np.ndarray:
+def ping_pongs(ticks, sources, targets, *, tti: float, min_stay_s: float = 1.0, arrivals=None) -> np.ndarray:
     """Which handovers are ping-pongs: back to the cell the previous handover left, less than ``min_stay_s``
     after it (3GPP TR 36.839's minimum time of stay, 1 s).
 
@@ -279,6 +279,9 @@ def ping_pongs(ticks, sources, targets, *, tti: float, min_stay_s: float = 1.0) 
         The tick [s].
     min_stay_s : float
         The minimum time of stay [s].
+    arrivals : array_like of int, optional
+        Each handover's tick of arrival at its target (after an interruption); the stay in a cell runs from
+        it to the next handover's tick. Default: ``ticks`` (no interruption).
 
     Returns
     -------
@@ -292,8 +295,11 @@ def ping_pongs(ticks, sources, targets, *, tti: float, min_stay_s: float = 1.0) 
     if np.any(np.diff(t) < 0):
         raise NfsimValueError("'ticks' must be in time order (got a decrease)")
     stay = ms_to_ticks(1e3 * check_scalar("min_stay_s", min_stay_s, gt=0.0), tti)
+    came = t if arrivals is None else _ints("arrivals", arrivals)
+    if came.shape != t.shape or np.any(came < t):
+        raise NfsimValueError(f"'arrivals' must be one tick per handover, none before its handover (got shape {came.shape})")
     out = np.zeros(t.shape, dtype=bool)
-    out[1:] = (g[1:] == s[:-1]) & (s[1:] == g[:-1]) & ((t[1:] - t[:-1]) < stay)
+    out[1:] = (g[1:] == s[:-1]) & (s[1:] == g[:-1]) & ((t[1:] - came[:-1]) < stay)
     return out
 
 

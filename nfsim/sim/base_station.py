@@ -386,7 +386,7 @@ class BaseStation:
             decision = policy.start(first, second)
             ue.serve(0, decision.beam)
             t.log(0, "initial", None, decision, None, fix=second)
-            state, busy, last, interval = decision.state, 1, 0, 0
+            state, busy, last, interval = decision.state, 1, 0, 1  # due at TTI 1: on time
             t.placed = 0
         else:
             k0, k1 = 0, cfg.initial_gap_ttis

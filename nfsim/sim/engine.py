@@ -308,8 +308,9 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     if config is None:
         config = LinkConfig()
     elif isinstance(config, CellConfig):  # several UEs on one base station (nfsim.sim.cell)
-        if trajectory is not None or recorder is not None:
-            raise NfsimTypeError("'trajectory' and 'recorder' apply to one link, not to a CellConfig (got one)")
+        if trajectory is not None or recorder is not None or start is not None or estimator is not None:
+            raise NfsimTypeError("'trajectory', 'recorder', 'start' and 'estimator' apply to one link, not to a "
+                                 "CellConfig (got one)")
         return simulate_cell(config, seed, record=record, keep_grids=keep_grids, check_memory=check_memory)
     elif isinstance(config, dict):
         config = LinkConfig.from_dict(config)
@@ -319,6 +320,8 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         record = check_output_file("record", record, suffix=".rrd")
     if start is not None:
         start = check_start(start)
+    if estimator is not None and not callable(estimator):
+        raise NfsimTypeError(f"'estimator' must be callable (got {short_repr(estimator)})")
     streams = run_streams(seed)
     seed_value = seed_label(seed)
     custom = trajectory is not None

@@ -21,7 +21,8 @@ prediction at once (:func:`simulate`'s ``start``).
 **Handover policies** (a registry like the schemes: :func:`register_handover`):
 
 - ``genie``: the site with the best SNR (its best beam, :meth:`Deployment.snr_db`) at every TTI, no
-  interruption: the bound. A segment lasts at least ``initial_gap_ttis + 2`` TTIs (a run's minimum).
+  interruption: the bound. A segment lasts at least ``initial_gap_ttis + 2`` TTIs (a run's minimum) and
+  a full burst; a shorter stay at a site (the end of the track) is not tracked: no link.
 - ``a3``: the 3GPP baseline. Every ``ssb_period_ms`` the UE measures each site's RSRP, the SNR of the
   best beam of that site's SSB codebook (the ``nr`` scheme's P-1, :func:`ssb_codebook`) at its true
   position plus a Gaussian error of ``rsrp_error_db``; layer-3 filtering (its coefficient adapted to
@@ -71,7 +72,8 @@ from .mobility import CORRIDOR_TRACKS, WorldTrack, corridor_track, sampled_traje
 from .streams import run_streams
 
 __all__ = ["HandoverParams", "MultiBSConfig", "MultiBSResult", "simulate_multi_bs", "register_handover",
-           "unregister_handover", "get_handover", "handover_names", "HANDOVER_EVENTS", "MULTI_BS_KEYS"]
+           "unregister_handover", "get_handover", "handover_names", "HANDOVER_EVENTS", "MULTI_BS_KEYS",
+           "flat_defaults"]
 
 HANDOVER_EVENTS = ("handover", "failure", "rlf", "coverage")  # how a segment ends (the events table's kind)
 _FLOOR_DB = -50.0  # the RSRP [dB] of a site that does not serve the UE (filtered RSRPs stay finite)
@@ -84,7 +86,7 @@ MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wi
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
 _GATE = 9.21  # the chi-square(2) 99 % point: cooperative estimates farther apart (Mahalanobis) are not fused
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
-_PAD_MS = 20.0  # a segment runs this much past where it may end: longer than any burst and its report
+_PAD_MS = 20.0  # a segment runs this much (plus a burst, its report, a request's delay) past where it may end
 
 
 @dataclass(frozen=True)
@@ -146,6 +148,7 @@ class HandoverParams:
         for name, cls in (("a3", A3Params), ("rlf", RLFParams)):
             value = getattr(self, name)
             if isinstance(value, dict):
+                check_keys(f"{name} key", value, {f.name for f in fields(cls)})
                 value = cls(**value)
             if not isinstance(value, cls):
                 raise NfsimTypeError(f"'{name}' must be an {cls.__name__} or a dict of its fields (got {short_repr(value)})")
@@ -213,6 +216,7 @@ class MultiBSConfig:
         if not isinstance(self.deployment, Deployment):
             raise NfsimTypeError(f"'deployment' must be a Deployment (got {short_repr(self.deployment)})")
         if isinstance(self.handover, dict):
+            check_keys("handover key", self.handover, {f.name for f in fields(HandoverParams)})
             set_(self, "handover", HandoverParams(**self.handover))
         if not isinstance(self.handover, HandoverParams):
             raise NfsimTypeError(f"'handover' must be a HandoverParams (got {short_repr(self.handover)})")
@@ -253,6 +257,17 @@ class MultiBSConfig:
         ``handover`` (HandoverParams fields, ``a3`` and ``rlf`` as tables) and the track's keys."""
         check_keys("multi_bs key", spec, {f.name for f in fields(cls)})
         return cls(**spec)
+
+
+def flat_defaults() -> dict:
+    """The default of every :data:`MULTI_BS_KEYS` key (a scenario's base point)."""
+    hp, a3, rlf, cfg = HandoverParams(), A3Params(), RLFParams(), MultiBSConfig()
+    out = {"sites": 4, "spacing": 20.0, "max_range": 200.0}
+    out.update({k: getattr(cfg, k) for k in ("track", "lane", "margin", "wiggle", "cooperative")})
+    out.update({f.name: getattr(hp, f.name) for f in fields(HandoverParams) if f.name not in ("a3", "rlf")})
+    out.update({("a3_hysteresis_db" if f.name == "hysteresis_db" else f.name): getattr(a3, f.name) for f in fields(A3Params)})
+    out.update({f.name: getattr(rlf, f.name) for f in fields(RLFParams)})
+    return out
 
 
 @dataclass(frozen=True)
@@ -328,6 +343,7 @@ class _Context:
     served: np.ndarray  # (sites, n) bool
     best_db: np.ndarray  # (sites, n) SNR with each site's best beam, -inf where it does not serve
     rng: np.random.Generator  # the handover's own draws (RSRP errors)
+    minimum: int = 3  # a segment's fewest TTIs (a run's minimum, and a full burst must fit)
     _rsrp: np.ndarray | None = None
 
     def ticks(self, ms: float) -> int:
@@ -384,7 +400,7 @@ def _first(*ends):
 
 def _decide_genie(ctx: _Context, site: int, a: int, b: int, seg=None):
     best = np.argmax(ctx.best_db[:, a:b + 2], axis=0)  # up to b + 1: the site may serve to b
-    lo = a + ctx.config.link.initial_gap_ttis + 2  # a segment's minimum
+    lo = a + ctx.minimum  # a segment's shortest
     away = np.flatnonzero(best[lo - a:] != site)
     if away.size == 0:
         return None
@@ -405,7 +421,7 @@ def _a3_command(ctx: _Context, site: int, a: int, b: int) -> tuple[int, int] | N
     ks, filtered = ctx.filtered_rsrp()
     trigger = A3Trigger(hp.a3, tti=ctx.tti, n_cells=filtered.shape[0])
     prep = 2 * ctx.ticks(hp.latency_ms)
-    lo = a + ctx.config.link.initial_gap_ttis + 2
+    lo = a + ctx.minimum
     for j in np.flatnonzero((ks >= a) & (ks <= b)):
         target = trigger.step(int(ks[j]), filtered[:, j], site)
         if target is not None:
@@ -416,7 +432,7 @@ def _a3_command(ctx: _Context, site: int, a: int, b: int) -> tuple[int, int] | N
 
 def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
     hp = ctx.config.handover
-    lo = a + ctx.config.link.initial_gap_ttis + 2
+    lo = a + ctx.minimum
     ho = None
     command = _a3_command(ctx, site, a, b)
     if command is not None:
@@ -437,7 +453,7 @@ def _decide_sensing(ctx: _Context, site: int, a: int, b: int, seg):
     beam's is its prediction), or its last estimate for a beam with no focus (a plane wave)."""
     hp = ctx.config.handover
     dep = ctx.config.deployment
-    lo = a + ctx.config.link.initial_gap_ttis + 2
+    lo = a + ctx.minimum
     ks = np.arange(0, b - a + 1, max(1, ctx.ticks(hp.indication_ms)))
     r = np.asarray(seg.tti["focus_r_m"])[ks].copy()
     phi = np.asarray(seg.tti["focus_phi_rad"])[ks].copy()
@@ -518,6 +534,9 @@ class _Cooperative:
             return out, grid
         ctx, dep = self._ctx, self._ctx.config.deployment
         home = dep.sites[self._site]
+        tx, ty = ctx.x[self._a + k], ctx.y[self._a + k]
+        hx, hy = home.from_polar(out.r_hat, out.phi_hat)
+        self.own_errors.append((k, float(_hypot(float(hx) - tx, float(hy) - ty))))  # every UL slot, fused or not
         # a refined sweep's errors are a fraction of its decision region (the calibrated scale predictive's
         # filter uses); a grid point's are uniform over it
         refine = ctx.config.link.refine if plan.refine is None else plan.refine
@@ -543,8 +562,6 @@ class _Cooperative:
         mean, _ = fuse_information(np.array(means), np.array(covs))
         r, phi = home.polar(mean[0], mean[1])
         phi = min(max(float(phi), 1e-9), math.pi - 1e-9)
-        tx, ty = ctx.x[self._a + k], ctx.y[self._a + k]
-        self.own_errors.append((k, float(_hypot(means[0][0] - tx, means[0][1] - ty))))
         return replace(out, r_hat=float(r), phi_hat=phi), grid
 
 
@@ -660,9 +677,15 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     policy = get_handover(hp.policy)
     interruption = ctx.ticks(hp.interruption)
     reestablish = ctx.ticks(hp.reestablishment_ms)
-    minimum = link.initial_gap_ttis + 2
+    # a segment is a run: at least initial_gap_ttis + 2 TTIs, and long enough for a full burst (simulate's rule)
+    minimum = max(link.initial_gap_ttis + 2, ctx.ticks(1e3 * link.pilots * (link.pilot_symbol_time
+                                                                           + link.reconfiguration_time)) + 2)
+    ctx.minimum = minimum
     derived = get_scheme(link.scheme).derivation is not None
-    pad = ctx.ticks(_PAD_MS)
+    # longer than any burst (every pilot and a reconfiguration each), its report and a request's way to the BS
+    burst_ms = 1e3 * link.pilots * (link.pilot_symbol_time + link.reconfiguration_time)
+    report_ms = sum(float(getattr(link.params, name, 0.0) or 0.0) for name in ("report_delay_ms", "recovery_time_ms"))
+    pad = ctx.ticks(_PAD_MS + burst_ms + report_ms + 1e3 * link.request_delay)
 
     serving = np.full(n, -1, dtype=np.int64)
     gain = np.zeros(n)
@@ -701,6 +724,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
                         return cooperation
                 run = simulate(seg_link, seg_seed, trajectory=local, start=start, keep_grids=False, estimator=wrap)
             decision = policy.decide(ctx, site, a, horizon, run)
+            if decision is not None:
+                _check_decision(policy.name, decision, a, horizon, len(dep))
             if decision is not None or horizon >= b:
                 break
             horizon = min(b, a + 2 * (horizon - a + 1))
@@ -717,7 +742,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         overhead_ttis += _segment_overhead(run, m) * m
         segments.append(_cut(run, m))
         if cooperation is not None:
-            own_errors += [e for k, e in cooperation.own_errors if k < m]
+            kept = set(np.asarray(segments[-1]["slots"]["tti"]).tolist())
+            own_errors += [e for k, e in cooperation.own_errors if k in kept]
             cooperation = None
         if decision is None:
             break
@@ -745,20 +771,34 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     return result
 
 
+def _check_decision(name: str, decision, a: int, b: int, n_sites: int) -> None:
+    """A policy's (end, kind, target), refused in one line where it cannot be carried out."""
+    ok = isinstance(decision, tuple) and len(decision) == 3
+    if ok:
+        end, kind, target = decision
+        ok = (isinstance(end, (int, np.integer)) and a < end <= b + 1 and kind in HANDOVER_EVENTS
+              and (target is None if kind != "handover" else isinstance(target, (int, np.integer))
+                   and 0 <= target < n_sites))
+    if not ok:
+        raise NfsimValueError(f"handover policy {name!r} must return None or (end, kind, target) with {a} < end <= "
+                              f"{b + 1}, kind one of {', '.join(HANDOVER_EVENTS)} and, for a handover, a target site "
+                              f"0..{n_sites - 1} (got {short_repr(decision)})")
+
+
 def _segment_overhead(run, m: int) -> float:
     """The pilot overhead of a segment's first ``m`` TTIs (its estimation slots' air time in them, and its refocuses)."""
     slots = run.slots
     trig = np.asarray(slots["trigger"])
-    inside = (trig != "initial") & (np.asarray(slots["tti"]) < m)
+    inside = (trig != "initial") & (np.asarray(slots["applied_tti"]) < m)  # the slots whose estimate came in time
     air = float(np.asarray(slots["air_time_s"])[inside].sum())
     refocus = int(np.asarray(run.tti["refocus"])[:m].sum()) * run.config.reconfiguration_time
     return (air + refocus) / (m * run.config.tti)
 
 
 def _cut(run, m: int) -> dict:
-    """A segment's tables up to its end (TTIs 0 .. m - 1 of its run)."""
+    """A segment's tables up to its end (TTIs 0 .. m - 1 of its run): the slots whose estimate applied before it."""
     tti = {k: np.asarray(v)[:m] for k, v in run.tti.items()}
-    keep = np.asarray(run.slots["tti"]) < m
+    keep = np.asarray(run.slots["applied_tti"]) < m
     slots = {k: np.asarray(v)[keep] for k, v in run.slots.items()}
     return {"tti": tti, "slots": slots, "scheme": run.config.scheme}
 
@@ -774,7 +814,7 @@ def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resu
     slots = run.slots
     dep = ctx.config.deployment
     ks = np.asarray(slots["tti"])
-    before = np.flatnonzero(ks < m)
+    before = np.flatnonzero(np.asarray(slots["applied_tti"]) < m)  # estimates the source had before its end
     if before.size == 0:
         return None
     j2 = int(before[-1])
@@ -787,7 +827,7 @@ def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resu
         t2 = int(slots["filter_tti"][j2])
         points = ((x1, y1, t2 - span), (x2, y2, t2))
     else:
-        older = np.flatnonzero(ks[:j2] <= ks[j2] - span)
+        older = before[ks[before] <= ks[j2] - span]
         j1 = int(older[-1]) if older.size else 0
         if j1 == j2:
             return None
@@ -808,7 +848,8 @@ def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, se
     pp = np.zeros(ev["tti"].size, dtype=bool)
     if handover.any():
         idx = np.flatnonzero(handover)
-        pp[idx] = ping_pongs(ev["tti"][idx], ev["source"][idx], ev["target"][idx], tti=tti)
+        pp[idx] = ping_pongs(ev["tti"][idx], ev["source"][idx], ev["target"][idx], tti=tti,
+                             arrivals=ev["resumes_tti"][idx])  # the stay starts when the UE arrives
     ev["ping_pong"] = pp
     linked = serving >= 0
     rate = np.where(linked, vlog2(1.0 + vpow(10.0, np.where(linked, snr, 0.0) / 10.0)), 0.0)

@@ -176,6 +176,8 @@ def aggregate_multi_bs(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         row["cell_edge_spectral_efficiency"] = float(grp.spectral_efficiency.quantile(0.05))
         row["mean_genie_spectral_efficiency"] = float(grp.genie_spectral_efficiency.mean())
         row["mean_position_error_m"] = float(grp.mean_position_error_m.mean())
+        if "mean_own_position_error_m" in grp:
+            row["mean_own_position_error_m"] = float(grp.mean_own_position_error_m.mean())
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -62,8 +62,7 @@ __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
 FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "multi_bs", "none")
 CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span")
-_MULTI_BS_DEFAULTS = {"sites": 4, "spacing": 20.0, "max_range": 200.0, "track": "straight", "lane": 10.0, "margin": 10.0,
-                      "wiggle": 3.0, "policy": "sensing"}
+
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
 _TABLES = {"study", "dma", "link", "sweep", "schemes", "cell", "multi_bs"}
@@ -141,7 +140,11 @@ class Scenario:
         if key.startswith("cell."):
             return getattr(self.cell_config({}, self.schemes[0]), key[5:])
         if key.startswith("multi_bs."):
-            return (self.multi_bs or {}).get(key[9:], _MULTI_BS_DEFAULTS.get(key[9:]))
+            if key[9:] in (self.multi_bs or {}):
+                return self.multi_bs[key[9:]]
+            from ..sim.multi_bs import flat_defaults
+
+            return flat_defaults()[key[9:]]
         if key.startswith("dma."):
             return getattr(self.link_config({}, self.schemes[0]).dma, key[4:])
         if "." in key:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +57,9 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
     for i, point in enumerate(scenario.points()):
         for scheme in scenario.schemes:
             # a cell derives a benchmark per user, alone on that user's track (nfsim.sim.cell)
+            # (several BSs: each segment derives its own, on its site's track)
             stage = 1 if (get_scheme(scheme).derivation is not None and scenario.derive != "given"
-                          and scenario.cell is None) else 0
+                          and scenario.cell is None and scenario.multi_bs is None) else 0
             for k, start in enumerate(range(0, n, b)):
                 tasks.append(Task(i, point, scheme, k, tuple(range(start, min(start + b, n))), stage))
     return tasks
@@ -66,8 +68,10 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
 # keys that do not change what a cell draws: every scheduler and every K of a point sees the same cells
 # (cell j's UE u has the same streams whatever the scheduler and K; common random numbers)
 CELL_CRN_KEYS = ("cell.scheduler", "cell.users")
-# nor what a UE crossing several BSs draws: every handover policy of a point sees the same tracks
-MULTI_BS_CRN_KEYS = ("multi_bs.policy",)
+# nor what a UE crossing several BSs draws: every key but the corridor's and the track's (every handover
+# policy, setting and cooperation of a point sees the same tracks)
+MULTI_BS_TRACK_KEYS = ("multi_bs.sites", "multi_bs.spacing", "multi_bs.max_range", "multi_bs.track", "multi_bs.lane",
+                       "multi_bs.margin", "multi_bs.wiggle")
 
 
 def trajectory_seed(seed: int, point: dict, trajectory: int) -> np.random.SeedSequence:
@@ -161,16 +165,17 @@ def _multi_bs_rows(scenario: Scenario, task: Task) -> pd.DataFrame:
     from ..sim import simulate_multi_bs
 
     config = scenario.multi_bs_config(task.point, task.scheme)
-    crn = {k: v for k, v in task.point.items() if k not in MULTI_BS_CRN_KEYS}
+    crn = {k: v for k, v in task.point.items() if not k.startswith("multi_bs.") or k in MULTI_BS_TRACK_KEYS}
     rows = []
     for j in task.trajectories:
+        start = time.perf_counter()
         result = simulate_multi_bs(config, seed=trajectory_seed(scenario.seed, crn, j))
         s = dict(result.summary)
         s.pop("seed", None)
         counts, _ = np.histogram(result.tti["gain"], bins=GAIN_BINS, range=(0.0, 1.0))
         rows.append({"point": task.point_index, **{k: task.point[k] for k in scenario.swept}, "scheme": task.scheme,
                      "trajectory_index": j, "seed": scenario.seed, **s, "gain_hist": counts.astype(np.int64),
-                     "wall_time_s": s.pop("wall_time_s", float("nan"))})
+                     "wall_time_s": time.perf_counter() - start})
     return pd.DataFrame(rows)
 
 
