@@ -157,3 +157,19 @@ def test_a_ue_served_by_a_plane_wave_gets_its_exact_gain_per_tti():
         nfsim.unregister_scheme("still_plane")
     with pytest.raises(nfsim.NfsimValueError, match="direction cosines"):
         PlaneWave(0.9, -0.6)
+
+
+def test_the_best_beam_of_a_bank_at_many_positions_is_the_banks_maximum_within_rounding():
+    # the compiled many-position path (active elements only, phasor products) against the bank beam by beam
+    from nfsim.algorithms.tracking.nr import NRParams, ssb_codebook
+    from nfsim.physics import DMA, PlaneWaveBank
+
+    for dma in (DMA(), DMA(n_microstrips=4, n_elements=64, wavelength=0.005)):
+        cb = ssb_codebook(dma, NRParams())
+        bank = PlaneWaveBank(dma, cb.active)
+        rng = np.random.default_rng(8)
+        r, phi = rng.uniform(2.0, 200.0, 300), rng.uniform(0.02, np.pi - 0.02, 300)
+        best = bank.best_gains(r, phi, cb.ux, cb.uz)
+        ref = np.array([bank.gains(a, b, cb.ux, cb.uz).max() for a, b in zip(r, phi)])
+        np.testing.assert_allclose(best, ref, rtol=1e-9, atol=1e-12)
+        assert bank.best_gains(r[:0], phi[:0], cb.ux, cb.uz).shape == (0,)

@@ -37,8 +37,10 @@ sys.path.insert(0, str(ROOT))
 
 from nfsim import _kernel_cache as kc  # noqa: E402
 
-# the README's main job, a cell, the beam analysis: what a new user runs first
-COMMANDS = ([], ["compare", "--users", "8"], ["report"])
+# the README's main job, a cell, the beam analysis, a UE past two sites: what a new user runs first
+COMMANDS = ([], ["compare", "--users", "8"], ["report"],
+            ["simulate", "--sites", "2", "--speed", "20", "--handover", "a3"],
+            ["simulate", "--sites", "2", "--speed", "20", "--handover", "sensing", "--scheme", "predictive"])
 
 
 def build(out: Path | None = None) -> Path:

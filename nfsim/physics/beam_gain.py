@@ -283,6 +283,54 @@ def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, norm, out):  # 
             out[start + q] = _clipped(sr, si, norm)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def best_plane_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, norm, out):  # pragma: no cover
+    """out[k] = max over the beams b of :func:`bank_kernel`'s gain at the UE position (r[k], phi[k]), over the
+    ``active`` elements only (those with w > 0): the UE's phasor w_i e^{j 2 pi d_i / lambda} of each element
+    and position times each beam's e^{j 2 pi (u_x,b x_i + u_z,b z_i)} (once per call), summed in the eight
+    lanes in order (explicit FMAs, no reassociation: the same bits on every target). Within rounding of the
+    bank's gains (a product of two phasors for the phasor of a sum)."""
+    nb = ux.shape[0]
+    na = active.shape[0]
+    nm = xs.shape[0]
+    ne = hh.shape[0]
+    br = np.empty((nb, na))
+    bi = np.empty((nb, na))
+    for b in range(nb):
+        ub, vb = ux[b], uz[b]
+        for q in range(na):
+            i = active[q]
+            c, s = cis2pi(reduce_cycles(fma(ub, xl[i], vb * zl[i])))
+            br[b, q] = c
+            bi[b, q] = s
+    base = np.empty(nm)
+    ar = np.empty(na)
+    ai = np.empty(na)
+    lanes = np.empty(2 * _LANES)
+    for k in range(r.shape[0]):
+        _bases(r[k], _cos(phi[k]), inv_lam2, xs, xx, base)
+        for q in range(na):
+            i = active[q]
+            c, s = cis2pi(reduce_cycles(_cycles(base[i // ne], hh[i % ne])))
+            ar[q] = w[i] * c
+            ai[q] = w[i] * s
+        best = 0.0
+        for b in range(nb):
+            for j in range(2 * _LANES):
+                lanes[j] = 0.0
+            for q in range(na):
+                j = q % _LANES
+                # (ar + j ai)(br + j bi): real ar br - ai bi, imaginary ar bi + ai br
+                lanes[j] = fma(ar[q], br[b, q], fma(-ai[q], bi[b, q], lanes[j]))
+                lanes[_LANES + j] = fma(ar[q], bi[b, q], fma(ai[q], br[b, q], lanes[_LANES + j]))
+            sr = _lane_total(lanes[0], lanes[1], lanes[2], lanes[3], lanes[4], lanes[5], lanes[6], lanes[7])
+            si = _lane_total(lanes[8], lanes[9], lanes[10], lanes[11], lanes[12], lanes[13], lanes[14], lanes[15])
+            g = _clipped(sr, si, norm)
+            if g > best:
+                best = g
+        out[k] = best
+
+
 class GainArrays(NamedTuple):
     """The focus-independent arrays of one array's gain loops (read-only), from :func:`gain_arrays`."""
 

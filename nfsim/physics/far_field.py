@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
-from .beam_gain import bank_kernel, gain_arrays, gains_kernel, plane_beam
+from .beam_gain import bank_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam
 from .channel import element_distances
 from .dma import DMA, check_dma
 from .fmath import vacos, vcos
@@ -236,6 +236,22 @@ class PlaneWaveBank:
     def __init__(self, dma: DMA, active: tuple[int, int] | None = None) -> None:
         plan = FarFieldGain(dma, 0.0, -0.5, active)  # its per-element arrays (the direction is not used)
         self.dma, self.active, self._plan = dma, plan.active, plan
+        self._active_index = None  # the elements with a weight (best_gains), on first use
+
+    def best_gains(self, r, phi, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
+        """The best beam's relative gain at each UE position (r[k], phi[k]): the maximum over the bank of
+        :meth:`gains` to within rounding (the UE's phasor and the beam's multiplied, not the phasor of their
+        sum), in one compiled call over the positions and the active elements only (float64, unchecked)."""
+        p = self._plan
+        if self._active_index is None:
+            self._active_index = np.flatnonzero(p._w > 0).astype(np.int64)
+        r = np.ascontiguousarray(r, dtype=np.float64).reshape(-1)
+        phi = np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
+        out = np.empty(r.size)
+        a = p._arrays
+        best_plane_kernel(r, phi, np.ascontiguousarray(ux, dtype=np.float64), np.ascontiguousarray(uz, dtype=np.float64),
+                          a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w, self._active_index, p._norm, out)
+        return out
 
     def gains(self, r: float, phi: float, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
         """Relative gains at the UE (r, phi) of the beams towards (ux[b], uz[b]) (float64 arrays, unchecked)."""

@@ -362,11 +362,13 @@ class _Context:
             nr = NRParams()
             for i, site in enumerate(self.config.deployment.sites):
                 cb = ssb_codebook(site.dma, nr)
-                bank = PlaneWaveBank(site.dma, cb.active)
-                for j, k in enumerate(ks):
-                    if self.served[i, k]:
-                        g = float(np.max(bank.gains(float(self.r[i, k]), float(self.phi[i, k]), cb.ux, cb.uz)))
-                        raw[i, j] = max(float(self.best_db[i, k]) + 10 * float(vlog10(max(g, 1e-30))), _FLOOR_DB)
+                seen = np.flatnonzero(self.served[i, ks])
+                if seen.size == 0:
+                    continue
+                at = ks[seen]
+                g = PlaneWaveBank(site.dma, cb.active).best_gains(self.r[i, at], self.phi[i, at], cb.ux, cb.uz)
+                rsrp = self.best_db[i, at] + 10.0 * vlog10(np.maximum(g, 1e-30))
+                raw[i, seen] = np.maximum(rsrp, _FLOOR_DB)
             if hp.rsrp_error_db > 0:  # Box-Muller normals from exact uniforms (numpy's ziggurat calls libm)
                 raw = raw + hp.rsrp_error_db * standard_normals(self.rng, raw.shape)
             # k of fc<k> assumes one sample per L1 measurement period: adapted to the SSB samples' rate
