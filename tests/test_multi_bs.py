@@ -377,3 +377,13 @@ def test_a_fixed_benchmark_runs_in_a_several_bs_study():
     assert {t.stage for t in tasks} == {0}  # each segment derives its own benchmark
     rows = [run_task(scenario, t) for t in tasks]
     assert all(len(r) == 1 and r.n_handovers.iloc[0] == 1 and np.isfinite(r.wall_time_s.iloc[0]) for r in rows)
+
+
+def test_sensings_time_to_trigger_delays_the_handover_by_at_least_its_time():
+    ends = {}
+    for ttt in (0.0, 200.0):
+        res = simulate_multi_bs(_corridor(2, scheme="adaptive", sensing_ttt_ms=ttt), 3)
+        ends[ttt] = int(res.events["tti"][0])
+    assert ends[200.0] - ends[0.0] >= ms_to_ticks(200.0, TTI)
+    with pytest.raises(nfsim.NfsimValueError, match="'sensing_ttt_ms' must be >= 0"):
+        HandoverParams(sensing_ttt_ms=-1.0)

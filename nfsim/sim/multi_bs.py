@@ -35,9 +35,9 @@ prediction at once (:func:`simulate`'s ``start``).
 - ``sensing``: sensing-aided. Every ``indication_ms``, where the serving tracker puts the UE (its
   beam's focus, a moving beam's prediction; its last estimate under a plane-wave beam) is taken to
   the world frame and the SNR every site would give there with its best beam is compared: a site
-  better than the serving one by ``hysteresis_db`` gets the track over the inter-BS link (one
-  ``latency_ms`` later) and serves after the interruption, starting from the track. Radio link
-  failure as for ``a3``.
+  better than the serving one by ``hysteresis_db`` (at every evaluation for ``sensing_ttt_ms``, 0 by
+  default) gets the track over the inter-BS link (one ``latency_ms`` later) and serves after the
+  interruption, starting from the track. Radio link failure as for ``a3``.
 
 **Interruption defaults** follow the structure of TS 38.133 Sec. 6.1.1.2.2 (NR FR1 handover to a
 known cell): T_interrupt = T_IU + T_processing + T_delta + T_margin, taken here as 10 ms (the next
@@ -82,7 +82,7 @@ _A3_KEYS = ("a3_offset_db", "a3_hysteresis_db", "time_to_trigger_ms", "filter_co
 # a scenario's [multi_bs] keys (MultiBSConfig.from_flat)
 MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wiggle", "cooperative", "policy",
                  "interruption_ms",
-                 "latency_ms", "hysteresis_db", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
+                 "latency_ms", "hysteresis_db", "sensing_ttt_ms", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
 _GATE = 9.21  # the chi-square(2) 99 % point: cooperative estimates farther apart (Mahalanobis) are not fused
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
@@ -103,6 +103,9 @@ class HandoverParams:
         The inter-BS link's one-way latency (default 1 ms).
     hysteresis_db : float
         ``sensing``: the margin by which a site must beat the serving one (default 3 dB).
+    sensing_ttt_ms : float
+        ``sensing``: how long the margin must hold at every evaluation before the handover, like A3's
+        timeToTrigger (default 0: at once); it damps ping-pongs of coarse estimates (nr's beam directions).
     a3 : A3Params
         Event A3 and its layer-3 filter (default: a3-Offset 3 dB, hysteresis 1 dB, timeToTrigger 160 ms, fc4).
     rlf : RLFParams
@@ -127,6 +130,7 @@ class HandoverParams:
     interruption_ms: float | None = None
     latency_ms: float = 1.0
     hysteresis_db: float = 3.0
+    sensing_ttt_ms: float = 0.0
     a3: A3Params = field(default_factory=A3Params)
     rlf: RLFParams = field(default_factory=RLFParams)
     ssb_period_ms: float = 20.0
@@ -145,6 +149,7 @@ class HandoverParams:
             set_(self, "interruption_ms", check_scalar("interruption_ms", self.interruption_ms, ge=0.0, le=1e6))
         set_(self, "latency_ms", check_scalar("latency_ms", self.latency_ms, ge=0.0, le=1e4))
         set_(self, "hysteresis_db", check_scalar("hysteresis_db", self.hysteresis_db, ge=0.0, le=60.0))
+        set_(self, "sensing_ttt_ms", check_scalar("sensing_ttt_ms", self.sensing_ttt_ms, ge=0.0, le=1e5))
         for name, cls in (("a3", A3Params), ("rlf", RLFParams)):
             value = getattr(self, name)
             if isinstance(value, dict):
@@ -477,14 +482,28 @@ def _decide_sensing(ctx: _Context, site: int, a: int, b: int, seg):
         snr = dep.snr_db(x, y, tx_power_dbm=ctx.config.link.dl_power_dbm, noise_dbm=ctx.config.link.noise_dbm)
         others = snr.copy()
         others[site] = -np.inf
-        better = np.flatnonzero(np.max(others, axis=0) > snr[site] + hp.hysteresis_db)
-        if better.size:
-            j = int(better[0])
+        j = _held(ks, np.max(others, axis=0) > snr[site] + hp.hysteresis_db, ctx.ticks(hp.sensing_ttt_ms))
+        if j is not None:
             end = max(a + int(ks[j]) + ctx.ticks(hp.latency_ms), lo)
             if end <= b:
                 ho = (end, "handover", int(np.argmax(others[:, j])))
     rlf = _rlf_end(ctx, a, b, seg)
     return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
+
+
+def _held(ks: np.ndarray, condition: np.ndarray, ticks: int) -> int | None:
+    """The first index at which ``condition`` has held at every evaluation since one ``ticks`` or more before
+    (0: the first at which it holds), or None."""
+    since = None
+    for j in range(ks.size):
+        if not condition[j]:
+            since = None
+            continue
+        if since is None:
+            since = int(ks[j])
+        if int(ks[j]) - since >= ticks:
+            return j
+    return None
 
 
 def _horizon_sensing(ctx: _Context, site: int, a: int, b: int) -> int:
@@ -493,7 +512,7 @@ def _horizon_sensing(ctx: _Context, site: int, a: int, b: int) -> int:
     others = ctx.best_db[:, a:b + 1].copy()
     others[site] = -np.inf
     better = np.flatnonzero(np.max(others, axis=0) > ctx.best_db[site, a:b + 1] + hp.hysteresis_db)
-    return b if better.size == 0 else min(b, a + int(better[0]) + ctx.ticks(250.0))
+    return b if better.size == 0 else min(b, a + int(better[0]) + ctx.ticks(250.0 + hp.sensing_ttt_ms))
 
 
 register_handover("genie", _decide_genie, horizon=_horizon_genie,
