@@ -25,7 +25,6 @@ import importlib.util
 import lzma
 import os
 import pickle
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -222,8 +221,6 @@ def main(argv=None) -> int:
             return 1
         print(f"{kc.archive_path().relative_to(ROOT)} fits the sources")
         return 0
-    if shutil.which("nfsim") is None and importlib.util.find_spec("nfsim") is None:  # pragma: no cover
-        raise SystemExit("nfsim is not importable")
     out = build()
     manifest = kc.load_archive(out)["manifest"]
     print(f"wrote {out.relative_to(ROOT)}: {out.stat().st_size / 1e6:.2f} MB, {manifest['kernels']} kernels, "
