@@ -173,3 +173,20 @@ def test_the_best_beam_of_a_bank_at_many_positions_is_the_banks_maximum_within_r
         ref = np.array([bank.gains(a, b, cb.ux, cb.uz).max() for a, b in zip(r, phi)])
         np.testing.assert_allclose(best, ref, rtol=1e-9, atol=1e-12)
         assert bank.best_gains(r[:0], phi[:0], cb.ux, cb.uz).shape == (0,)
+
+
+@pytest.mark.parametrize("n_beams", [3, 40])
+@pytest.mark.parametrize("active", [None, (8, 30), (3, 11)])
+def test_a_bank_beam_is_its_far_field_plan_bit_for_bit_on_a_sub_aperture(n_beams, active):
+    # the bank computes only the elements that weigh (an SSB beam: 8 x 30 of 10 x 200); the others leave their
+    # lanes unchanged, so each beam's gain is the one its FarFieldGain sums over every element, to the bit
+    dma = nfsim.DMA(attenuation=0.3)
+    rng = np.random.default_rng(11)
+    ux = rng.uniform(-0.8, 0.8, n_beams)
+    uz = rng.uniform(-0.55, -0.01, n_beams)
+    bank = nfsim.PlaneWaveBank(dma, active)
+    for r, phi in [(2.5, 0.4), (12.0, 1.3), (300.0, 2.6)]:
+        got = bank.gains(r, phi, ux, uz)
+        want = [FarFieldGain(dma, float(u), float(v), active).gains(np.array([r]), np.array([phi]))[0]
+                for u, v in zip(ux, uz)]
+        np.testing.assert_array_equal(got, np.array(want))

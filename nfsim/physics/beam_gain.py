@@ -228,30 +228,33 @@ def gains_kernel(r, phi, r_hat, phi_hat, beam, moving, inv_lam2, xs, xx, hh, w, 
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, norm, out):  # pragma: no cover - compiled
+def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, norm, out):  # pragma: no cover - compiled
     """out[b] = min(|sum_i w_i e^{j 2 pi (d_i / lambda + u_x,b x_i + u_z,b z_i)}|^2 / norm, 1): many plane waves, one UE.
 
     The same arithmetic and the same eight-lane sums as :func:`gains_kernel` with the beam
     -(u_x,b x_i + u_z,b z_i) (``x_i``, ``z_i`` in wavelengths): a beam of the bank and the same
-    beam's :class:`nfsim.FarFieldGain` give the same bits.
+    beam's :class:`nfsim.FarFieldGain` give the same bits. Only the ``active`` elements (ascending, every
+    element with w_i > 0) are computed: an element that weighs 0 leaves its lane as it is (fma(0, x, l) = l,
+    a lane never holding -0), so skipping it changes no bit; an SSB beam uses ~1/8 of the array.
     """
     nb = ux.shape[0]
     nm = xs.shape[0]
     ne = hh.shape[0]
     n = nm * ne
+    na = active.shape[0]
     base = np.empty(nm)
     _bases(r, _cos(phi), inv_lam2, xs, xx, base)
     d = np.empty(n)
-    for j in range(nm):
-        bj = base[j]
-        for e in range(ne):
-            d[j * ne + e] = _cycles(bj, hh[e])
+    for q in range(na):
+        i = active[q]
+        d[i] = _cycles(base[i // ne], hh[i % ne])
     if nb < _FEW:
-        re_ = np.empty(n)
-        im_ = np.empty(n)
+        re_ = np.zeros(n)
+        im_ = np.zeros(n)
         for b in range(nb):
             ub, vb = ux[b], uz[b]
-            for i in range(n):
+            for q in range(na):
+                i = active[q]
                 re, im = cis2pi(reduce_cycles(d[i] - -fma(ub, xl[i], vb * zl[i])))
                 re_[i] = re
                 im_[i] = im
@@ -270,7 +273,8 @@ def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, norm, out):  # 
         for k in range(2 * _LANES):
             for q in range(mp):
                 acc[k, q] = 0.0
-        for i in range(n):
+        for a in range(na):
+            i = active[a]
             di, xi, zi, wi = d[i], xl[i], zl[i], w[i]
             ar = acc[i % _LANES]
             ai = acc[_LANES + i % _LANES]

@@ -238,13 +238,18 @@ class PlaneWaveBank:
         self.dma, self.active, self._plan = dma, plan.active, plan
         self._active_index = None  # the elements with a weight (best_gains), on first use
 
+    def _active_elements(self) -> np.ndarray:
+        """The elements with a weight, ascending (the kernels skip the others)."""
+        if self._active_index is None:
+            self._active_index = np.flatnonzero(self._plan._w > 0).astype(np.int64)
+        return self._active_index
+
     def best_gains(self, r, phi, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
         """The best beam's relative gain at each UE position (r[k], phi[k]): the maximum over the bank of
         :meth:`gains` to within rounding (the UE's phasor and the beam's multiplied, not the phasor of their
         sum), in one compiled call over the positions and the active elements only (float64, unchecked)."""
         p = self._plan
-        if self._active_index is None:
-            self._active_index = np.flatnonzero(p._w > 0).astype(np.int64)
+        self._active_elements()
         r = np.ascontiguousarray(r, dtype=np.float64).reshape(-1)
         phi = np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
         out = np.empty(r.size)
@@ -260,5 +265,6 @@ class PlaneWaveBank:
         uz = np.ascontiguousarray(uz, dtype=np.float64)
         out = np.empty(ux.size)
         a = p._arrays
-        bank_kernel(float(r), float(phi), ux, uz, a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w, p._norm, out)
+        bank_kernel(float(r), float(phi), ux, uz, a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w,
+                    self._active_elements(), p._norm, out)
         return out
