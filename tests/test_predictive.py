@@ -531,3 +531,33 @@ def test_a_starved_filter_behind_the_array_still_plans_a_search_in_front_of_it()
     assert y < 0 and math.hypot(x, max(y, 1e-6)) < 1.0  # the prediction lands inside the array's floor: the fallback
     plan = policy.plan(state, 110, "scheduled")
     assert 0.0 < plan.phi_hat < math.pi and plan.r_hat > 0 and np.isfinite(plan.radius)
+
+
+
+@pytest.mark.parametrize("model, r0", [("imm", 5.0), ("imm", 30.0), ("cv", 8.0)])
+def test_the_one_call_plan_and_update_are_the_step_by_step_ones_bit_for_bit(monkeypatch, model, r0):
+    # plan and update of constant-velocity modes run as one compiled call each; the Python steps they replace
+    # (still the path of Singer models and of values refused by name) must give every bit of a run alike
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("nfsim_fingerprint",
+                                                  Path(__file__).resolve().parents[1] / "tools" / "fingerprint.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    calls = {"plan": 0, "update": 0}
+    for name in calls:
+        def counted(self, *a, _one_call=getattr(PredictivePolicy, name), _name=name):
+            calls[_name] += 1
+            return _one_call(self, *a)
+
+        monkeypatch.setattr(PredictivePolicy, name, counted)
+    config = nfsim.LinkConfig(scheme="predictive", r0=r0, duration=0.6,
+                              scheme_options={"predictive": {"motion_model": model}})
+    one_call = [tool.fingerprint(nfsim.simulate(config, seed=s, keep_grids=False)) for s in range(3)]
+    assert calls["plan"] >= 10 and calls["update"] >= 10
+    monkeypatch.setattr(PredictivePolicy, "plan", lambda self, state, now, trigger: self._plan_steps(
+        state, now, state.streak + 1 if trigger == "outage" else state.streak))
+    monkeypatch.setattr(PredictivePolicy, "update", PredictivePolicy._update_steps)
+    steps = [tool.fingerprint(nfsim.simulate(config, seed=s, keep_grids=False)) for s in range(3)]
+    assert one_call == steps

@@ -39,7 +39,8 @@ from ...physics.fmath import exp as _exp
 from ..._validate import NfsimValueError, check_choice, check_scalar
 
 __all__ = ["ConstantVelocity", "Singer", "IMM", "FilterState", "MOTION_MODELS", "MODE_CHAINS", "discretise",
-           "carried_probabilities", "carried_into", "spectral_of", "mode_generator", "jacobi_eigh", "expm"]
+           "carried_probabilities", "carried_into", "spectral_of", "mode_generator", "jacobi_eigh", "expm", "carry",
+           "combine_modes", "cv_predict", "imm_update", "transition_matrix"]
 
 
 
@@ -269,7 +270,7 @@ def jacobi_eigh(a) -> tuple[np.ndarray, np.ndarray]:
 
 
 @_jit
-def _combine(means, covs, probs):  # pragma: no cover - compiled
+def combine_modes(means, covs, probs):  # pragma: no cover - compiled
     """The mixture's mean and covariance: sum p m and sum p (P + (m - mean)(m - mean)^T), each sum over the modes in order."""
     k, d = means.shape
     mean = np.zeros(d)
@@ -297,7 +298,7 @@ class FilterState:
     def _combined(self):
         got = self.__dict__.get("_mix")
         if got is None:  # the state is immutable: combine once
-            got = _combine(self.means, self.covs, self.probs)
+            got = combine_modes(self.means, self.covs, self.probs)
             object.__setattr__(self, "_mix", got)
         return got
 
@@ -313,7 +314,7 @@ class FilterState:
 
 
 @_jit
-def _imm_update(means, covs, probs, pi, z, r_cov):  # pragma: no cover - compiled
+def imm_update(means, covs, probs, pi, z, r_cov):  # pragma: no cover - compiled
     """Mixing, one Kalman update per mode (Joseph form), mode probabilities; and the NIS of the combined prediction.
 
     The measurement is the position (the first two states). Explicit loops, every sum in index order.
@@ -409,7 +410,7 @@ def _imm_update(means, covs, probs, pi, z, r_cov):  # pragma: no cover - compile
 
 
 @_jit
-def _cv_predict(means, covs, q, dt):  # pragma: no cover - compiled
+def cv_predict(means, covs, q, dt):  # pragma: no cover - compiled
     """Constant-velocity modes dt seconds ahead: F m and F P F^T + Q per mode (the closed form of :func:`discretise`)."""
     k = means.shape[0]
     out_m = np.empty_like(means)
@@ -474,7 +475,7 @@ def _linear_predict(f, q, means, covs):  # pragma: no cover - compiled
 
 
 @_jit
-def _transition(evals, evecs, t):  # pragma: no cover - compiled
+def transition_matrix(evals, evecs, t):  # pragma: no cover - compiled
     """exp(G t) = V e^{Lambda t} V^T, clipped at 0, each row renormalised: the Markov matrix of mode switches."""
     k = evals.shape[0]
     e = np.empty(k)
@@ -495,7 +496,7 @@ def _transition(evals, evecs, t):  # pragma: no cover - compiled
 
 
 @_jit
-def _carry(pi, probs):  # pragma: no cover - compiled
+def carry(pi, probs):  # pragma: no cover - compiled
     """pi^T probs (the mode probabilities one step of the chain later), each sum in index order."""
     k = probs.shape[0]
     out = np.zeros(k)
@@ -611,7 +612,7 @@ class IMM:
             if k == 1:
                 got = np.ones((1, 1))
             else:
-                got = _transition(self._evals, self._evecs, n * self.tti)  # exp(G t), clipped, rows renormalised
+                got = transition_matrix(self._evals, self._evecs, n * self.tti)  # exp(G t), clipped, rows renormalised
             got.setflags(write=False)
             if len(self._transitions) > 4096:
                 self._transitions.clear()
@@ -651,11 +652,11 @@ class IMM:
         if memo is not None and memo[0] is self and memo[1] == n:  # a tracker's plan and update predict to the same TTI
             return memo[2]
         if self._cv:
-            means, covs = _cv_predict(state.means, state.covs, self._q, n * self.tti)
+            means, covs = cv_predict(state.means, state.covs, self._q, n * self.tti)
         else:
             f, q = self._matrices(n)
             means, covs = _linear_predict(f, q, state.means, state.covs)
-        out = FilterState(int(tti), means, covs, _carry(self.transition(n), state.probs))
+        out = FilterState(int(tti), means, covs, carry(self.transition(n), state.probs))
         object.__setattr__(state, "_predicted", (self, n, out))  # the state is immutable: the last prediction holds
         return out
 
@@ -701,7 +702,7 @@ class IMM:
         """
         z = np.asarray(z, dtype=float)
         r_cov = np.ascontiguousarray(r_cov, dtype=float)
-        means, covs, probs, nis = _imm_update(state.means, state.covs, state.probs, self.transition(1), z, r_cov)
+        means, covs, probs, nis = imm_update(state.means, state.covs, state.probs, self.transition(1), z, r_cov)
         return FilterState(state.tti, means, covs, probs), float(nis)
 
 

@@ -43,11 +43,12 @@ import numpy as np
 
 from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
-from ...physics.closed_forms import depth_closed_form, depth_pair, width_closed, width_closed_form
+from ...physics.closed_forms import coherence_closed, depth_closed_form, depth_pair, width_closed, width_closed_form
 from ...physics.fmath import (atan2 as _atan2, cos as _cos, geomspace, hypot as _hypot, pow as _pow, sin as _sin, vatan2,
                               vcos, vhypot, vsin)
 from . import calibration
-from .motion import MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, make_imm, spectral_of
+from .motion import (MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, carry, combine_modes, cv_predict, imm_update,
+                     make_imm, spectral_of, transition_matrix)
 from .protocol import NEVER, Decision, LinearFocus, SearchPlan
 from .registry import register_scheme
 
@@ -259,6 +260,122 @@ def _first_due_cv(means, covs, probs, q, tti, evals, evecs, r_lim, step, k_sigma
 _R_FLOOR = 1.0
 
 
+@numba.njit(cache=True, nogil=True)
+def _pymax(a, b):  # pragma: no cover - compiled
+    """Python's ``max(a, b)`` of two floats: ``b`` only where ``b > a`` (a NaN ``a`` is kept)."""
+    return b if b > a else a
+
+
+@numba.njit(cache=True, nogil=True)
+def _sigma_pair(cov):  # pragma: no cover - compiled
+    """:meth:`PredictivePolicy._sigma_max` of the top-left 2x2 block of ``cov``, in its order of operations."""
+    a, b, d = cov[0, 0], cov[0, 1], cov[1, 1]
+    half = 0.5 * (a + d)
+    return math.sqrt(_pymax(half + math.sqrt(_pymax(half * half - (a * d - b * b), 0.0)), 0.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _carried_cv(means, covs, probs, q, evals, evecs, dt):  # pragma: no cover - compiled
+    """:meth:`IMM.predict` of constant-velocity modes dt > 0 seconds ahead: its compiled steps in its order
+    (the chain's matrix exp(G dt) is the one :meth:`IMM.transition` caches)."""
+    pm, pc = cv_predict(means, covs, q, dt)
+    if probs.shape[0] == 1:
+        pp = carry(np.ones((1, 1)), probs)
+    else:
+        pp = carry(transition_matrix(evals, evecs, dt), probs)
+    return pm, pc, pp
+
+
+@numba.njit(cache=True, nogil=True)
+def _plan_cv(means, covs, probs, q, evals, evecs, dt, r_lim, step, search_sigma, growth, streak, max_fraction,
+             r_floor):  # pragma: no cover - compiled
+    """:meth:`PredictivePolicy.plan` of constant-velocity modes in one call (a plan made ~10 calls from Python):
+    the state predicted dt > 0 seconds ahead, its combined mean and covariance, and the search circle's centre
+    (r, phi) and radius, each value as the Python steps compute it. ``ok`` is False where the centre is not a
+    valid (r, phi) (the Python path then refuses it by name)."""
+    pm, pc, pp = _carried_cv(means, covs, probs, q, evals, evecs, dt)
+    mean, cov = combine_modes(pm, pc, pp)
+    x, y = mean[0], _pymax(mean[1], 1e-6)
+    if _hypot(x, y) < r_floor:
+        last, _ = combine_modes(means, covs, probs)
+        x, y = last[0], _pymax(last[1], 1e-6)
+    r, phi = _hypot(x, y), _atan2(y, x)
+    ok = 0.0 < r < math.inf and 0.0 <= phi <= math.pi
+    radius = math.nan
+    if ok:
+        cell = coherence_closed(r, phi, r_lim, step)
+        radius = (search_sigma * _sigma_pair(cov) + 1.5 * cell) * _pow(growth, float(streak))
+        limit = max_fraction * r
+        if limit < radius:  # Python's min(radius, limit)
+            radius = limit
+    return pm, pc, pp, mean, cov, r, phi, radius, ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_cv(means, covs, probs, q, pi1, evals, evecs, tti, r, phi, range_regions, azimuth_regions, sizes,
+               azimuth_index, rc, pc, radius, scale, k_sigma, ladder, r_lim, step, n_beam, refocus_every,
+               refocus_fraction, r_floor):  # pragma: no cover - compiled
+    """:meth:`PredictivePolicy.update` of constant-velocity modes after a sweep with a grid, in one call (an
+    update made ~20 calls from Python), each value as the Python steps compute it: the decision region's edge
+    test (``edge``: a miss, nothing else computed), the measurement's covariance from its region, the IMM's
+    update of the state predicted to the sweep (``means``, ``covs``, ``probs``), the due interval, the combined
+    mean and covariance, and the beam: the track predicted ``n_beam`` TTIs on, its refocus interval. ``ok`` is
+    False where the beam's centre or interval is not a valid value (the Python path then refuses it by name)."""
+    k, d = means.shape
+    edge = _edge_kernel(range_regions, azimuth_regions, sizes, azimuth_index, rc, pc, radius, r, phi)
+    if edge:
+        none = np.empty((0, d))
+        return (True, none, np.empty((0, d, d)), np.empty(0), 0.0, 0, np.empty(0), np.empty((0, 0)), 0.0, 0.0,
+                0.0, 0.0, 0, 0.0, 0.0, 0.0, True)
+    # measurement_covariance
+    s, j = _cell_index(range_regions, azimuth_regions, r, phi)
+    r_lo, r_hi = range_regions[s, 0], range_regions[s, 1]
+    p_lo, p_hi = azimuth_regions[j, 0], azimuth_regions[j, 1]
+    h_r = 0.5 * (r_hi - r_lo) if math.isfinite(r_hi) else r - r_lo
+    h_t = 0.5 * r * (p_hi - p_lo)
+    var_r, var_t = scale * scale * h_r * h_r / 3.0, scale * scale * h_t * h_t / 3.0
+    c, sn = _cos(phi), _sin(phi)
+    xy = (var_r - var_t) * c * sn
+    r_cov = np.empty((2, 2))
+    r_cov[0, 0] = var_r * c * c + var_t * sn * sn
+    r_cov[0, 1] = r_cov[1, 0] = xy
+    r_cov[1, 1] = var_r * sn * sn + var_t * c * c
+    z = np.empty(2)
+    z[0], z[1] = r * _cos(phi), r * _sin(phi)
+    m2, c2, p2, nis = imm_update(means, covs, probs, pi1, z, r_cov)
+    n_due = _first_due_cv(m2, c2, p2, q, tti, evals, evecs, r_lim, step, k_sigma, ladder)
+    mean, cov = combine_modes(m2, c2, p2)
+    # the beam (PredictivePolicy._beam)
+    if n_beam > 0:
+        bm, bc, bp = _carried_cv(m2, c2, p2, q, evals, evecs, n_beam * tti)
+        ahead, _ = combine_modes(bm, bc, bp)
+        x, y, vx, vy = ahead[0], ahead[1], ahead[2], ahead[3]
+    else:
+        x, y, vx, vy = mean[0], mean[1], mean[2], mean[3]
+    y = _pymax(y, 1e-6)
+    if _hypot(x, y) < r_floor:
+        x, y = mean[0], mean[1]
+        vx = vy = 0.0
+    every = refocus_every
+    ok = True
+    if every == 0:
+        drift = _hypot(vx, vy) * tti
+        rb, pb = _hypot(x, y), _atan2(y, x)
+        ok = 0.0 < rb < math.inf and 0.0 <= pb <= math.pi
+        every = 1000000
+        if ok and drift > 0:
+            f = refocus_fraction * coherence_closed(rb, pb, r_lim, step) / drift
+            if not f < math.inf:  # NaN or inf: Python's int() refuses it
+                ok = False
+            elif f < 1e6:  # max(1, min(int(f), 10**6))
+                every = max(1, int(f))
+    mode = 0.0
+    for m in range(k):  # sum(p * j for j, p in enumerate(probs)), in mode order
+        mode += p2[m] * m
+    return (False, m2, c2, p2, nis, n_due, mean, cov, x, y, vx, vy, every, _sigma_pair(cov), mode,
+            _hypot(mean[2], mean[3]), ok)
+
+
 class PredictivePolicy:
     """``predictive``: the trajectory-aware tracker (module docstring)."""
 
@@ -345,15 +462,22 @@ class PredictivePolicy:
         mx, my, mvx, mvy = fs.mean[:4].tolist()  # Python floats, the same values
         (cxx, cxy), (_, cyy) = pos_cov.tolist()
         # the filter's estimate at its TTI (the recording draws the predicted track and the covariance ellipse)
-        report = {"t_c_s": n * self.tti, "sigma_m": self._sigma_max(pos_cov), "misses": float(state.misses),
-                  "filter_tti": float(fs.tti), "filter_x_m": mx, "filter_y_m": my,
-                  "filter_vx_mps": mvx, "filter_vy_mps": mvy, "cov_xx_m2": cxx,
-                  "cov_xy_m2": cxy, "cov_yy_m2": cyy, **report}
-        if len(fs.probs) > 1:  # the mean mode index, summed in mode order (no BLAS)
-            report["mode"] = float(sum(p * j for j, p in enumerate(fs.probs.tolist())))
-        speed = float(_hypot(mvx, mvy))
-        report["u_hat_mps"] = speed
+        mode = float(sum(p * j for j, p in enumerate(fs.probs.tolist())))  # the mean mode index, in mode order
+        report = self._report(state, n, self._sigma_max(pos_cov), mx, my, mvx, mvy, cxx, cxy, cyy, report, mode,
+                              float(_hypot(mvx, mvy)))
         return Decision(state, min(int(n), NEVER), self._beam(fs, now), report)
+
+    def _report(self, state: PredictiveState, n, sigma, mx, my, mvx, mvy, cxx, cxy, cyy, extra, mode, speed) -> dict:
+        """The slot's report: the filter's estimate at its TTI (the recording draws the predicted track and the
+        covariance ellipse), the sweep's own values ``extra``, the mean mode index of an IMM of several modes."""
+        report = {"t_c_s": n * self.tti, "sigma_m": sigma, "misses": float(state.misses),
+                  "filter_tti": float(state.filter.tti), "filter_x_m": mx, "filter_y_m": my,
+                  "filter_vx_mps": mvx, "filter_vy_mps": mvy, "cov_xx_m2": cxx,
+                  "cov_xy_m2": cxy, "cov_yy_m2": cyy, **extra}
+        if len(state.filter.probs) > 1:
+            report["mode"] = mode
+        report["u_hat_mps"] = speed
+        return report
 
     # -- the protocol ---------------------------------------------------------------------------
     def start(self, first, second) -> Decision:
@@ -373,6 +497,23 @@ class PredictivePolicy:
 
     def plan(self, state: PredictiveState, now: int, trigger: str) -> SearchPlan:
         p = self.params
+        filt, last = self.filter, state.filter
+        streak = state.streak + 1 if trigger == "outage" else state.streak
+        n = int(now) - last.tti
+        if filt._cv and n > 0:  # one compiled call; the same values as the steps below
+            delta = self._delta_coherence
+            pm, pc, pp, mean, cov, r, phi, radius, ok = _plan_cv(
+                last.means, last.covs, last.probs, filt._q, filt._evals, filt._evecs, n * self.tti, delta.r_lim,
+                delta.step, p.search_sigma, p.outage_growth, streak, p.max_radius_fraction, _R_FLOOR)
+            if ok:
+                fs = FilterState(int(now), pm, pc, pp)
+                object.__setattr__(fs, "_mix", (mean, cov))
+                object.__setattr__(last, "_predicted", (filt, n, fs))  # IMM.predict's memo: the update's prediction
+                return SearchPlan(r, phi, radius, "nonuniform", self.delta, refine=p.refine_estimates)
+        return self._plan_steps(state, now, streak)
+
+    def _plan_steps(self, state: PredictiveState, now: int, streak: int) -> SearchPlan:
+        p = self.params
         fs = self.filter.predict(state.filter, now)
         x, y, cov = self._position(fs)
         y = max(y, 1e-6)
@@ -386,12 +527,39 @@ class PredictivePolicy:
         # plus a decision region and a half (the delta-coherence distance is about a region's half-width): the
         # cell of an estimate near the predicted position then stays inside the circle (no spurious miss)
         cell = self._delta_coherence.distance(r, phi)
-        streak = state.streak + 1 if trigger == "outage" else state.streak
         radius = (p.search_sigma * sigma + 1.5 * cell) * _pow(p.outage_growth, float(streak))
         radius = min(radius, p.max_radius_fraction * r)
         return SearchPlan(r, phi, radius, "nonuniform", self.delta, refine=p.refine_estimates)
 
     def update(self, state: PredictiveState, estimate, now: int) -> Decision:
+        p = self.params
+        grid = estimate.grid
+        r, phi = float(estimate.r), float(estimate.phi)
+        outage = estimate.trigger == "outage"
+        filt = self.filter
+        if grid is not None and filt._cv:  # one compiled call; the same values as the steps below
+            fs = filt.predict(state.filter, estimate.tti)  # the plan's prediction (IMM.predict's memo)
+            rc, pc = grid.centre
+            (edge, means, covs, probs, nis, n, mean, cov, x, y, vx, vy, every, sigma, mode, speed, ok) = _update_cv(
+                fs.means, fs.covs, fs.probs, filt._q, filt.transition(1), filt._evals, filt._evecs, self.tti, r, phi,
+                grid.range_regions, grid.azimuth_regions, grid.level_sizes, grid.azimuth_index, float(rc), float(pc),
+                float(grid.radius), p.measurement_scale, p.k_sigma, self._ladder, self.r_lim, self.step,
+                int(now) - fs.tti, p.refocus_every, p.refocus_fraction, _R_FLOOR)
+            if edge:
+                state = PredictiveState(state.filter, state.streak + 1, state.misses + 1, state.sweeps + 1)
+                return self._decision(state, now, {"miss": 1.0}, interval=1)
+            if ok:
+                fs = FilterState(fs.tti, means, covs, probs)
+                object.__setattr__(fs, "_mix", (mean, cov))
+                state = PredictiveState(fs, state.streak + 1 if outage else 0, state.misses, state.sweeps + 1)
+                mx, my, mvx, mvy = mean[:4].tolist()
+                report = self._report(state, n, sigma, mx, my, mvx, mvy, float(cov[0, 0]), float(cov[0, 1]),
+                                      float(cov[1, 1]), {"nis": nis, "miss": 0.0}, mode, speed)
+                beam = LinearFocus(int(now), x, y, vx, vy, self.tti, every)
+                return Decision(state, min(int(n), NEVER), beam, report)
+        return self._update_steps(state, estimate, now)
+
+    def _update_steps(self, state: PredictiveState, estimate, now: int) -> Decision:
         p = self.params
         grid = estimate.grid
         r, phi = float(estimate.r), float(estimate.phi)
