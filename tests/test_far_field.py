@@ -190,3 +190,32 @@ def test_a_bank_beam_is_its_far_field_plan_bit_for_bit_on_a_sub_aperture(n_beams
         want = [FarFieldGain(dma, float(u), float(v), active).gains(np.array([r]), np.array([phi]))[0]
                 for u, v in zip(ux, uz)]
         np.testing.assert_array_equal(got, np.array(want))
+
+
+@pytest.mark.parametrize("loss", [None, 0.03])
+def test_a_banks_rsrp_in_one_call_is_numpys_expression_bit_for_bit(loss):
+    dma = nfsim.DMA(attenuation=0.3)
+    rng = np.random.default_rng(2)
+    ux, uz = rng.uniform(-0.8, 0.8, 63), rng.uniform(-0.55, -0.01, 63)
+    normals = rng.standard_normal((2, 63))
+    bank = nfsim.PlaneWaveBank(dma, (8, 30))
+    best, rsrp = bank.rsrp(7.0, 1.2, ux, uz, 251.0, loss, normals, 0.3)
+    g = bank.gains(7.0, 1.2, ux, uz)
+    if loss is not None:
+        g = g * loss
+    noise = normals * 0.3
+    a = np.sqrt(251.0 * g) + noise[0]
+    want = a * a + noise[1] * noise[1]
+    np.testing.assert_array_equal(rsrp, want)
+    assert best == int(np.argmax(want))
+
+
+@pytest.mark.parametrize("values", [[1.0, 3.0, 3.0, 2.0], [0.5, np.nan, 4.0, np.nan], [2.0, 1.0, 0.0, 2.0]])
+def test_the_rsrp_kernels_best_beam_is_numpys_argmax_with_ties_and_nans(values):
+    from nfsim.physics.beam_gain import rsrp_kernel
+    values = np.array(values)
+    # gains g with a zero noise: the RSRP is snr * g, rounded once
+    out = np.empty(values.size)
+    best = rsrp_kernel(values, 1.0, 1.0, False, np.zeros((2, values.size)), 1.0, out)
+    np.testing.assert_array_equal(out, np.sqrt(values) ** 2 + 0.0)
+    assert best == int(np.argmax(out))

@@ -36,6 +36,7 @@ from .fmath import cos as _cos, fma
 from .phasor import cis2pi, reduce_cycles
 
 __all__ = ["BeamGain", "MovingBeamGain", "BACKENDS", "GainArrays", "gain_arrays", "gains_kernel", "bank_kernel",
+           "bank_rsrp_kernel", "rsrp_kernel",
            "focus_cycles", "plane_beam"]
 
 BACKENDS = ("numba", "numpy")
@@ -285,6 +286,35 @@ def bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, norm, o
         for q in range(m):
             sr, si = _block_sums(acc, q)
             out[start + q] = _clipped(sr, si, norm)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def rsrp_kernel(gains, snr, loss, blocked, normals, scale, rsrp):  # pragma: no cover - compiled
+    """Each beam's RSRP |sqrt(SNR g_b) + n_0b|^2 + n_1b^2 into ``rsrp`` (g_b times ``loss`` where ``blocked``, SNR the
+    link budget ``snr``, n = ``normals`` (2, B) times ``scale``), each value rounded as numpy's element-wise
+    expression rounds it; returns the first beam of the largest RSRP (numpy's argmax: the first NaN, if any)."""
+    best = 0
+    top = -math.inf
+    for b in range(gains.shape[0]):
+        g = gains[b] * loss if blocked else gains[b]
+        a = math.sqrt(snr * g) + normals[0, b] * scale
+        n1 = normals[1, b] * scale
+        v = a * a + n1 * n1
+        rsrp[b] = v
+        if v != v:
+            if top == top:  # the first NaN is numpy's argmax
+                best, top = b, v
+        elif top == top and v > top:
+            best, top = b, v
+    return best
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def bank_rsrp_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, norm, snr, loss, blocked, normals, scale,
+                     gains, rsrp):  # pragma: no cover - compiled
+    """:func:`bank_kernel`'s gains into ``gains``, then :func:`rsrp_kernel`: an SSB or CSI-RS measurement in one call."""
+    bank_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, norm, gains)
+    return rsrp_kernel(gains, snr, loss, blocked, normals, scale, rsrp)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

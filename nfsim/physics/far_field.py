@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
-from .beam_gain import bank_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam
+from .beam_gain import bank_kernel, bank_rsrp_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam
 from .channel import element_distances
 from .dma import DMA, check_dma
 from .fmath import vacos, vcos
@@ -257,6 +257,21 @@ class PlaneWaveBank:
         best_plane_kernel(r, phi, np.ascontiguousarray(ux, dtype=np.float64), np.ascontiguousarray(uz, dtype=np.float64),
                           a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w, self._active_index, p._norm, out)
         return out
+
+    def rsrp(self, r: float, phi: float, ux: np.ndarray, uz: np.ndarray, snr: float, loss: float | None,
+             normals: np.ndarray, scale: float) -> tuple[int, np.ndarray]:
+        """A UE's measurement of the bank at (r, phi) in one compiled call: per beam the RSRP
+        |sqrt(snr g_b) + n_0b|^2 + n_1b^2 with the beam's :meth:`gains` g_b (times ``loss`` unless None: a blocked
+        LoS) and noise n = ``normals`` (2, B) * ``scale``; returns the first best beam and the RSRPs (unchecked)."""
+        p = self._plan
+        a = p._arrays
+        ux = np.ascontiguousarray(ux, dtype=np.float64)
+        uz = np.ascontiguousarray(uz, dtype=np.float64)
+        rsrp = np.empty(ux.size)
+        best = bank_rsrp_kernel(float(r), float(phi), ux, uz, a.inv_lam2, a.xs, a.xx, a.hh, p._xl, p._zl, p._w,
+                                self._active_elements(), p._norm, float(snr), 1.0 if loss is None else float(loss),
+                                loss is not None, normals, float(scale), np.empty(ux.size), rsrp)
+        return int(best), rsrp
 
     def gains(self, r: float, phi: float, ux: np.ndarray, uz: np.ndarray) -> np.ndarray:
         """Relative gains at the UE (r, phi) of the beams towards (ux[b], uz[b]) (float64 arrays, unchecked)."""

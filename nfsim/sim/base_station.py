@@ -27,6 +27,7 @@ import simpy
 from ..algorithms import GridPlan, SweepPlan, sweep
 from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
+from ..physics.beam_gain import rsrp_kernel
 from ..physics.draws import standard_normals
 from ..physics.fmath import atan2 as _atan2, hypot as _hypot, pow as _pow, sincos as _sincos, vlog10
 from .schedulers import get_scheduler
@@ -124,23 +125,21 @@ class Estimator:
         if n == 0:  # a recovery: no measurement, beam 0 of the plan, the recovery's air time
             best, rsrp, air = 0, None, plan.extra_time
         else:
+            loss = None if los else _pow(10.0, -cfg.blockage_loss_db / 10.0)
+            snr = _pow(10.0, float(self.snr_base_db[k]) / 10.0)
+            normals, scale = self._normals((2, n)), math.sqrt(0.5 / plan.resource_elements)
             if plan.focused:  # one compiled call: the UE's position against every focus
                 rp, pp, _ = self._plane_points(plan)
                 if self._focused is None:
                     self._focused = MovingBeamGain(dma)
                 g = self._focused.gains(np.full(n, r_t), np.full(n, phi_t), rp, pp)
-            else:
+                rsrp = np.empty(n)
+                best = int(rsrp_kernel(g, snr, 1.0 if loss is None else loss, loss is not None, normals, scale, rsrp))
+            else:  # the gains and the RSRPs in one compiled call
                 bank = self._banks.get(plan.active)
                 if bank is None:
                     bank = self._banks[plan.active] = PlaneWaveBank(dma, plan.active)
-                g = bank.gains(r_t, phi_t, plan.ux, plan.uz)
-            if not los:
-                g = g * _pow(10.0, -cfg.blockage_loss_db / 10.0)
-            snr = _pow(10.0, float(self.snr_base_db[k]) / 10.0) * g
-            noise = self._normals((2, n)) * math.sqrt(0.5 / plan.resource_elements)
-            a = np.sqrt(snr) + noise[0]
-            rsrp = a * a + noise[1] * noise[1]
-            best = int(np.argmax(rsrp))
+                best, rsrp = bank.rsrp(r_t, phi_t, plan.ux, plan.uz, snr, loss, normals, scale)
             air = n * plan.beam_time + plan.extra_time
         r_all, phi_all, points = self._plane_points(plan)
         if self.grids is not None:
