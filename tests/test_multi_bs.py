@@ -11,7 +11,7 @@ import pytest
 
 import nfsim
 from nfsim.algorithms.handover import ms_to_ticks
-from nfsim.algorithms.tracking import Fix
+from nfsim.algorithms.tracking import Fix, TrackFix
 from nfsim.physics import Deployment, Site
 from nfsim.sim import multi_bs
 from nfsim.sim.mobility import WorldTrack
@@ -149,6 +149,68 @@ def test_the_handed_over_start_is_checked():
         nfsim.simulate(link, 0, start=(Fix(float("nan"), 1.5, -4), Fix(10.0, 1.5, -2)))
     with pytest.raises(nfsim.NfsimTypeError, match="'start' must be two Fix"):
         nfsim.simulate(link, 0, start=(1, 2))
+    eye = tuple(float(i == j) for i in range(4) for j in range(4))
+    for cov in (eye[:15], eye[:6] + (0.5,) + eye[7:], (float("nan"),) + eye[1:], (-1.0,) + eye[1:],
+                eye[:1] + (0.2,) + eye[2:]):
+        with pytest.raises(nfsim.NfsimValueError, match=r"'start\[1\].cov' must be 16 finite floats of a symmetric"):
+            nfsim.simulate(link, 0, start=(Fix(10.0, 1.5, -4), TrackFix(10.0, 1.5, -2, 1.0, 0.0, cov)))
+    with pytest.raises(nfsim.NfsimValueError, match=r"'start\[1\]' must have a finite velocity"):
+        nfsim.simulate(link, 0, start=(Fix(10.0, 1.5, -4), TrackFix(10.0, 1.5, -2, float("inf"), 0.0, eye)))
+
+
+def test_a_predictive_target_starts_from_the_track_it_receives():
+    # the handed-over fix carries the source's mean and covariance of (x, y, vx, vy): every mode starts from them
+    from nfsim.algorithms.tracking import PredictivePolicy
+    policy = PredictivePolicy(nfsim.DMA(), tti=TTI)
+    cov = np.array([[4e-4, 1e-4, 2e-4, 0.0], [1e-4, 9e-4, 0.0, 3e-4], [2e-4, 0.0, 0.5, 0.1], [0.0, 3e-4, 0.1, 0.7]])
+    second = TrackFix(10.0, 1.2, -3, 4.0, -2.0, tuple(cov.ravel().tolist()))
+    fs = policy.start(Fix(9.0, 1.2, -103), second).state.filter
+    x, y = 10.0 * math.cos(1.2), 10.0 * math.sin(1.2)
+    for j in range(fs.means.shape[0]):
+        np.testing.assert_allclose(fs.means[j], [x, y, 4.0, -2.0], rtol=1e-15)
+        np.testing.assert_array_equal(fs.covs[j], cov)
+    plain = policy.start(Fix(9.0, 1.2, -103), Fix(10.0, 1.2, -3)).state.filter
+    assert plain.covs[0, 0, 0] == 1e-8 and plain.covs[0, 2, 2] == policy.params.initial_velocity_std ** 2
+
+
+def test_a_tracks_covariance_is_turned_into_the_targets_axes():
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal((4, 4))
+    cov = (a @ a.T).tolist()
+    same = (Site(0.0, 0.0, 0.4), Site(30.0, 0.0, 0.4))
+    assert multi_bs._turned_cov(multi_bs._turn(*same), cov) == tuple(v for row in cov for v in row)
+    src, dst = Site(0.0, 0.0, 0.3), Site(25.0, 4.0, -1.1)
+    there = np.array(multi_bs._turned_cov(multi_bs._turn(src, dst), cov)).reshape(4, 4)
+    back = np.array(multi_bs._turned_cov(multi_bs._turn(dst, src), there.tolist())).reshape(4, 4)
+    np.testing.assert_allclose(back, cov, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.eigvalsh(there), np.linalg.eigvalsh(np.array(cov)), atol=1e-12)
+    # the rotation by the yaw difference, as a velocity turned through the world's axes
+    ang = 0.3 - (-1.1)
+    vx, vy = multi_bs._apply(multi_bs._turn(src, dst), 1.0, 2.0)
+    assert vx == pytest.approx(math.cos(ang) - 2 * math.sin(ang), abs=1e-14)
+    assert vy == pytest.approx(math.sin(ang) + 2 * math.cos(ang), abs=1e-14)
+
+
+def test_sensing_hands_a_predictive_track_over_with_its_covariance(monkeypatch):
+    starts = []
+    real = multi_bs.simulate
+
+    def spy(*args, **kwargs):
+        starts.append(kwargs.get("start"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(multi_bs, "simulate", spy)
+    res = simulate_multi_bs(_corridor(2, scheme="predictive", hysteresis_db=0.0), 3)
+    handed = [s for s in starts if s is not None]
+    assert res.summary["n_handovers"] == 1 and handed
+    second = handed[-1][1]
+    assert isinstance(second, TrackFix)
+    cov = np.array(second.cov).reshape(4, 4)
+    # both sites face the street alike (yaw 0): the source's last reported covariance, unturned
+    seg0 = res.segments[0]["slots"]
+    j = int(np.flatnonzero(np.isfinite(seg0["cov_vxvx_m2ps2"]))[-1])
+    np.testing.assert_array_equal(cov, np.array(multi_bs._track_cov(seg0, j)))
+    assert cov[0, 0] > 0 and cov[2, 2] > 0 and np.all(np.linalg.eigvalsh(cov) > -1e-15)
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -98,6 +98,20 @@ class Site:
         c, s = self._cs
         return self.x + (c * x - s * y), self.y + (s * x + c * y)
 
+    def turn_to_local(self, vx: float, vy: float) -> tuple[float, float]:
+        """A vector (a velocity) from the world's axes to the site's: the rotation by -yaw, no shift."""
+        if self.yaw == 0.0:
+            return float(vx), float(vy)
+        c, s = self._cs
+        return c * vx + s * vy, c * vy - s * vx
+
+    def turn_to_world(self, vx: float, vy: float) -> tuple[float, float]:
+        """A vector from the site's axes to the world's: the inverse of :meth:`turn_to_local`."""
+        if self.yaw == 0.0:
+            return float(vx), float(vy)
+        c, s = self._cs
+        return c * vx - s * vy, s * vx + c * vy
+
     def polar(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """World coordinates to the site's polar ones (r, phi) of the chapter: r = |p|, phi = atan2(y', x') in
         its frame (phi in (0, pi) in front of the array)."""

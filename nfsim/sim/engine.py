@@ -30,7 +30,7 @@ import numpy as np
 import simpy
 
 from .._validate import NfsimTypeError, NfsimValueError, check_output_file, short_repr
-from ..algorithms.tracking import Fix, get_scheme
+from ..algorithms.tracking import Fix, TrackFix, get_scheme
 from ..physics.draws import exponentials
 from .base_station import BaseStation, Estimator
 from .cell import CellConfig, CellResult, burst_columns, cell_tables
@@ -200,7 +200,8 @@ def _derive(config: LinkConfig, spec, seed, trajectory: Trajectory, duration: fl
 
 def check_start(start) -> tuple[Fix, Fix]:
     """A handed-over start (:func:`simulate`'s ``start``), refused in one line where it is not two fixes
-    in front of the array (r > 0, 0 < phi < pi) at whole TTIs first < second <= 0."""
+    in front of the array (r > 0, 0 < phi < pi) at whole TTIs first < second <= 0; a second fix that is a
+    :class:`TrackFix` keeps its track where its velocity is finite and its covariance a symmetric 4 x 4 one."""
     if not (isinstance(start, (tuple, list)) and len(start) == 2 and all(isinstance(f, Fix) for f in start)):
         raise NfsimTypeError(f"'start' must be two Fix (got {short_repr(start)})")
     for name, f in zip(("start[0]", "start[1]"), start):
@@ -209,7 +210,20 @@ def check_start(start) -> tuple[Fix, Fix]:
     first, second = start
     if not first.tti < second.tti <= 0:
         raise NfsimValueError(f"'start' must be at TTIs first < second <= 0 (got {first.tti} and {second.tti})")
-    return (Fix(float(first.r), float(first.phi), int(first.tti)), Fix(float(second.r), float(second.phi), int(second.tti)))
+    fixes = [Fix(float(first.r), float(first.phi), int(first.tti)), Fix(float(second.r), float(second.phi), int(second.tti))]
+    if isinstance(second, TrackFix):  # the track the last fix ends: its velocity and covariance, checked
+        cov = second.cov
+        if not (isinstance(cov, tuple) and len(cov) == 16 and all(isinstance(v, (int, float)) and math.isfinite(v)
+                                                                  for v in cov)
+                and all(cov[4 * i + i] >= 0.0 for i in range(4))
+                and all(cov[4 * i + j] == cov[4 * j + i] for i in range(4) for j in range(i))):
+            raise NfsimValueError("'start[1].cov' must be 16 finite floats of a symmetric 4 x 4 covariance with a "
+                                  f"non-negative diagonal (got {short_repr(cov)})")
+        if not (math.isfinite(second.vx) and math.isfinite(second.vy)):
+            raise NfsimValueError(f"'start[1]' must have a finite velocity (got vx = {second.vx}, vy = {second.vy})")
+        last = fixes[1]
+        fixes[1] = TrackFix(last.r, last.phi, last.tti, float(second.vx), float(second.vy), tuple(float(v) for v in cov))
+    return fixes[0], fixes[1]
 
 
 def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None, wrap=None):
@@ -279,7 +293,9 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
         A track handed over by another base station (:mod:`nfsim.sim.multi_bs`): the tracker starts
         from these two fixes (this run's frame; TTIs ``first.tti < second.tti <= 0``, i.e. before or
         at this run's first TTI) instead of the exact positions of TTIs 0 and ``initial_gap_ttis``,
-        their decision's beam serves from TTI 0 and the first estimation slot comes at once.
+        their decision's beam serves from TTI 0 and the first estimation slot comes at once. A second
+        fix that is a :class:`TrackFix` also carries the sender's velocity and covariance (a scheme
+        with a motion filter, ``predictive``, starts from them).
     estimator : callable, optional
         ``estimator(own)`` returns the estimator the BS uses instead of its own (``own(plan, k, los)``
         -> ``(SlotOutcome, grid)``), e.g. one that fuses the sweeps of several base stations

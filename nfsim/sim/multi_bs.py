@@ -59,7 +59,7 @@ from .._validate import NfsimTypeError, NfsimValueError, check_int, check_keys, 
 from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFParams, adapted_weight, l3_filter,
                                    ms_to_ticks, ping_pongs)
 from ..algorithms.fusion import fuse_information, nees
-from ..algorithms.tracking import Fix, get_scheme
+from ..algorithms.tracking import Fix, TrackFix, get_scheme
 from ..algorithms.tracking.calibration import MEASUREMENT_SCALE
 from ..algorithms.tracking.predictive import measurement_covariance
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
@@ -859,7 +859,45 @@ def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resu
         rr, pp = dep.sites[target].polar(*site.to_world(lx, ly))
         pp = min(max(float(pp), 1e-6), math.pi - 1e-6)  # a point just behind the target's array: its edge
         fixes.append(Fix(float(rr), pp, int(a + k - resumes)))
+    if "cov_vxvx_m2ps2" in slots and np.isfinite(slots["cov_vxvx_m2ps2"][j2]):
+        # a motion filter's whole track: its velocity and covariance turned into the target's axes
+        turn = _turn(site, dep.sites[target])
+        vx, vy = _apply(turn, float(slots["filter_vx_mps"][j2]), float(slots["filter_vy_mps"][j2]))
+        last = fixes[1]
+        fixes[1] = TrackFix(last.r, last.phi, last.tti, vx, vy, _turned_cov(turn, _track_cov(slots, j2)))
     return fixes[0], fixes[1]
+
+
+_COV_COLUMNS = (("cov_xx_m2", "cov_xy_m2", "cov_xvx_m2ps", "cov_xvy_m2ps"),
+                ("cov_xy_m2", "cov_yy_m2", "cov_yvx_m2ps", "cov_yvy_m2ps"),
+                ("cov_xvx_m2ps", "cov_yvx_m2ps", "cov_vxvx_m2ps2", "cov_vxvy_m2ps2"),
+                ("cov_xvy_m2ps", "cov_yvy_m2ps", "cov_vxvy_m2ps2", "cov_vyvy_m2ps2"))
+
+
+def _track_cov(slots, j: int) -> list[list[float]]:
+    """The 4 x 4 covariance of (x, y, vx, vy) a motion filter reported in slot j (its source site's frame)."""
+    return [[float(slots[c][j]) for c in row] for row in _COV_COLUMNS]
+
+
+def _turn(source, target) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The 2 x 2 rotation from the source site's axes to the target's (rows), through the world's."""
+    cols = [target.turn_to_local(*source.turn_to_world(*e)) for e in ((1.0, 0.0), (0.0, 1.0))]
+    return (cols[0][0], cols[1][0]), (cols[0][1], cols[1][1])
+
+
+def _apply(turn, vx: float, vy: float) -> tuple[float, float]:
+    (a, b), (c, d) = turn
+    return a * vx + b * vy, c * vx + d * vy
+
+
+def _turned_cov(turn, cov) -> tuple:
+    """J C J^T for J = diag(turn, turn): a track's covariance in the target's axes (16 floats, row by row),
+    each entry summed in index order and symmetrised (the rounding of the two halves may differ)."""
+    (a, b), (c, d) = turn
+    j = [[a, b, 0.0, 0.0], [c, d, 0.0, 0.0], [0.0, 0.0, a, b], [0.0, 0.0, c, d]]
+    jc = [[sum(j[r][t] * cov[t][q] for t in range(4)) for q in range(4)] for r in range(4)]
+    out = [[sum(jc[r][t] * j[q][t] for t in range(4)) for q in range(4)] for r in range(4)]
+    return tuple(0.5 * (out[r][q] + out[q][r]) for r in range(4) for q in range(4))
 
 
 def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis, own_errors):

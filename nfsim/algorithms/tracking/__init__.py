@@ -17,14 +17,14 @@ from .genie import GeniePolicy
 from .predictive import PredictiveParams, PredictivePolicy
 from .nr import NRParams, NRPolicy, ssb_codebook
 from .protocol import (NEVER, SWEEP_KINDS, TRIGGERS, BeamFailureDetection, BeamSchedule, BeamSweep, Decision, Estimate,
-                       Fix, FixedFocus, FollowTruth, LinearFocus, PlaneWave, Policy, SearchPlan)
+                       Fix, FixedFocus, FollowTruth, LinearFocus, PlaneWave, Policy, SearchPlan, TrackFix)
 from .registry import (Derivation, NoParams, SchemeSpec, get_scheme, register_scheme, scheme_names, schemes,
                        unregister_scheme)
 
 __all__ = [
     "velocity_weights", "predict_velocity", "measured_speed", "search_radius", "coherence_time", "interval_ttis",
     "Alg2Params", "Alg2Policy", "TrackerState", "AdaptivePolicy", "EveryTTIPolicy", "FixedParams", "FixedPolicy",
-    "benchmark_parameters", "GeniePolicy", "PredictiveParams", "PredictivePolicy", "Fix", "Estimate", "SearchPlan",
+    "benchmark_parameters", "GeniePolicy", "PredictiveParams", "PredictivePolicy", "Fix", "TrackFix", "Estimate", "SearchPlan",
     "Decision", "Policy", "BeamSchedule",
     "FixedFocus", "FollowTruth", "LinearFocus", "PlaneWave", "NEVER", "TRIGGERS", "BeamSweep", "BeamFailureDetection",
     "SWEEP_KINDS", "NRParams", "NRPolicy", "ssb_codebook", "SchemeSpec", "Derivation",

@@ -620,15 +620,20 @@ class IMM:
         return got
 
     def start(self, tti: int, position, velocity, *, position_var: float, velocity_var: float,
-              probs=None) -> FilterState:
+              probs=None, cov=None) -> FilterState:
         """A state at TTI ``tti`` from a known position and velocity with these variances [m^2, m^2/s^2];
-        the modes' probabilities ``probs`` (default: equal)."""
+        the modes' probabilities ``probs`` (default: equal). ``cov``: instead of the variances, the full
+        4 x 4 covariance of (x, y, vx, vy) (a track handed over by another BS), for every mode."""
         k = len(self.models)
         mean = np.zeros(self.dim)
         mean[:2], mean[2:4] = position, velocity
+        cov4 = cov
         cov = np.zeros((self.dim, self.dim))
-        cov[0, 0] = cov[1, 1] = position_var
-        cov[2, 2] = cov[3, 3] = velocity_var
+        if cov4 is None:
+            cov[0, 0] = cov[1, 1] = position_var
+            cov[2, 2] = cov[3, 3] = velocity_var
+        else:
+            cov[:4, :4] = np.asarray(cov4, dtype=float).reshape(4, 4)
         covs = np.tile(cov, (k, 1, 1))
         for j, m in enumerate(self.models):
             if isinstance(m, Singer):  # the acceleration is unknown: its stationary variance

@@ -49,7 +49,7 @@ from ...physics.fmath import (atan2 as _atan2, cos as _cos, geomspace, hypot as 
 from . import calibration
 from .motion import (MODE_CHAINS, MOTION_MODELS, FilterState, carried_into, carry, combine_modes, cv_predict, imm_update,
                      make_imm, spectral_of, transition_matrix)
-from .protocol import NEVER, Decision, LinearFocus, SearchPlan
+from .protocol import NEVER, Decision, LinearFocus, SearchPlan, TrackFix
 from .registry import register_scheme
 
 __all__ = ["PredictiveParams", "PredictivePolicy", "PredictiveState", "measurement_covariance", "whitened_sigma"]
@@ -459,17 +459,18 @@ class PredictivePolicy:
         fs = state.filter
         n = self._due(fs) if interval is None else interval
         pos_cov = fs.cov[:2, :2]
-        mx, my, mvx, mvy = fs.mean[:4].tolist()  # Python floats, the same values
-        (cxx, cxy), (_, cyy) = pos_cov.tolist()
-        # the filter's estimate at its TTI (the recording draws the predicted track and the covariance ellipse)
         mode = float(sum(p * j for j, p in enumerate(fs.probs.tolist())))  # the mean mode index, in mode order
-        report = self._report(state, n, self._sigma_max(pos_cov), mx, my, mvx, mvy, cxx, cxy, cyy, report, mode,
+        mvx, mvy = fs.mean[2:4].tolist()
+        report = self._report(state, n, self._sigma_max(pos_cov), fs.mean, fs.cov, report, mode,
                               float(_hypot(mvx, mvy)))
         return Decision(state, min(int(n), NEVER), self._beam(fs, now), report)
 
-    def _report(self, state: PredictiveState, n, sigma, mx, my, mvx, mvy, cxx, cxy, cyy, extra, mode, speed) -> dict:
-        """The slot's report: the filter's estimate at its TTI (the recording draws the predicted track and the
-        covariance ellipse), the sweep's own values ``extra``, the mean mode index of an IMM of several modes."""
+    def _report(self, state: PredictiveState, n, sigma, mean, cov, extra, mode, speed) -> dict:
+        """The slot's report: the filter's estimate at its TTI, mean and covariance of (x, y, vx, vy) (the
+        recording draws the predicted track and the position's ellipse; a handover sends the whole track),
+        the sweep's own values ``extra``, the mean mode index of an IMM of several modes."""
+        mx, my, mvx, mvy = mean[:4].tolist()  # Python floats, the same values
+        (cxx, cxy, cxu, cxv), (_, cyy, cyu, cyv), (_, _, cuu, cuv), (_, _, _, cvv) = cov[:4, :4].tolist()
         report = {"t_c_s": n * self.tti, "sigma_m": sigma, "misses": float(state.misses),
                   "filter_tti": float(state.filter.tti), "filter_x_m": mx, "filter_y_m": my,
                   "filter_vx_mps": mvx, "filter_vy_mps": mvy, "cov_xx_m2": cxx,
@@ -477,10 +478,15 @@ class PredictivePolicy:
         if len(state.filter.probs) > 1:
             report["mode"] = mode
         report["u_hat_mps"] = speed
+        report.update(cov_xvx_m2ps=cxu, cov_xvy_m2ps=cxv, cov_yvx_m2ps=cyu, cov_yvy_m2ps=cyv, cov_vxvx_m2ps2=cuu,
+                      cov_vxvy_m2ps2=cuv, cov_vyvy_m2ps2=cvv)
         return report
 
     # -- the protocol ---------------------------------------------------------------------------
     def start(self, first, second) -> Decision:
+        """The filter from two exactly known positions, their velocity known to ``initial_velocity_std``; or,
+        where the second is a :class:`~.protocol.TrackFix` (a handover), from the track it carries: its
+        position, velocity and covariance."""
         dt = (second.tti - first.tti) * self.tti
         p0 = np.array([first.r * _cos(first.phi), first.r * _sin(first.phi)])
         p1 = np.array([second.r * _cos(second.phi), second.r * _sin(second.phi)])
@@ -489,9 +495,13 @@ class PredictivePolicy:
         if self.params.initial_mode == "top":
             probs = np.zeros(k)
             probs[-1] = 1.0
-        fs = self.filter.start(second.tti, p1, (p1 - p0) / dt, position_var=1e-8,
-                               velocity_var=self.params.initial_velocity_std * self.params.initial_velocity_std,
-                               probs=probs)
+        if isinstance(second, TrackFix) and len(second.cov) == 16:
+            fs = self.filter.start(second.tti, p1, np.array([second.vx, second.vy]), position_var=0.0,
+                                   velocity_var=0.0, probs=probs, cov=second.cov)
+        else:
+            fs = self.filter.start(second.tti, p1, (p1 - p0) / dt, position_var=1e-8,
+                                   velocity_var=self.params.initial_velocity_std * self.params.initial_velocity_std,
+                                   probs=probs)
         state = PredictiveState(fs)
         return self._decision(state, second.tti, {"u_measured_mps": float(_hypot(*(p1 - p0)) / dt)})
 
@@ -552,9 +562,7 @@ class PredictivePolicy:
                 fs = FilterState(fs.tti, means, covs, probs)
                 object.__setattr__(fs, "_mix", (mean, cov))
                 state = PredictiveState(fs, state.streak + 1 if outage else 0, state.misses, state.sweeps + 1)
-                mx, my, mvx, mvy = mean[:4].tolist()
-                report = self._report(state, n, sigma, mx, my, mvx, mvy, float(cov[0, 0]), float(cov[0, 1]),
-                                      float(cov[1, 1]), {"nis": nis, "miss": 0.0}, mode, speed)
+                report = self._report(state, n, sigma, mean, cov, {"nis": nis, "miss": 0.0}, mode, speed)
                 beam = LinearFocus(int(now), x, y, vx, vy, self.tti, every)
                 return Decision(state, min(int(n), NEVER), beam, report)
         return self._update_steps(state, estimate, now)

@@ -34,7 +34,7 @@ import numpy as np
 from ..._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar, short_repr
 from ...physics.fmath import atan2 as _atan2, hypot as _hypot
 
-__all__ = ["Fix", "Estimate", "SearchPlan", "BeamSweep", "BeamFailureDetection", "Decision", "Policy", "BeamSchedule",
+__all__ = ["Fix", "TrackFix", "Estimate", "SearchPlan", "BeamSweep", "BeamFailureDetection", "Decision", "Policy", "BeamSchedule",
            "FixedFocus", "FollowTruth", "PlaneWave", "LinearFocus", "TRIGGERS", "NEVER", "SWEEP_KINDS"]
 
 TRIGGERS = ("scheduled", "outage")
@@ -49,6 +49,18 @@ class Fix:
     r: float
     phi: float
     tti: int
+
+
+@dataclass(frozen=True)
+class TrackFix(Fix):
+    """A fix that arrives with the track it ends (a handover from another BS): the sender's estimate of the
+    position (r, phi) at TTI ``tti``, of the velocity (``vx``, ``vy``) [m/s] and the covariance ``cov`` of
+    (x, y, vx, vy) [m, m/s] (16 floats, row by row), all in the receiver's frame. A policy that knows no
+    track takes it as the :class:`Fix` it is."""
+
+    vx: float = 0.0
+    vy: float = 0.0
+    cov: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
