@@ -357,9 +357,28 @@ def test_cooperative_localisation_fuses_the_neighbours_sweeps_of_each_burst():
     for coop in (False, True):
         cfg = MultiBSConfig.from_flat(nfsim.LinkConfig(scheme="predictive"), dict(sites=3, cooperative=coop))
         errors[coop] = np.mean([simulate_multi_bs(cfg, seed).summary["mean_position_error_m"] for seed in range(3)])
-    assert errors[True] <= 1.25 * errors[False], errors
+    assert errors[True] <= 1.05 * errors[False], errors
     with pytest.raises(nfsim.NfsimTypeError, match="'cooperative' must be true or false"):
         MultiBSConfig(cooperative="yes")
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "predictive"])
+def test_the_fused_estimates_covariances_are_consistent_with_their_errors(scheme):
+    # NEES against the true position, mean 2 for a consistent estimator (chi-square, 2 degrees of freedom): the
+    # serving site's and the neighbours' estimates at 4 sites 40 m apart, 2 seeds apart from the calibration's.
+    # Refined estimates err with heavy tails (most by far less than the bound, a few by more), so the band is
+    # wide; the covariances before the calibration gave the neighbours' refined estimates a mean NEES of ~20
+    nees = {"own": [], "neighbour": []}
+    for seed in (11, 12):
+        cfg = MultiBSConfig.from_flat(nfsim.LinkConfig(scheme=scheme, speed=10.0),
+                                      dict(sites=4, spacing=40.0, policy="sensing", cooperative=True))
+        summary = simulate_multi_bs(cfg, seed).summary
+        for who in nees:
+            assert summary[f"n_{who}_estimates"] > 20
+            nees[who].append((summary[f"mean_nees_{who}"], summary[f"n_{who}_estimates"]))
+    for who, values in nees.items():
+        mean = sum(m * n for m, n in values) / sum(n for _, n in values)
+        assert 0.7 <= mean <= 3.5, (who, mean)
 
 
 def test_long_bursts_keep_the_horizon_exact_and_the_estimates_causal():

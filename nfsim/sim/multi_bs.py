@@ -60,7 +60,6 @@ from ..algorithms.handover import (A3Params, A3Trigger, RadioLinkMonitor, RLFPar
                                    ms_to_ticks, ping_pongs)
 from ..algorithms.fusion import fuse_information, nees
 from ..algorithms.tracking import Fix, TrackFix, get_scheme
-from ..algorithms.tracking.calibration import MEASUREMENT_SCALE
 from ..algorithms.tracking.predictive import measurement_covariance
 from ..algorithms.tracking.nr import NRParams, ssb_codebook
 from ..physics import Deployment, PlaneWaveBank
@@ -85,6 +84,13 @@ MULTI_BS_KEYS = ("sites", "spacing", "max_range", "track", "lane", "margin", "wi
                  "latency_ms", "hysteresis_db", "sensing_ttt_ms", "ssb_period_ms", "l1_period_ms", "rsrp_error_db", "qout_db", "qin_db", "indication_ms",
                  "reestablishment_ms", *_A3_KEYS, "t310_ms", "n310", "n311")
 _GATE = 9.21  # the chi-square(2) 99 % point: cooperative estimates farther apart (Mahalanobis) are not fused
+# The standard deviations of a refined (off-grid) estimate as fractions of its decision region's uniform ones,
+# at the serving site and at a neighbour: the scales whose mean NEES is 2 (consistent) over the refined sweeps
+# of predictive on 16 Bezier corridor tracks (4 sites 20, 40, 80 m apart, 3, 10, 30 m/s, seeds 100-101, none
+# of a study's): 1248 own estimates had a mean NEES of 0.56 at predictive's own 0.21, 3637 neighbours' 21.7
+# (a neighbour refines around a circle sized for the serving site, at 20-150 m). A grid point's error is
+# uniform over its region (scale 1: mean NEES 2.0-2.2 own and at 20-80 m, measured on adaptive).
+_REFINED_SCALES = (0.111, 0.69)
 _TRACK_SPAN_MS = 50.0  # the handed-over track's two fixes lie this far apart (its velocity)
 _PAD_MS = 20.0  # a segment runs this much (plus a burst, its report, a request's delay) past where it may end
 
@@ -545,6 +551,9 @@ class _Cooperative:
             streams = run_streams(np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + (0x636F, j)))
             self._neighbours.append((j, Estimator(_segment_link(ctx.config, other, a), streams, None, view)))
         self.own_errors: list[tuple[int, float]] = []  # (TTI, the serving site's own error) per fused slot
+        # (TTI, NEES against the true position): the serving site's estimates, and each neighbour's it swept
+        self.own_nees: list[tuple[int, float]] = []
+        self.neighbour_nees: list[tuple[int, float]] = []
 
     def __getattr__(self, name):
         return getattr(self._own, name)
@@ -558,12 +567,14 @@ class _Cooperative:
         tx, ty = ctx.x[self._a + k], ctx.y[self._a + k]
         hx, hy = home.from_polar(out.r_hat, out.phi_hat)
         self.own_errors.append((k, float(_hypot(float(hx) - tx, float(hy) - ty))))  # every UL slot, fused or not
-        # a refined sweep's errors are a fraction of its decision region (the calibrated scale predictive's
-        # filter uses); a grid point's are uniform over it
+        # a grid point's error is uniform over its decision region; a refined sweep's is a fraction of it, a
+        # smaller one at the serving site than at a neighbour, whose circle is the serving site's (_REFINED_SCALES)
         refine = ctx.config.link.refine if plan.refine is None else plan.refine
-        scale = MEASUREMENT_SCALE if refine else 1.0
+        own_scale, scale = _REFINED_SCALES if refine else (1.0, 1.0)
         means = [_world_point(home, out.r_hat, out.phi_hat)]
-        covs = [_world_cov(home, grid, out.r_hat, out.phi_hat, scale)]
+        covs = [_world_cov(home, grid, out.r_hat, out.phi_hat, own_scale)]
+        truth = np.array([tx, ty])
+        self.own_nees.append((k, float(nees([means[0] - truth], [covs[0]])[0])))
         cx, cy = home.from_polar(plan.r_hat, plan.phi_hat)
         for j, estimator in self._neighbours:
             if not ctx.served[j, self._a + k]:
@@ -574,6 +585,7 @@ class _Cooperative:
             theirs, their_grid = estimator(replace(plan, r_hat=float(rj), phi_hat=float(pj)), k, los)
             m_j = _world_point(dep.sites[j], theirs.r_hat, theirs.phi_hat)
             c_j = _world_cov(dep.sites[j], their_grid, theirs.r_hat, theirs.phi_hat, scale)
+            self.neighbour_nees.append((k, float(nees([m_j - truth], [c_j])[0])))
             # a gate: an estimate that disagrees with the serving site's beyond its 99 % ellipse is not fused
             if float(nees([m_j - means[0]], [c_j + covs[0]])[0]) <= _GATE:
                 means.append(m_j)
@@ -716,7 +728,9 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     events = {"tti": [], "kind": [], "source": [], "target": [], "resumes_tti": []}
     segments = []
     overhead_ttis = 0.0
-    cooperation, own_errors = None, []  # the fusing estimator of the segment run last, its own estimates' errors
+    # the fusing estimator of the segment run last; its own estimates' errors and the NEES of its own and of the
+    # neighbours' estimates, over the slots each segment kept
+    cooperation, own_errors, own_nees, neighbour_nees = None, [], [], []
     a, site, start = 0, ctx.best_site(0), None
     while a < n:
         stretch = np.flatnonzero(~ctx.served[site, a:])
@@ -765,6 +779,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         if cooperation is not None:
             kept = set(np.asarray(segments[-1]["slots"]["tti"]).tolist())
             own_errors += [e for k, e in cooperation.own_errors if k in kept]
+            own_nees += [e for k, e in cooperation.own_nees if k in kept]
+            neighbour_nees += [e for k, e in cooperation.neighbour_nees if k in kept]
             cooperation = None
         if decision is None:
             break
@@ -786,7 +802,7 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
         a, site = resumes, nxt
 
     result = _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis,
-                     own_errors)
+                     own_errors, (own_nees, neighbour_nees))
     if record is not None:
         write_recording(record, lambda recorder: recorder.record_multi_bs(result))
     return result
@@ -900,7 +916,8 @@ def _turned_cov(turn, cov) -> tuple:
     return tuple(0.5 * (out[r][q] + out[q][r]) for r in range(4) for q in range(4))
 
 
-def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis, own_errors):
+def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, segments, overhead_ttis, own_errors,
+            nees_lists=((), ())):
     n, tti = ctx.n, ctx.tti
     ev = {k: np.asarray(v, dtype=np.int64 if k != "kind" else object) for k, v in events.items()}
     handover = ev["kind"] == "handover"
@@ -932,6 +949,10 @@ def _result(config, seed, ctx, serving, gain, snr, pilot, segment_of, events, se
         mean_own_position_error_m=(float(np.mean(own_errors)) if own_errors else _position_error(segments))
         if config.cooperative else _position_error(segments),
     )
+    if config.cooperative:  # the fusion's consistency: a mean NEES of 2 where the covariances fit the errors
+        for who, values in zip(("own", "neighbour"), nees_lists):
+            summary[f"n_{who}_estimates"] = len(values)  # none for a DL beam sweep (nr): its mean is then 0
+            summary[f"mean_nees_{who}"] = float(np.mean(values)) if len(values) else 0.0
     table = dict(time_s=np.arange(n) * tti, tti=np.arange(n), x_m=ctx.x, y_m=ctx.y, serving=serving, gain=gain,
                  snr_db=snr, best_snr_db=best, pilot=pilot, segment=segment_of)
     return MultiBSResult(config, summary["seed"], table, ev, tuple(segments), summary)

@@ -151,7 +151,8 @@ def aggregate_multi_bs(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     Rates per second over the pooled duration (handovers, failures, RLFs); ping_pong_rate: ping-pongs over
     handovers; interruption_share: TTIs without a link over all TTIs; gain percentiles pooled over every
     TTI (0 while interrupted); spectral_efficiency: the mean over tracks; cell_edge_spectral_efficiency:
-    the 5th percentile of the tracks' spectral efficiencies (the worst 5 % of UEs).
+    the 5th percentile of the tracks' spectral efficiencies (the worst 5 % of UEs); with cooperation, the mean
+    NEES of the serving site's and of the neighbours' estimates over all of them (2 where consistent).
     """
     rows = []
     frame = _sorted(frame, scenario)
@@ -178,6 +179,11 @@ def aggregate_multi_bs(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         row["mean_position_error_m"] = float(grp.mean_position_error_m.mean())
         if "mean_own_position_error_m" in grp:
             row["mean_own_position_error_m"] = float(grp.mean_own_position_error_m.mean())
+        if "mean_nees_own" in grp and grp.mean_nees_own.notna().all():  # cooperative runs: the fusion's NEES
+            for who in ("own", "neighbour"):
+                counts = grp[f"n_{who}_estimates"]
+                row[f"mean_nees_{who}"] = (float(np.average(grp[f"mean_nees_{who}"], weights=counts))
+                                           if counts.sum() > 0 else 0.0)
         rows.append(row)
     return pd.DataFrame(rows)
 
