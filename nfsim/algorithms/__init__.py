@@ -4,6 +4,9 @@ Pure where they can be: functions of what they are given, no clock, no I/O; rand
 an explicit ``numpy.random.Generator``.
 """
 
+from .beamformers import (AccessChoice, BeamformerSpec, DigitalDesign, DigitalOptions, FocusedOptions, SumRateOptions,
+                          beamformer_names, choose_access, design_beamformer, fully_digital_bound, get_beamformer,
+                          register_beamformer, unregister_beamformer)
 from .codebook import COMBINERS, SweepCodebook, SweepPlan, analog_combiner, digital_combiner
 from .grid import GridPlan, PolarGrid, local_grid, polar_grid, uniform_grid
 from .sweep import SweepEstimate, refined_sweep, sweep
@@ -26,4 +29,17 @@ __all__ = [
     "unregister_scheme",
     "get_scheme",
     "scheme_names",
+    "AccessChoice",
+    "BeamformerSpec",
+    "DigitalDesign",
+    "DigitalOptions",
+    "FocusedOptions",
+    "SumRateOptions",
+    "beamformer_names",
+    "choose_access",
+    "design_beamformer",
+    "fully_digital_bound",
+    "get_beamformer",
+    "register_beamformer",
+    "unregister_beamformer",
 ]

@@ -46,6 +46,8 @@ from .far_field import (FarFieldGain, aperture_mask, array_centre_height, direct
                         far_field_vector, plane_point, plane_wave_weights, PlaneWaveBank)
 from .phasor import phasors
 from .link import dbm_to_watt, path_loss, snr_db
+from .multiuser import (LORENTZIAN_MODELS, MultiuserBeamformer, UserChannels, digital_sinr, effective_channel,
+                        fdma_sum_se, multiuser_sinr, single_link_snr, sinr_from_link, sum_se, time_shared_sum_se)
 
 __all__ = sorted([
     "DMA", "Deployment", "Site", "angular_limits", "angular_width", "array_factor", "azimuth_mismatch", "cos_step", "zeta_kappa",
@@ -58,4 +60,6 @@ __all__ = sorted([
     "range_correlation", "range_correlation_factor", "dbm_to_watt", "path_loss", "snr_db", "phasors",
     "FarFieldGain", "array_centre_height", "direction_cosines", "far_field_gain", "far_field_vector",
     "plane_wave_weights", "plane_point", "aperture_mask", "PlaneWaveBank",
+    "LORENTZIAN_MODELS", "MultiuserBeamformer", "UserChannels", "digital_sinr", "effective_channel", "fdma_sum_se",
+    "multiuser_sinr", "single_link_snr", "sinr_from_link", "sum_se", "time_shared_sum_se",
 ])
