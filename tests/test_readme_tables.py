@@ -32,7 +32,8 @@ def _edit(src: Path, dst: Path, match: dict, column: str, value: str) -> None:
 def test_the_published_csvs_give_the_readme_tables_line_for_line(name):
     paths = {"trajectory-aware": (RESULTS / "trajectory_aware_aggregate.csv", readme_tables.trajectory_aware_table),
              "multi-user capacity": (RESULTS / "multi_user_capacity.csv", readme_tables.capacity_table),
-             "multi-user per point": (RESULTS / "multi_user_aggregate.csv", readme_tables.per_point_table)}
+             "multi-user per point": (RESULTS / "multi_user_aggregate.csv", readme_tables.per_point_table),
+             "several-BS": (RESULTS / "multi_bs_aggregate.csv", readme_tables.multi_bs_table)}
     path, make = paths[name]
     _, have = readme_tables.readme_table(README.read_text(), readme_tables.TABLES[name])
     want = make(readme_tables.read_rows(path))
@@ -42,9 +43,9 @@ def test_the_published_csvs_give_the_readme_tables_line_for_line(name):
     assert len(have) == len(want)
 
 
-def test_check_passes_on_the_readme_and_printing_gives_the_three_tables(capsys):
+def test_check_passes_on_the_readme_and_printing_gives_the_four_tables(capsys):
     assert readme_tables.main(["--check", str(README)]) == 0
-    assert "the 3 tables match" in capsys.readouterr().out
+    assert "the 4 tables match" in capsys.readouterr().out
     assert readme_tables.main([]) == 0
     out = capsys.readouterr().out
     assert all(start in out for start in readme_tables.TABLES.values())
@@ -53,7 +54,8 @@ def test_check_passes_on_the_readme_and_printing_gives_the_three_tables(capsys):
 
 def test_a_changed_value_makes_check_fail_naming_the_readme_line(tmp_path, capsys):
     # the published files under a study folder's own names, one value changed in each
-    for name in ("trajectory_aware_aggregate.csv", "multi_user_aggregate.csv", "multi_user_capacity.csv"):
+    for name in ("trajectory_aware_aggregate.csv", "multi_user_aggregate.csv", "multi_user_capacity.csv",
+                 "multi_bs_aggregate.csv"):
         shutil.copy(RESULTS / name, tmp_path / name)
     _edit(RESULTS / "trajectory_aware_aggregate.csv", tmp_path / "aggregate.csv",
           {"scheme": "predictive", "r0": "25", "speed": "10"}, "gain_p05", "0.9")
@@ -79,12 +81,23 @@ def test_a_changed_value_makes_check_fail_naming_the_readme_line(tmp_path, capsy
     assert "  CSV:    | adaptive | 25 | 64+ | 64+ | 32 |" in out
     assert out.count("table differs") == 1
 
+    # the several-BS table: one policy's ping-pong rate in one row
+    _edit(RESULTS / "multi_bs_aggregate.csv", tmp_path / "mbs.csv",
+          {"scheme": "predictive", "multi_bs.spacing": "40", "speed": "10", "multi_bs.policy": "sensing"},
+          "ping_pong_rate", "0.25")
+    row_mbs = next(i for i, line in enumerate(lines) if line.startswith("| predictive | 40 | 10 | ")) + 1
+    assert readme_tables.main(["--results", str(tmp_path), "--multi-bs", str(tmp_path / "mbs.csv"),
+                               "--check", str(README)]) == 1
+    out = capsys.readouterr().out
+    assert f"README.md:{row_mbs}: several-BS table differs" in out
+    assert out.count("table differs") == 1 and " / 25 % / " in out.split("CSV:")[1]
+
 
 def test_a_readme_without_the_tables_fails_the_check(tmp_path, capsys):
     readme = tmp_path / "README.md"
     readme.write_text("# nfsim\n")
     assert readme_tables.main(["--check", str(readme)]) == 1
-    assert capsys.readouterr().out.count(": no ") == 3
+    assert capsys.readouterr().out.count(": no ") == 4
     assert readme_tables.main(["--check", str(tmp_path / "missing.md")]) == 2
 
 

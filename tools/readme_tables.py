@@ -3,11 +3,12 @@
 
     python tools/readme_tables.py [--results docs/results] [--check README.md | --write README.md]
 
-Three tables: the trajectory-aware one (section "Trajectory-aware tracking", from
-``trajectory_aware_aggregate.csv``), and the multi-user capacity and per-point ones (section "Many
-users on one base station", from ``multi_user_capacity.csv`` and ``multi_user_aggregate.csv``).
-``--trajectory-aware``, ``--multi-user-aggregate`` and ``--multi-user-capacity`` take other files,
-such as a finished study folder's ``aggregate.csv`` and ``capacity.csv``.
+Four tables: the trajectory-aware one (section "Trajectory-aware tracking", from
+``trajectory_aware_aggregate.csv``), the multi-user capacity and per-point ones (section "Many
+users on one base station", from ``multi_user_capacity.csv`` and ``multi_user_aggregate.csv``) and
+the several-BS one (section "Several base stations", from ``multi_bs_aggregate.csv``).
+``--trajectory-aware``, ``--multi-user-aggregate``, ``--multi-user-capacity`` and ``--multi-bs`` take
+other files, such as a finished study folder's ``aggregate.csv`` and ``capacity.csv``.
 
 The cells, per row of the trajectory-aware table (``predictive`` in bold): ``gain_p05`` (``%.3f``)
 of Algorithm 2 (``adaptive``), ``predictive``, ``genie`` and ``every_tti``;
@@ -17,10 +18,14 @@ of Algorithm 2 (``adaptive``), ``predictive``, ``genie`` and ``every_tti``;
 Capacity: ``capacity``, written "K+" when it equals ``k_max_studied``. Per point, one row per
 (scheme, r0, scheduler) and one column per K: ``share_users_ok`` (``%.0f`` %),
 ``mean_pilot_overhead`` (``%.1f`` %) and ``mean_sum_spectral_efficiency`` (``%.1f``).
+Several BSs: one row per (scheme, spacing, speed), one cell per handover policy (a3 / sensing /
+genie) of ``handovers_per_s`` (``%.2f``), ``ping_pong_rate`` (``%.0f`` %), ``interruption_share``
+(``%.1f`` %), ``rlf_per_s`` (``%.2f``, a3 / sensing: genie has none), ``mean_spectral_efficiency``
+and ``cell_edge_spectral_efficiency`` (``%.2f``).
 
 With ``--check README.md`` the tables are not printed: the README's tables (found by the start of
 their header lines) are compared with them line for line; every line that differs is printed and
-the exit status is 1 (also when a table is missing; 0 when all three are equal, 2 when a file is
+the exit status is 1 (also when a table is missing; 0 when all are equal, 2 when a file is
 missing). With ``--write FILE`` each of the tables found in FILE (the README, or a docs page that
 holds one of them) is replaced by the generated one, the rest of the file untouched; exit status 1,
 and nothing written, when FILE holds none of them.
@@ -38,7 +43,9 @@ SCHEMES = ("adaptive", "predictive", "genie", "every_tti")
 # each table: its name and the start of its header line in the README
 TABLES = {"trajectory-aware": "| r0 [m] | speed [m/s] |",
           "multi-user capacity": "| scheme | r0 [m] | capacity",
-          "multi-user per point": "| scheme, r0, scheduler |"}
+          "multi-user per point": "| scheme, r0, scheduler |",
+          "several-BS": "| scheme | spacing [m] | speed [m/s] |"}
+POLICIES = ("a3", "sensing", "genie")
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
@@ -146,6 +153,45 @@ def per_point_table(rows: list[dict[str, str]]) -> list[str]:
                    for scheme, r0, sched in keys])
 
 
+def multi_bs_table(rows: list[dict[str, str]]) -> list[str]:
+    """The several-BS table.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of a ``scenarios/multi_bs.toml`` aggregate: ``scheme``, ``multi_bs.spacing``, ``speed``,
+        ``multi_bs.policy``, ``handovers_per_s``, ``ping_pong_rate``, ``interruption_share``,
+        ``rlf_per_s``, ``mean_spectral_efficiency`` and ``cell_edge_spectral_efficiency``, every policy
+        of ``POLICIES`` at every (scheme, spacing, speed).
+
+    Returns
+    -------
+    list of str
+        The Markdown lines: one row per (scheme, spacing, speed), the schemes in the rows' order and
+        within one the points in theirs.
+    """
+    by = {(r["scheme"], _g(r["multi_bs.spacing"]), _g(r["speed"]), r["multi_bs.policy"]): r for r in rows}
+    keys = list(dict.fromkeys((r["scheme"], _g(r["multi_bs.spacing"]), _g(r["speed"])) for r in rows))
+    schemes = list(dict.fromkeys(k[0] for k in keys))
+    keys.sort(key=lambda k: schemes.index(k[0]))  # stable: each scheme's points keep their order
+    out = []
+    for key in keys:
+        s = {policy: by[(*key, policy)] for policy in POLICIES}
+
+        def cells(column, fmt, policies=POLICIES):
+            return " / ".join(fmt(float(s[p][column])) for p in policies)
+
+        out.append([*key, cells("handovers_per_s", lambda v: f"{v:.2f}"),
+                    cells("ping_pong_rate", lambda v: f"{100 * v:.0f} %"),
+                    cells("interruption_share", lambda v: f"{100 * v:.1f} %"),
+                    cells("rlf_per_s", lambda v: f"{v:.2f}", POLICIES[:2]),
+                    cells("mean_spectral_efficiency", lambda v: f"{v:.2f}"),
+                    cells("cell_edge_spectral_efficiency", lambda v: f"{v:.2f}")])
+    return _table(["scheme", "spacing [m]", "speed [m/s]", "handovers / s: a3 / sensing / genie",
+                   "ping-pong: a3 / sensing / genie", "interrupted: a3 / sensing / genie", "RLF / s: a3 / sensing",
+                   "SE [bit/s/Hz]: a3 / sensing / genie", "cell-edge SE: a3 / sensing / genie"], out)
+
+
 def readme_table(text: str, start: str) -> tuple[int, list[str]] | None:
     """The first Markdown table of ``text`` whose header line starts with ``start``.
 
@@ -237,19 +283,21 @@ def main(argv=None) -> int:
     p.add_argument("--trajectory-aware", type=Path, help="default: RESULTS/trajectory_aware_aggregate.csv")
     p.add_argument("--multi-user-aggregate", type=Path, help="default: RESULTS/multi_user_aggregate.csv")
     p.add_argument("--multi-user-capacity", type=Path, help="default: RESULTS/multi_user_capacity.csv")
+    p.add_argument("--multi-bs", type=Path, help="default: RESULTS/multi_bs_aggregate.csv")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--check", type=Path, metavar="README", help="compare with this README's tables instead")
     mode.add_argument("--write", type=Path, metavar="FILE", help="replace the tables this file holds, in place")
     args = p.parse_args(argv)
     paths = {"trajectory-aware": args.trajectory_aware or args.results / "trajectory_aware_aggregate.csv",
              "multi-user capacity": args.multi_user_capacity or args.results / "multi_user_capacity.csv",
-             "multi-user per point": args.multi_user_aggregate or args.results / "multi_user_aggregate.csv"}
+             "multi-user per point": args.multi_user_aggregate or args.results / "multi_user_aggregate.csv",
+             "several-BS": args.multi_bs or args.results / "multi_bs_aggregate.csv"}
     for path in [*paths.values(), *([args.check] if args.check else []), *([args.write] if args.write else [])]:
         if not path.is_file():
             print(f"readme_tables: {path} does not exist", file=sys.stderr)
             return 2
     makers = {"trajectory-aware": trajectory_aware_table, "multi-user capacity": capacity_table,
-              "multi-user per point": per_point_table}
+              "multi-user per point": per_point_table, "several-BS": multi_bs_table}
     tables = {name: makers[name](read_rows(path)) for name, path in paths.items()}
     if args.write is not None:
         text, missing = replace_tables(args.write.read_text(), tables)

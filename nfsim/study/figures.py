@@ -329,19 +329,29 @@ def _multi_bs(agg, manifest, plt):
         marker = _MARKERS[spacings.index(label[spacing]) % len(_MARKERS)] if spacing else "o"
         grp = grp.sort_values(x) if x else grp
         xs = grp[x] if x else np.zeros(len(grp))
-        text = ", ".join(str(v) if not isinstance(v, float) else f"{v:g} m" for v in values)
         for ax, (col, scale, _) in zip(axes, panels):
-            ax.plot(xs, scale * grp[col], color=color, ls=ls, marker=marker, ms=4, label=text if col == panels[0][0] else None)
+            ax.plot(xs, scale * grp[col], color=color, ls=ls, marker=marker, ms=4)
     for ax, (_, _, ylabel) in zip(axes, panels):
         ax.set_ylabel(ylabel)
         ax.set_xlabel("UE speed [m/s]" if x else "")
         if x:
             ax.set_xscale("log")
+            speeds = sorted(agg[x].unique())
+            ax.set_xticks(speeds, [f"{v:g}" for v in speeds])
+            ax.minorticks_off()
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="lower left", title=" / ".join(keys), title_fontsize=7)
-    fig.suptitle(f"{manifest['name']}: spectral efficiency, interruption, handovers and RLFs vs speed (colour: "
-                 "policy; line: scheme adaptive -, predictive --, nr :; marker: spacing)")
-    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    # one legend per encoding, below the panels: colour the policy, line the scheme, marker the spacing
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=_POLICY_COLORS.get(p, "k"), lw=2, label=p)
+               for p in (agg[policy].unique() if policy else [])]
+    handles += [Line2D([], [], color="k", ls=_SCHEME_LS.get(sc, "-"), label=sc) for sc in agg["scheme"].unique()]
+    handles += [Line2D([], [], color="k", ls="none", marker=_MARKERS[i % len(_MARKERS)], label=f"{v:g} m apart")
+                for i, v in enumerate(spacings) if v is not None]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle(f"{manifest['name']}: spectral efficiency (interruptions counted), time without a link, handovers "
+                 "and radio link failures vs the UE's speed")
+    fig.tight_layout(rect=(0, 0.07, 1, 0.94))
     return {"multi_bs_vs_speed.png": fig}
 
 
