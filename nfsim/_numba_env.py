@@ -16,7 +16,8 @@ install's first run does not spend ~25 s compiling.
 **The vector width.** LLVM tunes recent Intel cores to prefer 256-bit vectors ("prefer-256-bit"),
 so numba's loops use ymm registers even where zmm exist; nfsim's element loops run ~25 % faster
 with zmm (docs/performance.md). On CPUs with AVX-512F this turns that tuning off, unless the user
-set ``NUMBA_CPU_FEATURES`` or ``NFSIM_PREFER_256_BIT``, or numba was imported before nfsim. The
+set ``NUMBA_CPU_FEATURES``, ``NUMBA_CPU_NAME`` (a named target keeps its own features) or
+``NFSIM_PREFER_256_BIT``, or numba was imported before nfsim. The
 width changes no number: nfsim's loops reduce in a fixed order whatever the width
 (docs/architecture.md, "Numbers that do not depend on the machine").
 """
@@ -70,7 +71,9 @@ def _set_cache_dir() -> Path | None:
 
 
 def _prefer_full_width() -> None:
-    if "NUMBA_CPU_FEATURES" in os.environ or "numba" in sys.modules or os.environ.get("NFSIM_PREFER_256_BIT"):
+    # a target the user named (NUMBA_CPU_NAME=generic, haswell...) gets its own features, not this host's
+    if ("NUMBA_CPU_FEATURES" in os.environ or "NUMBA_CPU_NAME" in os.environ or "numba" in sys.modules
+            or os.environ.get("NFSIM_PREFER_256_BIT")):
         return
     try:
         import llvmlite.binding as llvm

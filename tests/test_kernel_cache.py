@@ -188,3 +188,20 @@ def test_seeding_writes_every_file_and_keys_the_indices_to_the_host(tmp_path, mo
     (cache / kc.MARKER).unlink()
     assert kc.seed(cache, False).startswith(f"used: {len(archive['files']) - 1} files")
     assert target.read_bytes() == b"numba's own"
+
+
+def test_a_named_target_keeps_its_own_features_and_an_avx512_host_its_full_width(tmp_path):
+    # nfsim lets LLVM use 512-bit vectors on AVX-512 hosts by setting NUMBA_CPU_FEATURES to the host's; with a
+    # target named (NUMBA_CPU_NAME=generic) those features would turn generic code into the host's (FMA, zmm)
+    import llvmlite.binding as llvm
+
+    script = "import os, nfsim; print(os.environ.get('NUMBA_CPU_FEATURES', 'unset'))"
+    named = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                           env=_clean_env(XDG_CACHE_HOME=str(tmp_path), NUMBA_CPU_NAME="generic"))
+    assert named.stdout.strip() == "unset"
+    host = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                          env=_clean_env(XDG_CACHE_HOME=str(tmp_path)))
+    if "+avx512f" in llvm.get_host_cpu_features().flatten().split(","):
+        assert host.stdout.strip().endswith(",-prefer-256-bit")
+    else:
+        assert host.stdout.strip() == "unset"
