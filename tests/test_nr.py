@@ -107,6 +107,45 @@ def test_plane_point_inverts_direction_cosines():
     np.testing.assert_allclose(pp, phi, rtol=1e-12)
 
 
+def test_the_trusted_plane_point_of_one_direction_has_the_array_functions_bits():
+    from nfsim.physics.far_field import array_centre_height, plane_point_trusted
+    dma = DMA()
+    cb = ssb_codebook(dma, NRParams())
+    rows, cols = refinement_split(dma, NRParams(), cb)
+    ux, uz = refinement_directions(cb, 3, rows, cols)
+    ux, uz = np.concatenate([cb.ux, ux]), np.concatenate([cb.uz, uz])
+    rr, pp = plane_point(dma, ux, uz)
+    zc = array_centre_height(dma)
+    for i in range(ux.size):
+        r, phi = plane_point_trusted(zc, float(ux[i]), float(uz[i]))
+        assert (r, phi) == (float(rr[i]), float(pp[i]))
+        assert (r, phi) == tuple(float(v) for v in plane_point(dma, float(ux[i]), float(uz[i])))
+
+
+def test_a_focused_sweep_whose_foci_are_not_valid_is_refused_by_name(monkeypatch):
+    """The foci of a focused sweep are checked once per plan: a plan point at r = 0 (planted: no valid
+    direction cosines give one) takes the checked path, which refuses it by name."""
+    import types
+    from nfsim.algorithms.tracking.protocol import BeamSweep
+    from nfsim.sim import base_station
+    config = nfsim.LinkConfig(r0=45.0)
+    ue = types.SimpleNamespace(r=np.full(4, 45.0), phi=np.full(4, 1.2))
+    streams = {k: np.random.default_rng(1) for k in ("scatterer", "noise")}
+    sweep = BeamSweep("csi_rs", [0.3, 0.1], [-0.5, -0.4], focused=True)
+    est = base_station.Estimator(config, streams, None, ue)
+    est._snr_base = np.zeros(4)
+    assert est._plane_points(sweep)[3] is True
+    out = est.beam_sweep(sweep, 0, True)
+    assert out.n_points == 2 and np.isfinite(out.rsrp).all()
+    est = base_station.Estimator(config, streams, None, ue)
+    est._snr_base = np.zeros(4)
+    real = base_station.plane_point
+    monkeypatch.setattr(base_station, "plane_point", lambda dma, ux, uz: (np.array([0.0, 5.0]), real(dma, ux, uz)[1]))
+    assert est._plane_points(sweep)[3] is False
+    with pytest.raises(ValueError, match=r"'r_hat' and 'phi_hat' must be finite with r_hat > 0 \(got \((np\.float64\()?0\.0"):
+        est.beam_sweep(sweep, 0, True)
+
+
 def test_a_sub_aperture_switches_the_other_elements_off_and_its_gain_is_the_brute_force_sum():
     dma = DMA(n_microstrips=6, n_elements=40, attenuation=0.5)
     mask = aperture_mask(dma, (3, 11))

@@ -20,15 +20,17 @@ chapter's focused ones (Sec. 3.1): theta = angle(a_ff) + beta rho, so the beam i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
 from .beam_gain import bank_kernel, bank_rsrp_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam
 from .channel import element_distances
 from .dma import DMA, check_dma
-from .fmath import vacos, vcos
+from .fmath import acos as _acos, vacos, vcos
 
-__all__ = ["array_centre_height", "direction_cosines", "plane_point", "aperture_mask", "far_field_vector",
+__all__ = ["array_centre_height", "direction_cosines", "plane_point", "plane_point_trusted", "aperture_mask", "far_field_vector",
            "far_field_gain", "plane_wave_weights", "FarFieldGain", "PlaneWaveBank"]
 
 
@@ -65,6 +67,18 @@ def plane_point(dma: DMA, ux, uz) -> tuple[np.ndarray, np.ndarray]:
     r = np.sqrt(np.maximum(big_r * big_r - zc * zc, 0.0))
     phi = vacos(np.clip(ux * big_r / np.maximum(r, 1e-300), -1.0, 1.0))
     return r, phi
+
+
+def plane_point_trusted(zc: float, ux: float, uz: float) -> tuple[float, float]:
+    """:func:`plane_point` of one direction already checked (u_z < 0, u_x^2 + u_z^2 < 1: a codebook's), as floats.
+
+    ``zc`` is :func:`array_centre_height`. The same operations in the same order, value by value,
+    so the same bits (IEEE division and square root are correctly rounded, acos is nfsim's own)
+    without the array checks (a near-field NR beam is placed this way every CSI-RS report).
+    """
+    big_r = zc / -uz
+    r = math.sqrt(max(big_r * big_r - zc * zc, 0.0))
+    return r, _acos(min(max(ux * big_r / max(r, 1e-300), -1.0), 1.0))
 
 
 def aperture_mask(dma: DMA, active: tuple[int, int] | None) -> np.ndarray:

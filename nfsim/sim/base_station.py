@@ -129,10 +129,15 @@ class Estimator:
             snr = _pow(10.0, float(self.snr_base_db[k]) / 10.0)
             normals, scale = self._normals((2, n)), math.sqrt(0.5 / plan.resource_elements)
             if plan.focused:  # one compiled call: the UE's position against every focus
-                rp, pp, _ = self._plane_points(plan)
+                rp, pp, _, foci_ok = self._plane_points(plan)
                 if self._focused is None:
                     self._focused = MovingBeamGain(dma)
-                g = self._focused.gains(np.full(n, r_t), np.full(n, phi_t), rp, pp)
+                r_ue, phi_ue = np.full(n, r_t), np.full(n, phi_t)
+                if foci_ok:  # the foci were checked once, with the plan's points
+                    g = np.empty(n)
+                    self._focused.gains_into(r_ue, phi_ue, rp, pp, g)
+                else:  # refuses the bad focus by name
+                    g = self._focused.gains(r_ue, phi_ue, rp, pp)
                 rsrp = np.empty(n)
                 best = int(rsrp_kernel(g, snr, 1.0 if loss is None else loss, loss is not None, normals, scale, rsrp))
             else:  # the gains and the RSRPs in one compiled call
@@ -141,7 +146,7 @@ class Estimator:
                     bank = self._banks[plan.active] = PlaneWaveBank(dma, plan.active)
                 best, rsrp = bank.rsrp(r_t, phi_t, plan.ux, plan.uz, snr, loss, normals, scale)
             air = n * plan.beam_time + plan.extra_time
-        r_all, phi_all, points = self._plane_points(plan)
+        r_all, phi_all, points, _ = self._plane_points(plan)
         if self.grids is not None:
             self.grids.append(points)
         return SlotOutcome(float(r_all[best]), float(phi_all[best]), n, n, 0, float(air), float("nan"), points,
@@ -153,14 +158,15 @@ class Estimator:
         return standard_normals(rng, shape) if isinstance(rng, np.random.Generator) else rng.standard_normal(shape)
 
     def _plane_points(self, plan: BeamSweep) -> tuple:
-        """The UE-plane points of a sweep's directions (r, phi, stacked), once per plan object (an NR policy
-        reuses its SSB sweep and one CSI-RS sweep per SSB beam). The stacked array, which leaves the BS in
-        an outcome, is read-only; r and phi stay private and writable, so the gain kernel sees the track's
-        array type and compiles one signature, not two."""
+        """The UE-plane points of a sweep's directions (r, phi, stacked, whether all are valid foci: finite,
+        r > 0), once per plan object (an NR policy reuses its SSB sweep and one CSI-RS sweep per SSB beam).
+        The stacked array, which leaves the BS in an outcome, is read-only; r and phi stay private and
+        writable, so the gain kernel sees the track's array type and compiles one signature, not two."""
         memo = self._points.get(plan)
         if memo is None:
             r_all, phi_all = plane_point(self.config.dma, plan.ux, plan.uz)
-            memo = (r_all, phi_all, np.stack([r_all, phi_all], axis=1))
+            ok = bool(np.all(r_all > 0.0) and np.isfinite(r_all).all() and np.isfinite(phi_all).all())
+            memo = (r_all, phi_all, np.stack([r_all, phi_all], axis=1), ok)
             memo[2].setflags(write=False)
             if len(self._points) > 256:
                 self._points.clear()

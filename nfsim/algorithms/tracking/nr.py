@@ -54,7 +54,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..._validate import NfsimValueError, check_enumerated, check_int, check_scalar
-from ...physics import DMA, array_centre_height, direction_cosines, plane_point
+from ...physics import DMA, array_centre_height, direction_cosines
+from ...physics.far_field import plane_point_trusted
 from ...physics.fmath import hypot as _hypot, pow as _pow, sin as _sin, vcos, vhypot, vsin
 from .protocol import BeamFailureDetection, BeamSweep, Decision, FixedFocus, PlaneWave
 from .registry import register_scheme
@@ -424,6 +425,7 @@ class NRPolicy:
         # the sweeps are the same for every UE and occasion (P-1) or per SSB beam (P-2): built and checked once
         self._ssb_sweep = None
         self._csi_sweeps: dict = {}
+        self._zc = array_centre_height(dma)
 
     # -- schedule ---------------------------------------------------------------------------------
     @staticmethod
@@ -445,9 +447,9 @@ class NRPolicy:
         return Decision(state, due - k, beam, report, delay_ttis=delay)
 
     def _beam(self, ux: float, uz: float):
-        if self.near:
-            r, phi = plane_point(self.dma, ux, uz)
-            return FixedFocus(float(r), float(phi))
+        if self.near:  # a codebook's direction: checked when the codebook was built
+            r, phi = plane_point_trusted(self._zc, ux, uz)
+            return FixedFocus(r, phi)
         return PlaneWave(float(ux), float(uz))
 
     def _kind(self, state: NRState, now: int, trigger: str) -> str:
