@@ -57,6 +57,7 @@ __all__ = [
     "MultiuserBeamformer",
     "UserChannels",
     "complex_matmul_into",
+    "row_sinr_into",
     "effective_channel",
     "multiuser_sinr",
     "digital_sinr",
@@ -194,6 +195,39 @@ def _sinr_into(s_re, s_im, noise, out):  # pragma: no cover - compiled by numba
                 interference += s_re[k, j] * s_re[k, j] + s_im[k, j] * s_im[k, j]
         signal = s_re[k, k] * s_re[k, k] + s_im[k, k] * s_im[k, k]
         out[k] = signal / (interference + noise)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def row_sinr_into(h_re, h_im, scale, v_re, v_im, cols, noise, out):  # pragma: no cover - compiled by numba
+    """Row by row, the SINR of a receiver with effective channel ``scale[m] h[m]`` (1 x N_m) under precoder V.
+
+    s_j = scale_m sum_i h_{m,i} V_{i,j} (the sum over i in index order, as :func:`complex_matmul_into`),
+    out[m] = |s_c|^2 / (sum_{j != c} |s_j|^2 + sigma^2) with c = ``cols[m]``, the receiver's own stream
+    (the interference in index order, as :func:`sinr_from_link`). One row per (TTI, user) of a run:
+    many positions under one design, users that left the design's streams simply not among the rows.
+    """
+    n_streams = v_re.shape[1]
+    s_re = np.empty(n_streams)
+    s_im = np.empty(n_streams)
+    for m in range(h_re.shape[0]):
+        for c in range(n_streams):
+            sr = 0.0
+            si = 0.0
+            for t in range(h_re.shape[1]):
+                ar = h_re[m, t]
+                ai = h_im[m, t]
+                br = v_re[t, c]
+                bi = v_im[t, c]
+                sr += ar * br - ai * bi
+                si += ar * bi + ai * br
+            s_re[c] = scale[m] * sr
+            s_im[c] = scale[m] * si
+        own = cols[m]
+        interference = 0.0
+        for j in range(n_streams):
+            if j != own:
+                interference += s_re[j] * s_re[j] + s_im[j] * s_im[j]
+        out[m] = (s_re[own] * s_re[own] + s_im[own] * s_im[own]) / (interference + noise)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -60,14 +60,18 @@ import numpy as np
 import pandas as pd
 
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_scalar, short_repr
-from ..physics.fmath import vlog2, vpow
+from ..physics.fmath import vlog10, vlog2, vpow
 from .config import LinkConfig
+from ..algorithms.beamformers import beamformer_names, get_beamformer
+from .ldma import LDMA_UNFOCUSED_SCHEMES
 from .schedulers import scheduler_names
 from .size import MAX_USERS
 
-__all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "LAYOUTS", "UE_FIELDS", "CELL_FIELDS"]
+__all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "ACCESS_MODES", "LAYOUTS", "UE_FIELDS",
+           "CELL_FIELDS", "LDMA_UE_FIELDS", "LDMA_CELL_FIELDS"]
 
 LAYOUTS = ("azimuth", "same")
+ACCESS_MODES = ("fdma", "ldma")
 
 # a user may not change what the one base station fixes for all of them (its array, its frame, its
 # front end's switching time, how long the cell runs)
@@ -84,6 +88,11 @@ CELL_FIELDS = (
     "mean_queue_s", "max_queue_s", "front_end_busy", "pilot_overhead", "sum_spectral_efficiency", "n_events",
     "wall_time_s",
 )
+
+# the downlink's columns (both access modes): per UE its SINR (dB) over its TTIs (FDMA: its SNR, no
+# interference); per cell the access, the designs and their cost (FDMA: none), the worst UE's SE
+LDMA_UE_FIELDS = ("mean_sinr_db", "p05_sinr_db")
+LDMA_CELL_FIELDS = ("access", "beamformer", "n_designs", "design_time_s", "mean_sinr_db", "worst_spectral_efficiency")
 
 # a UE "keeps kappa" if at most this share of its TTIs is below kappa (the issue's 95 % criterion)
 KAPPA_OK_SHARE = 0.05
@@ -108,7 +117,17 @@ class CellConfig:
     azimuth_span : float
         The azimuth range [rad] the ``"azimuth"`` layout spreads the boxes over (2 pi / 3).
     shares : sequence of float, optional
-        Each user's DL bandwidth share (normalised to sum 1); default 1 / K each.
+        Each user's DL bandwidth share (normalised to sum 1); default 1 / K each (FDMA only).
+    access : {"fdma", "ldma"}
+        The downlink: each UE on its own subband (``"fdma"``, the module docstring) or every UE on
+        the whole band at once through one multi-user design (``"ldma"``: :mod:`nfsim.sim.ldma`;
+        K <= N_m, schemes with focused beams).
+    beamformer : str
+        LDMA's design (:func:`nfsim.algorithms.beamformer_names`), made from the BS's estimates.
+    beamformer_options : dict, optional
+        The design's options (e.g. ``{"max_iterations": 200}`` for ``sum_rate``).
+    precoder_latency : float
+        Seconds from a new estimate to its design serving (LDMA; rounded up to whole TTIs).
     """
 
     link: LinkConfig = field(default_factory=LinkConfig)
@@ -117,6 +136,10 @@ class CellConfig:
     layout: str = "azimuth"
     azimuth_span: float = 2.0 * math.pi / 3.0
     shares: tuple | None = None
+    access: str = "fdma"
+    beamformer: str = "focused_zf"
+    beamformer_options: dict | None = None
+    precoder_latency: float = 0.0
     configs: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -144,6 +167,9 @@ class CellConfig:
         check_choice("layout", self.layout, LAYOUTS)
         set_(self, "azimuth_span", check_scalar("azimuth_span", self.azimuth_span, gt=0.0, lt=math.pi))
         k = len(overrides)
+        if self.shares is not None and self.access == "ldma":
+            raise NfsimValueError("'shares' splits the band (access 'fdma'); access 'ldma' serves every user on "
+                                  f"the whole band (got shares {short_repr(self.shares)})")
         if self.shares is not None:
             shares = self.shares if isinstance(self.shares, (list, tuple)) else (self.shares,)
             if len(shares) != k:
@@ -165,6 +191,29 @@ class CellConfig:
             except (NfsimValueError, NfsimTypeError) as exc:
                 raise type(exc)(f"users[{u}]: {exc}") from None
         set_(self, "configs", tuple(configs))
+        self._check_access(k)
+
+    def _check_access(self, k: int) -> None:
+        set_ = object.__setattr__
+        check_choice("access", self.access, ACCESS_MODES)
+        check_choice("beamformer", self.beamformer, beamformer_names())
+        set_(self, "precoder_latency", check_scalar("precoder_latency", self.precoder_latency, ge=0.0, le=1e3))
+        options = self.beamformer_options
+        if options is not None and not isinstance(options, dict) and not hasattr(options, "__dataclass_fields__"):
+            raise NfsimTypeError(f"'beamformer_options' must be a mapping of the design's options "
+                                 f"(got {short_repr(options)})")
+        if self.access != "ldma":
+            return
+        nm = self.link.dma.n_microstrips
+        if k > nm:
+            raise NfsimValueError(f"'users' must be at most the DMA's {nm} RF chains (n_microstrips) for access "
+                                  f"'ldma' (got {k})")
+        for u, cfg in enumerate(self.configs):
+            if cfg.scheme in LDMA_UNFOCUSED_SCHEMES:
+                raise NfsimValueError(f"'users[{u}].scheme' must serve focused beams for access 'ldma' (got "
+                                      f"{cfg.scheme!r}: its beams are plane waves)")
+        # refuses an unknown or bad option by name; kept as the design's frozen options (hashable)
+        set_(self, "beamformer_options", get_beamformer(self.beamformer).make_options(options))
 
     @property
     def n_users(self) -> int:
@@ -177,7 +226,9 @@ class CellConfig:
     def replace(self, **changes) -> "CellConfig":
         """A copy with some fields changed (validated again)."""
         values = dict(link=self.link, users=self.users, scheduler=self.scheduler, layout=self.layout,
-                      azimuth_span=self.azimuth_span, shares=self.shares)
+                      azimuth_span=self.azimuth_span, shares=self.shares, access=self.access,
+                      beamformer=self.beamformer, beamformer_options=self.beamformer_options,
+                      precoder_latency=self.precoder_latency)
         unknown = sorted(set(changes) - set(values))
         if unknown:
             raise NfsimTypeError(f"unknown CellConfig field {unknown[0]!r} (known: {', '.join(sorted(values))})")
@@ -191,8 +242,9 @@ class CellResult:
 
     ``tti`` and ``slots`` are the UEs' tables stacked (their ``ue`` column tells them apart),
     ``bursts`` the front end's log (one row per burst: ue, start, ttis, air_time_s, due, deadline,
-    lateness_ttis, queue_ttis), ``users`` one row per UE (:data:`UE_FIELDS`), ``summary`` the cell's
-    values (:data:`CELL_FIELDS`).
+    lateness_ttis, queue_ttis), ``users`` one row per UE (:data:`UE_FIELDS`, :data:`LDMA_UE_FIELDS`),
+    ``summary`` the cell's values (:data:`CELL_FIELDS`, :data:`LDMA_CELL_FIELDS`), ``sinr`` an LDMA
+    cell's per-TTI SINRs.
     """
 
     config: CellConfig
@@ -203,6 +255,7 @@ class CellResult:
     burst_columns: dict
     n_events: int
     wall_time_s: float
+    ldma_columns: dict | None = None
 
     @cached_property
     def tti(self) -> pd.DataFrame:
@@ -215,6 +268,11 @@ class CellResult:
     @cached_property
     def bursts(self) -> pd.DataFrame:
         return pd.DataFrame(self.burst_columns)
+
+    @cached_property
+    def sinr(self) -> pd.DataFrame | None:
+        """An LDMA cell's downlink, one row per (UE, TTI) present: ue, tti, sinr_db, design (None for FDMA)."""
+        return None if self.ldma_columns is None else pd.DataFrame(self.ldma_columns)
 
     def __repr__(self) -> str:
         s = self.summary
@@ -233,21 +291,35 @@ def burst_columns(front_end, tti_s: float) -> dict:
                 lateness_ttis=np.maximum(start - deadline, 0), queue_ttis=start - due)
 
 
-def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int) -> tuple[pd.DataFrame, dict]:
-    """The per-UE rows and the cell's summary (module docstring: overhead and spectral efficiency)."""
+def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int,
+                ldma: dict | None = None) -> tuple[pd.DataFrame, dict]:
+    """The per-UE rows and the cell's summary (module docstring: overhead and spectral efficiency).
+
+    ``ldma``: an LDMA cell's downlink (:func:`nfsim.sim.ldma.ldma_downlink`'s info): each UE's rate is
+    then log2(1 + SINR) on the whole band, and the tables gain :data:`LDMA_UE_FIELDS` and
+    :data:`LDMA_CELL_FIELDS`.
+    """
     base = cell.link
     tti_s = base.tti
     duration_s = n_tti * tti_s
     refocus = [int(np.asarray(run.tti_columns["refocus"]).sum()) for run in runs]
     air = float(bursts["air_time_s"].sum()) + sum(refocus) * base.reconfiguration_time
     overhead = air / duration_s
-    rows = []
+    rows, all_db = [], []
     for u, (run, cfg) in enumerate(zip(runs, cell.configs)):
         s = run.summary
         mine = bursts["ue"] == u
         late, queue = bursts["lateness_ttis"][mine], bursts["queue_ttis"][mine]
-        rate = vlog2(1.0 + vpow(10.0, np.asarray(run.tti_columns["snr_db"]) / 10.0))
-        share = cell.share(u)
+        if ldma is None:  # its subband: no interference, the single link's SNR
+            sinr_db = np.asarray(run.tti_columns["snr_db"])
+            rate = vlog2(1.0 + vpow(10.0, sinr_db / 10.0))
+            share = cell.share(u)
+        else:  # every UE on the whole band
+            sinr = ldma["sinr"][u]
+            rate, share = vlog2(1.0 + sinr), 1.0
+            sinr_db = 10.0 * vlog10(np.maximum(sinr, 1e-300))
+        all_db.append(sinr_db)
+        extra = dict(mean_sinr_db=float(sinr_db.mean()), p05_sinr_db=float(np.percentile(sinr_db, 5)))
         rows.append(dict(
             ue=u, scheme=cfg.scheme, r0_m=cfg.r0, phi0_rad=cfg.phi0, share=share, mean_gain=s["mean_gain"],
             p05_gain=s["p05_gain"], min_gain=s["min_gain"], frac_below_kappa=s["frac_below_kappa"],
@@ -257,9 +329,9 @@ def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int)
             max_lateness_ttis=int(late.max()) if late.size else 0,
             mean_queue_ttis=float(queue.mean()) if queue.size else 0.0,
             max_queue_ttis=int(queue.max()) if queue.size else 0, own_pilot_overhead=s["pilot_overhead"],
-            n_refocus=refocus[u], spectral_efficiency=float(share * (1.0 - overhead) * rate.mean()),
+            n_refocus=refocus[u], spectral_efficiency=float(share * (1.0 - overhead) * rate.mean()), **extra,
         ))
-    users = pd.DataFrame(rows, columns=list(UE_FIELDS))
+    users = pd.DataFrame(rows, columns=list(UE_FIELDS) + list(LDMA_UE_FIELDS))
     gains = np.concatenate([np.asarray(run.tti_columns["gain"]) for run in runs])
     late, queue = bursts["lateness_ttis"], bursts["queue_ttis"]
     n_b = int(late.size)
@@ -278,5 +350,10 @@ def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int)
         sum_spectral_efficiency=float(users["spectral_efficiency"].sum()), n_events=int(n_events),
         wall_time_s=float("nan"),
     )
+    summary.update(access=cell.access, beamformer=cell.beamformer if ldma is not None else "",
+                   n_designs=int(ldma["n_designs"]) if ldma is not None else 0,
+                   design_time_s=float(ldma["design_time_s"]) if ldma is not None else 0.0,
+                   mean_sinr_db=float(np.concatenate(all_db).mean()),
+                   worst_spectral_efficiency=float(users["spectral_efficiency"].min()))
     return users, summary
 

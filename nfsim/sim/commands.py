@@ -20,6 +20,7 @@ import pandas as pd
 
 from .._validate import NfsimTypeError, NfsimValueError, check_output_file
 from ..algorithms.tracking import get_scheme, scheme_names, schemes
+from ..algorithms.beamformers import beamformer_names
 from .cell import CellConfig
 from .config import TRAJECTORIES, LinkConfig
 from .engine import simulate, simulate_cell
@@ -133,6 +134,9 @@ def _simulate(args) -> int:
     if args.sites is not None:
         if args.users != 1:
             raise NfsimValueError(f"'--users' must be 1 with '--sites' (one UE crosses the sites; got {args.users})")
+        if args.access != "fdma":
+            raise NfsimValueError(f"'--access' is a cell's (with '--users'); with '--sites' one UE crosses the sites "
+                                  f"(got {args.access!r})")
         if args.handover not in handover_names():
             raise NfsimValueError(f"'--handover' must be one of {', '.join(handover_names())} (got {args.handover!r})")
         if args.sites < 1:
@@ -147,8 +151,9 @@ def _simulate(args) -> int:
         for tti, kind, src, dst, res in zip(ev["tti"], ev["kind"], ev["source"], ev["target"], ev["resumes_tti"]):
             print(f"TTI {tti}: {kind}, site {src} -> site {dst}, link again at TTI {res}")
         return 0 if record is None else _record(args.record, lambda recorder: recorder.record_multi_bs(result))
-    if args.users != 1:
-        cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler)
+    if args.users != 1 or args.access != "fdma":
+        cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler, access=args.access,
+                          beamformer=args.beamformer)
         result = simulate_cell(cell, seed=args.seed, keep_grids=record is not None)
         print(format_summary(result.summary))
         with pd.option_context("display.width", 220, "display.max_columns", 30, "display.float_format", "{:.4g}".format):
@@ -312,6 +317,11 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
                      help="simulate a cell of K UEs on one DMA base station (boxes spread in azimuth)")
     sim.add_argument("--scheduler", default="fifo", metavar="NAME",
                      help="the front end's scheduler of a cell: " + ", ".join(scheduler_names()))
+    sim.add_argument("--access", default="fdma", metavar="MODE",
+                     help="a cell's downlink: fdma (each UE its own subband) or ldma (every UE on the whole band "
+                          "through one multi-user design of the DMA)")
+    sim.add_argument("--beamformer", default="focused_zf", metavar="NAME",
+                     help="an ldma cell's design: " + ", ".join(beamformer_names()))
     several = sim.add_argument_group("several base stations (a corridor of sites, the UE walks past them)")
     several.add_argument("--sites", type=int, default=None, metavar="N",
                          help="simulate N sites along a street, one serving at a time, with handover")

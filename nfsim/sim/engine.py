@@ -35,6 +35,7 @@ from ..physics.draws import exponentials
 from .base_station import BaseStation, Estimator
 from .cell import CellConfig, CellResult, burst_columns, cell_tables
 from .config import LinkConfig
+from .ldma import ldma_downlink
 from .mobility import Trajectory, bezier_control_box, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
 from .size import check_run_size
@@ -432,9 +433,13 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
                               start_wall=start_wall, derived=d)
                  for (cfg, track, _), (ue, tracker, grids), d in zip(members, served, derived))
     bursts = burst_columns(bs.front_end, base.tti)
-    users, summary = cell_tables(cell, runs, bursts, n_tti, env.n_events)
+    ldma_columns = ldma = None
+    if cell.access == "ldma":  # the downlink of the trackers' beams through one multi-user design
+        ldma_columns, ldma = ldma_downlink(cell, runs, n_tti)
+    users, summary = cell_tables(cell, runs, bursts, n_tti, env.n_events, ldma)
     summary["wall_time_s"] = time.perf_counter() - start_wall
-    result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"])
+    result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"],
+                        ldma_columns)
     if record is not None:
         write_recording(record, lambda recorder: recorder.record_cell(result))
     return result

@@ -1,0 +1,156 @@
+"""LDMA cells: the trackers' beams through one multi-user design, every UE's SINR every TTI (nfsim.sim.ldma)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import nfsim
+from nfsim.sim.cell import CellConfig
+
+P_DL = float(nfsim.dbm_to_watt(5.0))
+NOISE = float(nfsim.dbm_to_watt(-94.0))
+
+
+@pytest.mark.parametrize("scheme, r0, extra", [
+    ("adaptive", 5.0, {}),
+    ("predictive", 15.0, dict(blockages=((0.05, 0.04),))),
+    ("genie", 25.0, {}),
+])
+def test_a_cell_of_one_has_the_single_links_snr_every_tti(scheme, r0, extra):
+    link = nfsim.LinkConfig(scheme=scheme, r0=r0, duration=0.15, **extra)
+    cell = nfsim.simulate(CellConfig(link, users=1, access="ldma"), seed=4)
+    run = nfsim.simulate(link, seed=4)
+    sinr = cell.sinr
+    assert sinr["tti"].tolist() == list(range(run.summary["n_tti"]))
+    np.testing.assert_allclose(sinr["sinr_db"].to_numpy(), run.tti["snr_db"].to_numpy(), rtol=0, atol=1e-9)
+    assert cell.summary["sum_spectral_efficiency"] == pytest.approx(run.summary["spectral_efficiency"], rel=1e-11)
+    assert cell.summary["access"] == "ldma" and cell.summary["n_designs"] >= 1
+    if extra:  # the blockage loss reaches the SINR
+        assert (~run.tti["los"]).any()
+
+
+def _brute_force(cell_result, ue_rows):
+    """Each sampled row's SINR recomputed: the design from every present UE's focus at the TTI it was made,
+    evaluated by nfsim.multiuser_sinr at the true positions of the serving TTI (LoS assumed)."""
+    cfg = cell_result.config
+    runs = cell_result.runs
+    latency = math.ceil(cfg.precoder_latency / cfg.link.tti - 1e-9)
+    lengths = [int(r.summary["n_tti"]) for r in runs]
+    fr = [r.tti["focus_r_m"].to_numpy() for r in runs]
+    fp = [r.tti["focus_phi_rad"].to_numpy() for r in runs]
+    changes = [0] + [t for t in range(1, max(lengths)) if any(
+        (t < n and (fr[u][t] != fr[u][t - 1] or fp[u][t] != fp[u][t - 1])) or t == n for u, n in enumerate(lengths))]
+    out = []
+    for u, t in ue_rows:
+        made = max(c for c in changes if c == 0 or c + latency <= t)
+        users = [v for v, n in enumerate(lengths) if made < n]
+        bf = nfsim.design_beamformer(cfg.beamformer, cfg.link.dma, [fr[v][made] for v in users],
+                                     [fp[v][made] for v in users], power=P_DL, noise=NOISE,
+                                     options=cfg.beamformer_options)
+        present = [v for v in users if t < lengths[v]]
+        r = [runs[v].tti["r_m"].iloc[t] for v in present]
+        phi = [runs[v].tti["phi_rad"].iloc[t] for v in present]
+        # the rows of the users present; a stream of a user who left still interferes
+        ch = nfsim.UserChannels(cfg.link.dma, r, phi)
+        s = ch.link_matrix(bf)
+        j = users.index(u)
+        i = present.index(u)
+        signal = abs(s[i, j]) ** 2
+        out.append(signal / (float(np.sum(np.abs(s[i]) ** 2)) - signal + NOISE))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("beamformer, latency", [("focused_zf", 0.0), ("focused_mf", 0.0), ("focused_zf", 4e-4)])
+def test_every_sinr_is_the_design_of_the_estimates_at_the_true_positions(beamformer, latency):
+    # three users, one leaving early (a shorter track): its stream interferes until the next design
+    link = nfsim.LinkConfig(scheme="adaptive", r0=8.0, duration=0.12)
+    users = [{}, {"track_duration": 0.05, "trajectory": "straight", "speed": 5.0}, {"r0": 12.0}]
+    cell = nfsim.simulate(CellConfig(link, users=users, access="ldma", beamformer=beamformer,
+                                     precoder_latency=latency), seed=9)
+    table = cell.sinr
+    lengths = [int(r.summary["n_tti"]) for r in cell.runs]
+    assert lengths[1] < lengths[0]
+    rng = np.random.default_rng(0)
+    picks = table.iloc[rng.choice(len(table), 25, replace=False)]
+    # and the TTIs around the early user's departure, where the design's streams and its users differ
+    n1 = lengths[1]
+    around = table[(table["tti"] >= n1 - 1) & (table["tti"] <= n1 + 4)]
+    picks = np.concatenate([picks[["ue", "tti"]].to_numpy(), around[["ue", "tti"]].to_numpy()])
+    want = _brute_force(cell, [tuple(map(int, p)) for p in picks])
+    got = np.array([table[(table.ue == u) & (table.tti == t)]["sinr_db"].iloc[0] for u, t in picks])
+    np.testing.assert_allclose(got, 10 * np.log10(want), rtol=0, atol=1e-9)
+
+
+def test_a_latency_keeps_the_old_design_serving():
+    link = nfsim.LinkConfig(scheme="adaptive", r0=6.0, duration=0.1)
+    fast = nfsim.simulate(CellConfig(link, users=3, access="ldma"), seed=2)
+    slow = nfsim.simulate(CellConfig(link, users=3, access="ldma", precoder_latency=1e-3), seed=2)
+    # the trackers do not see the design: the same beams, bursts and overhead
+    assert fast.summary["pilot_overhead"] == slow.summary["pilot_overhead"]
+    d_fast, d_slow = fast.sinr["design"].to_numpy(), slow.sinr["design"].to_numpy()
+    latency = math.ceil(1e-3 / link.tti - 1e-9)
+    first = fast.sinr[fast.sinr.ue == 0]
+    change = int(first["tti"][first["design"].diff().fillna(0).to_numpy() != 0].iloc[0])
+    row = slow.sinr[(slow.sinr.ue == 0) & (slow.sinr.tti < change + latency)]
+    assert (row["design"] == 0).all()  # the first design serves until the change plus the latency
+    assert slow.summary["mean_sinr_db"] < fast.summary["mean_sinr_db"]  # stale designs cost SINR
+    assert d_slow.max() <= d_fast.max()
+
+
+def test_two_users_separated_in_range_at_one_azimuth_both_beat_fdma():
+    # LDMA's point: two users at one azimuth, 4 and 12 m, each on the whole band (the design-level
+    # separation, within 1 dB of each alone on its strips, is tests/test_ldma.py's)
+    link = nfsim.LinkConfig(scheme="genie", duration=0.05, speed=0.5)
+    users = [{"r0": 4.0}, {"r0": 12.0}]
+    ldma = nfsim.simulate(CellConfig(link, users=users, layout="same", access="ldma"), seed=1)
+    fdma = nfsim.simulate(CellConfig(link, users=users, layout="same"), seed=1)
+    assert (ldma.users["spectral_efficiency"] > fdma.users["spectral_efficiency"]).all()
+    assert ldma.summary["sum_spectral_efficiency"] > 1.5 * fdma.summary["sum_spectral_efficiency"]
+    # zero forcing gives both the same SINR (unit effective gains, one power scale), below each alone
+    sinr = ldma.users["mean_sinr_db"].to_numpy()
+    assert sinr[0] == pytest.approx(sinr[1], abs=0.05)
+    assert (sinr < fdma.users["mean_sinr_db"].to_numpy()).all()
+
+
+def test_fdma_cells_report_their_snr_as_sinr_and_no_designs():
+    link = nfsim.LinkConfig(scheme="adaptive", r0=10.0, duration=0.1)
+    cell = nfsim.simulate(CellConfig(link, users=2), seed=5)
+    assert cell.sinr is None
+    assert cell.summary["access"] == "fdma" and cell.summary["n_designs"] == 0
+    for u, run in enumerate(cell.runs):
+        assert cell.users["mean_sinr_db"].iloc[u] == pytest.approx(run.tti["snr_db"].mean(), rel=1e-15)
+    assert cell.summary["worst_spectral_efficiency"] == cell.users["spectral_efficiency"].min()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(users=11, access="ldma"), r"'users' must be at most the DMA's 10 RF chains \(n_microstrips\) for access "
+                                    r"'ldma' \(got 11\)"),
+    (dict(users=2, access="tdma"), r"'access' must be 'fdma' or 'ldma' \(got 'tdma'\)"),
+    (dict(users=2, access="ldma", beamformer="zf"), r"'beamformer' must be one of focused_zf, focused_mf, sum_rate"),
+    (dict(users=2, access="ldma", shares=(1, 2)), r"'shares' splits the band .* \(got shares \(1, 2\)\)"),
+    (dict(users=2, access="ldma", precoder_latency=-1.0), r"'precoder_latency' must be >= 0"),
+    (dict(users=2, access="ldma", beamformer="sum_rate", beamformer_options={"max_iter": 3}),
+     r"unknown 'sum_rate' option 'max_iter'"),
+    (dict(users=[{"scheme": "nr"}, {}], access="ldma"), r"'users\[0\].scheme' must serve focused beams"),
+])
+def test_bad_ldma_cells_are_refused_in_one_line(kwargs, message):
+    with pytest.raises((ValueError, TypeError), match=message):
+        CellConfig(nfsim.LinkConfig(duration=0.1), **kwargs)
+
+
+def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path, capsys):
+    from nfsim.cli import main
+    assert main(["simulate", "--users", "12", "--access", "ldma"]) != 0
+    assert "'users' must be at most the DMA's 10 RF chains" in capsys.readouterr().err
+    assert main(["simulate", "--sites", "2", "--access", "ldma"]) != 0
+    assert "'--access' is a cell's" in capsys.readouterr().err
+    with pytest.raises(TypeError, match="unknown LinkConfig field .access."):
+        nfsim.LinkConfig.from_dict({"access": "ldma"})
+    from nfsim.study.scenario import ScenarioError, load_scenario
+    path = tmp_path / "bad.toml"
+    path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 12\naccess = "ldma"\n')
+    with pytest.raises(ScenarioError, match="at most the DMA's 10 RF chains"):
+        load_scenario(path)
