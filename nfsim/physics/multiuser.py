@@ -51,6 +51,7 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_real, check_scalar, short_repr
 from .dma import DMA, check_dma
 from .fmath import cos as _cos, hypot as _hypot, log2 as _log2, sincospi as _sincospi, vatan2
+from .phasor import cis2pi, reduce_cycles
 
 __all__ = [
     "LORENTZIAN_MODELS",
@@ -58,6 +59,9 @@ __all__ = [
     "UserChannels",
     "complex_matmul_into",
     "row_sinr_into",
+    "effective_rows_into",
+    "designs_sinr_into",
+    "element_coefficients",
     "effective_channel",
     "multiuser_sinr",
     "digital_sinr",
@@ -73,6 +77,8 @@ LORENTZIAN_MODELS = ("chapter", "exact")
 _MAX_RANGE = 1e9
 # |x|^2 of an element phasor may differ from 1 by rounding only
 _UNIT_TOL = 1e-9
+# rows (positions) effective_rows_into evaluates side by side
+_ROW_BLOCK = 64
 
 
 # --------------------------------------------------------------------------------------------------
@@ -198,6 +204,55 @@ def _sinr_into(s_re, s_im, noise, out):  # pragma: no cover - compiled by numba
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def effective_rows_into(r, phi, x, h2, inv_lam, lam, centre_offset, c_re, c_im, h_re, h_im):  # pragma: no cover
+    """[H]_{m,i} = lambda / (4 pi r0_m) sum_n conj(a_{m,i,n}) c_{i,n} for many positions (r_m, phi_m) under one
+    set of element coefficients c (:func:`element_coefficients`), without storing the phasors.
+
+    a_{m,i,n} = exp(-j 2 pi d_{m,i,n} / lambda) with the exact distance of :func:`_phasors_into`, its phase
+    reduced exactly and evaluated by :func:`nfsim.physics.phasor.cis2pi` (within 4e-12 of sincospi's; the
+    same bits on every machine); r0_m = hypot(r_m, centre offset) by fdlibm's hypot. Each row's sum runs
+    over n in index order; the innermost loop runs over a block of rows (independent sums, so it
+    vectorises without reassociating any). The fast path of a simulated LDMA cell: one row per (TTI, user).
+    """
+    nm = x.shape[0]
+    ne = h2.shape[0]
+    rows = r.shape[0]
+    four_pi = 4.0 * math.pi
+    base = np.empty((nm, _ROW_BLOCK))
+    amp = np.empty(_ROW_BLOCK)
+    sr = np.empty(_ROW_BLOCK)
+    si = np.empty(_ROW_BLOCK)
+    for start in range(0, rows, _ROW_BLOCK):
+        mb = min(_ROW_BLOCK, rows - start)
+        for q in range(mb):
+            rm = r[start + q]
+            m2rc = -2.0 * rm * _cos(phi[start + q])
+            amp[q] = lam / (four_pi * _hypot(rm, centre_offset))
+            for i in range(nm):
+                xi = x[i]
+                base[i, q] = rm * rm + m2rc * xi + xi * xi
+        for i in range(nm):
+            bi = base[i]
+            for q in range(mb):
+                sr[q] = 0.0
+                si[q] = 0.0
+            for n in range(ne):
+                hn = h2[n]
+                cr = c_re[i, n]
+                ci = c_im[i, n]
+                for q in range(mb):
+                    d2 = bi[q] + hn
+                    d = math.sqrt(d2 if d2 > 0.0 else 0.0)
+                    cs, sn = cis2pi(reduce_cycles(d * inv_lam))
+                    # conj(a) c with a = cs - j sn: (cs cr - sn ci) + j (cs ci + sn cr)
+                    sr[q] += cs * cr - sn * ci
+                    si[q] += cs * ci + sn * cr
+            for q in range(mb):
+                h_re[start + q, i] = amp[q] * sr[q]
+                h_im[start + q, i] = amp[q] * si[q]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def row_sinr_into(h_re, h_im, scale, v_re, v_im, cols, noise, out):  # pragma: no cover - compiled by numba
     """Row by row, the SINR of a receiver with effective channel ``scale[m] h[m]`` (1 x N_m) under precoder V.
 
@@ -228,6 +283,25 @@ def row_sinr_into(h_re, h_im, scale, v_re, v_im, cols, noise, out):  # pragma: n
             if j != own:
                 interference += s_re[j] * s_re[j] + s_im[j] * s_im[j]
         out[m] = (s_re[own] * s_re[own] + s_im[own] * s_im[own]) / (interference + noise)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def designs_sinr_into(r, phi, offsets, x, h2, inv_lam, lam, centre_offset, c_re, c_im, v_re, v_im, cols, scale,
+                      noise, out):  # pragma: no cover - compiled by numba
+    """Rows ``offsets[d]:offsets[d + 1]`` under design d: :func:`effective_rows_into` with its coefficients
+    ``c[d]``, then :func:`row_sinr_into` with its precoder ``v[d]`` (a design with fewer streams has zero
+    columns: a zero stream adds exactly nothing to a sum). The SINRs of a simulated LDMA cell, every
+    design of a run in one call."""
+    nm = x.shape[0]
+    for d in range(offsets.shape[0] - 1):
+        a = offsets[d]
+        b = offsets[d + 1]
+        if b <= a:
+            continue
+        h_re = np.empty((b - a, nm))
+        h_im = np.empty((b - a, nm))
+        effective_rows_into(r[a:b], phi[a:b], x, h2, inv_lam, lam, centre_offset, c_re[d], c_im[d], h_re, h_im)
+        row_sinr_into(h_re, h_im, scale[a:b], v_re[d], v_im[d], cols[a:b], noise, out[a:b])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -381,6 +455,49 @@ def _check_shape(dma: DMA, bf: MultiuserBeamformer) -> None:
         raise NfsimValueError(f"'element_phasors' must have shape {want} for this DMA (got {bf.element_phasors.shape})")
 
 
+def _element_terms(dma: DMA, lorentzian: str) -> tuple:
+    """(taper, element gain, offset re, offset im) of the Lorentzian model, per element of a strip (read-only)."""
+    key = (dma, lorentzian)
+    terms = _TERMS.get(key)
+    if terms is None:
+        ne = dma.n_elements
+        taper = np.ascontiguousarray(dma.amplitude_taper[:ne])
+        gain = taper * (0.5 / math.sqrt(ne))
+        d_re, d_im = np.zeros(ne), np.zeros(ne)
+        if lorentzian == "exact":
+            # j e^{-j beta rho} = sin(beta rho) + j cos(beta rho); beta rho / pi = 2 sqrt(eps_r) rho / lambda
+            half_turns = (np.arange(ne) * dma.element_spacing) * (2.0 * math.sqrt(dma.relative_permittivity)
+                                                                 / dma.wavelength)
+            for n in range(ne):
+                d_re[n], d_im[n] = _sincospi(float(half_turns[n]))
+        for arr in (taper, gain, d_re, d_im):
+            arr.setflags(write=False)
+        if len(_TERMS) > 16:
+            _TERMS.clear()
+        terms = _TERMS[key] = (taper, gain, d_re, d_im)
+    return terms
+
+
+_TERMS: dict = {}
+# per DMA, the phasors of recent positions (r, phi) -> (re, im), each (N_m, N_e): ~32 kB a position
+_PHASOR_ROWS: dict = {}
+_MEMO_ROWS = 64
+
+
+def element_coefficients(dma: DMA, beamformer: "MultiuserBeamformer") -> tuple[np.ndarray, np.ndarray]:
+    """(re, im) of c_{i,n} = e^{-alpha rho_n} / (2 sqrt(N_e)) (x_{i,n} + d_n), shape (N_m, N_e), of a design
+    under its own Lorentzian model (module docstring): what :func:`effective_rows_into` takes."""
+    check_dma(dma)
+    if not isinstance(beamformer, MultiuserBeamformer):
+        raise NfsimTypeError(f"'beamformer' must be an nfsim.MultiuserBeamformer (got {type(beamformer).__name__})")
+    _check_shape(dma, beamformer)
+    _, gain, d_re, d_im = _element_terms(dma, beamformer.lorentzian)
+    x_re, x_im = _parts(beamformer.element_phasors)
+    c_re, c_im = np.empty_like(x_re), np.empty_like(x_im)
+    _coefficients(x_re, x_im, gain, d_re, d_im, c_re, c_im)
+    return c_re, c_im
+
+
 # --------------------------------------------------------------------------------------------------
 # The channels of K users: a plan, built once per set of positions
 # --------------------------------------------------------------------------------------------------
@@ -425,23 +542,28 @@ class UserChannels:
         self.amplitude = dma.wavelength / (4 * np.pi * self.r0)  # sqrt of nfsim.physics.link.path_loss
         self.phasor_re = np.empty((k, nm, ne))
         self.phasor_im = np.empty((k, nm, ne))
-        _phasors_into(self.r, self.phi, np.ascontiguousarray(dma.strip_offsets),
-                      np.ascontiguousarray(dma.element_heights * dma.element_heights), 2.0 / dma.wavelength,
-                      self.phasor_re, self.phasor_im)
-        self.taper = np.ascontiguousarray(dma.amplitude_taper[:ne])
-        self.element_gain = self.taper * (0.5 / math.sqrt(ne))
-        self.offset_re = np.zeros(ne)
-        self.offset_im = np.zeros(ne)
-        if self.lorentzian == "exact":
-            # j e^{-j beta rho} = sin(beta rho) + j cos(beta rho); beta rho / pi = 2 sqrt(eps_r) rho / lambda
-            half_turns = (np.arange(ne) * dma.element_spacing) * (2.0 * math.sqrt(dma.relative_permittivity)
-                                                                 / dma.wavelength)
-            for n in range(ne):
-                s, c = _sincospi(float(half_turns[n]))
-                self.offset_re[n] = s
-                self.offset_im[n] = c
-        for arr in (self.r, self.phi, self.r0, self.amplitude, self.phasor_re, self.phasor_im, self.taper,
-                    self.element_gain, self.offset_re, self.offset_im):
+        # a user's phasors depend on its position only: those of recent positions are copied, not recomputed
+        # (an LDMA cell redesigns at every estimate of any user; the others' foci have not moved)
+        memo = _PHASOR_ROWS.setdefault(dma, {})
+        keys = [(float(self.r[j]), float(self.phi[j])) for j in range(k)]
+        rows = [memo.get(key) for key in keys]
+        todo = [j for j in range(k) if rows[j] is None]
+        if todo:
+            idx = np.asarray(todo)
+            re, im = np.empty((idx.size, nm, ne)), np.empty((idx.size, nm, ne))
+            _phasors_into(np.ascontiguousarray(self.r[idx]), np.ascontiguousarray(self.phi[idx]),
+                          np.ascontiguousarray(dma.strip_offsets),
+                          np.ascontiguousarray(dma.element_heights * dma.element_heights), 2.0 / dma.wavelength,
+                          re, im)
+            if len(memo) + idx.size > _MEMO_ROWS:
+                memo.clear()
+            for a, j in enumerate(todo):
+                rows[j] = memo[keys[j]] = (re[a], im[a])
+        for j, (row_re, row_im) in enumerate(rows):
+            self.phasor_re[j] = row_re
+            self.phasor_im[j] = row_im
+        self.taper, self.element_gain, self.offset_re, self.offset_im = _element_terms(dma, self.lorentzian)
+        for arr in (self.r, self.phi, self.r0, self.amplitude, self.phasor_re, self.phasor_im):
             arr.setflags(write=False)
 
     @property

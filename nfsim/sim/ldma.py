@@ -11,7 +11,7 @@ the foci of their current beams. The model:
   UE's focus at that TTI and serves from ``precoder_latency`` later (rounded up to whole TTIs; the
   previous design serves meanwhile, its streams for every UE it was made for).
 - **SINR exactly, every TTI.** Each present UE's SINR at its true position under the serving
-  design (:func:`nfsim.physics.row_sinr_into`): its own stream's power over the other streams'
+  design (:func:`~nfsim.physics.multiuser.effective_rows_into`, :func:`~nfsim.physics.multiuser.row_sinr_into`): its own stream's power over the other streams'
   plus the noise, the blockage loss on its channel while its LoS is blocked. The total RF power and
   the noise are the single link's (``dl_power_dbm``, ``noise_dbm`` over the whole band), so a cell
   of one UE has the single link's SNR (to rounding).
@@ -34,14 +34,14 @@ from .._validate import NfsimValueError
 from ..algorithms.beamformers import design_beamformer
 from ..physics.fmath import vlog10
 from ..physics.link import dbm_to_watt
-from ..physics.multiuser import UserChannels, row_sinr_into
+from ..physics.multiuser import designs_sinr_into, element_coefficients
 
 __all__ = ["ldma_downlink", "LDMA_UNFOCUSED_SCHEMES"]
 
 # schemes whose served beams are plane waves (no focus to design a multi-user beam from)
 LDMA_UNFOCUSED_SCHEMES = ("nr", "nr_near")
-# (TTI, user) rows evaluated per call: ~32 kB of phasors a row
-_ROWS = 256
+# designs evaluated per compiled call (their coefficients: ~32 kB each)
+_DESIGNS = 256
 
 
 def _changes(focus_r: list, focus_phi: list, lengths: list, n_tti: int) -> np.ndarray:
@@ -98,50 +98,55 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
     starts = np.minimum(changes + latency, n_tti)
     starts[0] = 0
     ends = np.append(starts[1:], n_tti)
+    strips = np.ascontiguousarray(dma.strip_offsets, dtype=float)
+    h2 = np.ascontiguousarray(dma.element_heights * dma.element_heights, dtype=float)
+    inv_lam = 1.0 / dma.wavelength
+    nm, ne = dma.n_microstrips, dma.n_elements
+    r_all = [np.ascontiguousarray(c["r_m"], dtype=float) for c in cols]
+    phi_all = [np.ascontiguousarray(c["phi_rad"], dtype=float) for c in cols]
+    scale_all = [np.where(np.asarray(c["los"], dtype=bool), 1.0, blocked) for c in cols]
     sinr = [np.empty(n) for n in lengths]
     design_of = [np.empty(n, dtype=np.int64) for n in lengths]
     design_time = 0.0
     n_designs = 0
-    for made, a, b in zip(changes, starts, ends):
-        if a >= b:  # superseded before it could serve (a change within the latency)
-            continue
-        users = [u for u, n in enumerate(lengths) if made < n]
-        t0 = time.perf_counter()
-        bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
-                               [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
-                               options=cell.beamformer_options)
-        design_time += time.perf_counter() - t0
-        n_designs += 1
-        x_re = np.ascontiguousarray(bf.element_phasors.real)
-        x_im = np.ascontiguousarray(bf.element_phasors.imag)
-        v_re = np.ascontiguousarray(bf.precoder.real)
-        v_im = np.ascontiguousarray(bf.precoder.imag)
-        # the rows: every (TTI, user) of [a, b) with the user still present, user by user
-        parts = []
-        for c, u in enumerate(users):
-            stop = min(b, lengths[u])
-            if a < stop:
-                col = cols[u]
-                los = np.asarray(col["los"][a:stop], dtype=bool)
-                parts.append((u, a, stop, np.full(stop - a, c, dtype=np.int64), np.asarray(col["r_m"][a:stop], float),
-                              np.asarray(col["phi_rad"][a:stop], float), np.where(los, 1.0, blocked)))
-        if not parts:
-            continue
-        cc = np.concatenate([p[3] for p in parts])
-        r_true = np.concatenate([p[4] for p in parts])
-        phi_true = np.concatenate([p[5] for p in parts])
-        scale = np.concatenate([p[6] for p in parts])
-        out = np.empty(cc.size)
-        for s in range(0, cc.size, _ROWS):
-            e = min(cc.size, s + _ROWS)
-            h_re, h_im = UserChannels(dma, r_true[s:e], phi_true[s:e], lorentzian=bf.lorentzian).effective_parts(
-                x_re, x_im)
-            row_sinr_into(h_re, h_im, scale[s:e], v_re, v_im, cc[s:e], noise, out[s:e])
+    k_max = len(lengths)
+    serving = [(made, a, b) for made, a, b in zip(changes, starts, ends) if a < b]  # the rest were superseded
+    for first in range(0, len(serving), _DESIGNS):
+        group = serving[first:first + _DESIGNS]
+        c_re, c_im = np.empty((len(group), nm, ne)), np.empty((len(group), nm, ne))
+        v_re, v_im = np.zeros((len(group), nm, k_max)), np.zeros((len(group), nm, k_max))
+        rows = []  # (user, a, stop, stream) of every design of the group, in design order
+        offsets = np.zeros(len(group) + 1, dtype=np.int64)
+        for g, (made, a, b) in enumerate(group):
+            users = [u for u, n in enumerate(lengths) if made < n]
+            t0 = time.perf_counter()
+            bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
+                                   [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
+                                   options=cell.beamformer_options)
+            design_time += time.perf_counter() - t0
+            c_re[g], c_im[g] = element_coefficients(dma, bf)
+            v_re[g, :, :len(users)] = bf.precoder.real
+            v_im[g, :, :len(users)] = bf.precoder.imag
+            count = 0
+            for c, u in enumerate(users):
+                stop = min(b, lengths[u])
+                if a < stop:
+                    rows.append((u, a, stop, c))
+                    design_of[u][a:stop] = n_designs + g
+                    count += stop - a
+            offsets[g + 1] = offsets[g] + count
+        n_designs += len(group)
+        r_rows = np.concatenate([r_all[u][a:stop] for u, a, stop, _ in rows])
+        phi_rows = np.concatenate([phi_all[u][a:stop] for u, a, stop, _ in rows])
+        scale_rows = np.concatenate([scale_all[u][a:stop] for u, a, stop, _ in rows])
+        streams = np.concatenate([np.full(stop - a, c, dtype=np.int64) for _, a, stop, c in rows])
+        out = np.empty(r_rows.size)
+        designs_sinr_into(r_rows, phi_rows, offsets, strips, h2, inv_lam, dma.wavelength, dma.centre_offset,
+                          c_re, c_im, v_re, v_im, streams, scale_rows, noise, out)
         at = 0
-        for u, start, stop, *_ in parts:
-            sinr[u][start:stop] = out[at:at + stop - start]
-            design_of[u][start:stop] = n_designs - 1
-            at += stop - start
+        for u, a, stop, _ in rows:
+            sinr[u][a:stop] = out[at:at + stop - a]
+            at += stop - a
     columns = dict(
         ue=np.concatenate([np.full(n, u, dtype=np.int64) for u, n in enumerate(lengths)]),
         tti=np.concatenate([np.arange(n, dtype=np.int64) for n in lengths]),
