@@ -48,6 +48,7 @@ from .phasor import phasors
 from .link import dbm_to_watt, path_loss, snr_db
 from .multiuser import (LORENTZIAN_MODELS, MultiuserBeamformer, UserChannels, digital_sinr, effective_channel,
                         fdma_sum_se, multiuser_sinr, single_link_snr, sinr_from_link, sum_se, time_shared_sum_se)
+from .sinr_coherence import SinrCoherence, sinr_coherence, sinr_coherence_exact, sinr_field
 
 __all__ = sorted([
     "DMA", "Deployment", "Site", "angular_limits", "angular_width", "array_factor", "azimuth_mismatch", "cos_step", "zeta_kappa",
@@ -62,4 +63,5 @@ __all__ = sorted([
     "plane_wave_weights", "plane_point", "aperture_mask", "PlaneWaveBank",
     "LORENTZIAN_MODELS", "MultiuserBeamformer", "UserChannels", "digital_sinr", "effective_channel", "fdma_sum_se",
     "multiuser_sinr", "single_link_snr", "sinr_from_link", "sum_se", "time_shared_sum_se",
+    "SinrCoherence", "sinr_coherence", "sinr_coherence_exact", "sinr_field",
 ])
