@@ -114,3 +114,20 @@ def test_bad_inputs_are_refused_in_one_line():
         c.time(0.0, math.nan)
     with pytest.raises(TypeError, match="'beamformer' must be an nfsim.MultiuserBeamformer"):
         sinr_field(dma, "zf", 0, 1.0, 4.0, NOISE)
+
+
+def test_the_range_resolution_of_two_users_at_one_azimuth_grows_with_range():
+    # tools/ldma_resolution.py's separation loss: resolved (above -3 dB) at 5 m with a 5 % range offset,
+    # not at 45 m; not at all with a 0.5 % offset; at one range, resolved from ~4 degrees apart
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    from ldma_resolution import separation_loss_db
+    dma = nfsim.DMA()
+    assert separation_loss_db(dma, 5.0, 0.05, 0.0) > -3.0
+    assert separation_loss_db(dma, 45.0, 0.05, 0.0) < -3.0
+    assert separation_loss_db(dma, 45.0, 0.5, 0.0) > -3.0
+    for r0 in (5.0, 15.0, 45.0):
+        assert separation_loss_db(dma, r0, 0.005, 0.0) < -10.0
+        assert separation_loss_db(dma, r0, 0.0, math.radians(5.0)) > -3.0
+        assert separation_loss_db(dma, r0, 0.0, math.radians(1.0)) < -3.0
