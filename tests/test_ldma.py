@@ -484,3 +484,12 @@ def test_designs_give_the_same_bits_on_the_generic_target(tmp_path):
     host = run({"NUMBA_CACHE_DIR": str(tmp_path / "host")})
     generic = run({"NUMBA_CACHE_DIR": str(tmp_path / "generic"), "NUMBA_CPU_NAME": "generic"})
     assert host == generic
+
+
+def test_a_plan_leaves_the_callers_arrays_writable():
+    dma = nfsim.DMA()
+    r, phi = np.array([5.0, 9.0]), np.array([1.0, 2.0])
+    nfsim.UserChannels(dma, r, phi)
+    nfsim.design_beamformer("focused_zf", dma, r, phi, power=P_DL, noise=NOISE)
+    r[0] = 6.0  # still the caller's, still writable
+    phi[1] = 1.9

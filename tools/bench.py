@@ -32,7 +32,8 @@ import nfsim  # noqa: E402
 
 # a built-in scheme's slot within 2x of its compiled floor: the bar for a Python scheme seam
 TARGETS = {"slot_vs_floor": 2.0, "cell_vs_alone": 1.3, "kernel_vs_naive": 25.0, "kernel_vs_floor": 3.0, "moving_vs_fixed": 2.0, "study_vs_machine": 0.9,
-           "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0, "multi_bs_vs_one_bs": 1.5}
+           "predictive_vs_adaptive": 1.0, "nr_vs_every_tti": 1.0, "multi_bs_vs_one_bs": 1.5,
+           "ldma_vs_fdma": 3.0}
 
 
 def _cpu_model() -> str:
@@ -321,6 +322,53 @@ def bench_cell(results, quick):
     results["cell_s_per_ue_simulated_s"] = out
 
 
+def bench_ldma(results, quick):
+    """An LDMA cell of 8 UEs (focused_zf) against the FDMA cell of the same UEs, per simulated UE-second
+    (target: within 3x), and each design's cost per recomputation (focused_zf; sum_rate capped at 200
+    iterations). Algorithm 2 at r0 = 5 and 15 m, 0.5 s, seeds 0-1; rounds of alternating order (1 quick),
+    their median ratio judged; the design costs are the best of 5 on 8 users' estimates at 5 m."""
+    try:
+        from nfsim.sim import CellConfig, simulate_cell
+    except ImportError:
+        return
+    if "access" not in CellConfig.__dataclass_fields__:  # an nfsim without LDMA cells
+        return
+    out = {}
+    seeds = range(2)
+    for r0 in (5.0, 15.0):
+        link = nfsim.LinkConfig(r0=r0, duration=0.5)
+        cells = {access: CellConfig(link, users=8, access=access) for access in ("fdma", "ldma")}
+        ue_s = sum(len(r.tti_columns["gain"]) for s in seeds for r in simulate_cell(cells["fdma"], seed=s).runs) * link.tti
+        runs = {a: (lambda c=c: [simulate_cell(c, seed=s) for s in seeds]) for a, c in cells.items()}
+        for fn in runs.values():
+            fn()  # compiled and warm
+        times = {a: [] for a in runs}
+        for i in range(1 if quick else 3):
+            for a in (("fdma", "ldma") if i % 2 == 0 else ("ldma", "fdma")):
+                t0 = time.perf_counter()
+                runs[a]()
+                times[a].append(time.perf_counter() - t0)
+        key = f"r0_{r0:g}m"
+        out[f"fdma_{key}"] = min(times["fdma"]) / ue_s
+        out[f"ldma_{key}"] = min(times["ldma"]) / ue_s
+        out[f"ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma"])]))
+        designs = sum(simulate_cell(cells["ldma"], seed=s).summary["n_designs"] for s in seeds)
+        out[f"designs_per_ue_s_{key}"] = designs / ue_s
+    dma = nfsim.DMA()
+    rng = np.random.default_rng(0)
+    phi = rng.uniform(0.6, 2.5, 8)
+    r = np.array(dma.r_from_r0(np.full(8, 5.0) * rng.uniform(0.8, 1.2, 8)), dtype=float)
+    power, noise = float(nfsim.dbm_to_watt(5.0)), float(nfsim.dbm_to_watt(-94.0))
+    for name, options in (("focused_zf", None), ("sum_rate", {"max_iterations": 200})):
+        def design(name=name, options=options):
+            # a new estimate moves one focus: the design recomputed with the others' phasors remembered
+            r[0] *= 1.0 + 1e-6
+            nfsim.design_beamformer(name, dma, r, phi, power=power, noise=noise, options=options)
+        design()
+        out[f"design_s_{name}"] = best(design, 5)
+    results["ldma_vs_fdma"] = out
+
+
 def bench_multi_bs(results, quick):
     """Several base stations: a UE crossing a corridor of 4 sites 20 m apart (straight, 10 m/s, 8 s) against the
     same track served by one site (target: within 1.5x), per scheme and handover policy, best of 3 (1 quick),
@@ -447,6 +495,7 @@ def main(argv=None) -> int:
     bench_cell(results, args.quick)
     bench_nr(results, args.quick)
     bench_multi_bs(results, args.quick)
+    bench_ldma(results, args.quick)
     bench_machine_scaling(results, args.quick)
     if not args.skip_study:
         bench_study(results, args.quick)
@@ -485,6 +534,9 @@ def main(argv=None) -> int:
     if "multi_bs_vs_one_bs" in results:
         checks[f"4-BS corridor within {TARGETS['multi_bs_vs_one_bs']:g}x of one BS on the same track"] = all(
             v <= TARGETS["multi_bs_vs_one_bs"] for k, v in results["multi_bs_vs_one_bs"].items() if k.startswith("ratio"))
+    if "ldma_vs_fdma" in results:
+        checks[f"LDMA cell of 8 within {TARGETS['ldma_vs_fdma']:g}x of its FDMA cell"] = all(
+            v <= TARGETS["ldma_vs_fdma"] for k, v in results["ldma_vs_fdma"].items() if k.startswith("ratio"))
     results["targets_met"] = checks
     results["slot_not_judged"] = not_judged
     if args.json:  # first: a bench of several minutes is never lost to the printing

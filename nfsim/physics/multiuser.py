@@ -351,7 +351,8 @@ def _users(r, phi, r_name: str = "r", phi_name: str = "phi") -> tuple[np.ndarray
     if r.shape != phi.shape or r.size == 0:
         raise NfsimValueError(f"'{r_name}' and '{phi_name}' must hold one entry per user each, at least one "
                               f"(got {r.size} and {phi.size})")
-    return np.ascontiguousarray(r, dtype=np.float64), np.ascontiguousarray(phi, dtype=np.float64)
+    # copies: a plan makes its arrays read-only, never the caller's
+    return np.array(r, dtype=np.float64, order="C"), np.array(phi, dtype=np.float64, order="C")
 
 
 def _complex_matrix(name: str, value, shape: tuple | None = None, *, rows: int | None = None) -> np.ndarray:
