@@ -121,7 +121,9 @@ def aggregate_cells(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     share_users_ok: the UEs of all cells that keep >= 95 % of their TTIs above kappa, over all UEs;
     gain percentiles pooled over every UE's TTIs; miss_rate: deadline misses over bursts; the means
     over cells of the lateness, queueing delay, front-end occupancy, cell pilot overhead and sum
-    spectral efficiency (nfsim.sim.cell).
+    spectral efficiency (nfsim.sim.cell); and of the worst UE's spectral efficiency, the SINR
+    (pooled over UE-TTIs; FDMA's is its SNR), the designs per simulated second and the share of
+    the wall time spent designing (LDMA, nfsim.sim.ldma).
     """
     rows = []
     frame = _sorted(frame, scenario)
@@ -141,6 +143,11 @@ def aggregate_cells(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         for col in ("mean_lateness_s", "max_lateness_s", "mean_queue_s", "max_queue_s", "front_end_busy",
                     "pilot_overhead", "sum_spectral_efficiency"):
             row[col if col.startswith(("mean_", "max_")) else f"mean_{col}"] = float(grp[col].mean())
+        if "worst_spectral_efficiency" in grp:  # the downlink's columns (cells simulated with them)
+            row["mean_worst_spectral_efficiency"] = float(grp.worst_spectral_efficiency.mean())
+            row["mean_sinr_db"] = float(np.average(grp.mean_sinr_db, weights=grp.n_ue_tti))
+            row["designs_per_s"] = float(grp.n_designs.sum() / grp.duration_s.sum())
+            row["design_time_share"] = float(grp.design_time_s.sum() / grp.wall_time_s.sum())
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -65,9 +65,10 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
     return tasks
 
 
-# keys that do not change what a cell draws: every scheduler and every K of a point sees the same cells
+# keys that do not change what a cell draws: every scheduler, K, access and design of a point sees the same cells
 # (cell j's UE u has the same streams whatever the scheduler and K; common random numbers)
-CELL_CRN_KEYS = ("cell.scheduler", "cell.users")
+CELL_CRN_KEYS = ("cell.scheduler", "cell.users", "cell.access", "cell.beamformer", "cell.beamformer_options",
+                 "cell.precoder_latency")
 # nor what a UE crossing several BSs draws: every key but the corridor's and the track's (every handover
 # policy, setting and cooperation of a point sees the same tracks)
 MULTI_BS_TRACK_KEYS = ("multi_bs.sites", "multi_bs.spacing", "multi_bs.max_range", "multi_bs.track", "multi_bs.lane",
@@ -148,7 +149,7 @@ def _cell_rows(scenario: Scenario, task: Task, record_dir, record_first: int) ->
             "scheme": task.scheme,
             "trajectory_index": j,
             "seed": scenario.seed,
-            **{k: v for k, v in s.items() if k not in ("scheduler", "layout")},
+            **{k: v for k, v in s.items() if k not in ("scheduler", "layout", "access", "beamformer")},
             "n_users_ok": int(users.kappa_ok.sum()),
             "n_ue_tti": n_ue_tti,
             "frac_below_kappa": float(np.mean(gains < cell.link.kappa)),
