@@ -117,6 +117,11 @@ def _log_cell(cell, sink) -> None:
         _log_run(run, _UESink(sink, u))
     b = cell.burst_columns
     tti_s = cell.config.link.tti
+    if cell.ldma_columns is not None:  # LDMA: each UE's SINR under the serving multi-user design
+        c = cell.ldma_columns
+        for u in range(len(cell.runs)):
+            mine = c["ue"] == u
+            sink.scalars(f"metrics/ue{u}/sinr_db", c["tti"][mine], tti_s, c["sinr_db"][mine])
     if len(b["start"]):
         order = np.argsort(b["start"], kind="stable")
         start, ttis, ue = b["start"][order], b["ttis"][order], b["ue"][order]
@@ -383,7 +388,7 @@ class RerunRecorder:
         s = cell.summary
         rec = rr.RecordingStream(self.application_id,
                                  recording_id=f"cell-{s['n_users']}-{s['scheduler']}-seed_{cell.seed}")
-        self._write(rr, rec, _cell_blueprint(s["n_users"]), lambda: _log_cell(cell, self))
+        self._write(rr, rec, _cell_blueprint(s["n_users"], cell.ldma_columns is not None), lambda: _log_cell(cell, self))
 
     def record_multi_bs(self, result) -> None:
         """Write a UE's run across several sites (a :class:`nfsim.sim.MultiBSResult`; module docstring)."""
@@ -576,7 +581,7 @@ def _multi_bs_blueprint(n_sites: int, result=None):
     )
 
 
-def _cell_blueprint(n_users: int):
+def _cell_blueprint(n_users: int, ldma: bool = False):
     """A cell's layout: the scene with every UE beside their gains and the front end's occupancy, the logs below."""
     import rerun as rr
     import rerun.blueprint as rrb
@@ -591,7 +596,15 @@ def _cell_blueprint(n_users: int):
         marks[f"/world/ue{u}/grid"] = rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.2))
         series[f"/metrics/ue{u}/gain"] = rr.SeriesLines.from_fields(colors=[_PALETTE[u % len(_PALETTE)]],
                                                                     names=[f"UE {u}"])
+        series[f"/metrics/ue{u}/sinr_db"] = rr.SeriesLines.from_fields(colors=[_PALETTE[u % len(_PALETTE)]],
+                                                                       names=[f"UE {u} SINR [dB]"])
     gains = [f"metrics/ue{u}/gain" for u in range(n_users)] + ["metrics/kappa"]
+    sinrs = [f"metrics/ue{u}/sinr_db" for u in range(n_users)]
+    metrics = [rrb.TimeSeriesView(origin="metrics", contents=gains, name="gain G/G_opt per UE and kappa",
+                                  overrides={k: v for k, v in series.items() if k.endswith("/gain") or k == "/metrics/kappa"})]
+    if ldma:
+        metrics.append(rrb.TimeSeriesView(origin="metrics", contents=sinrs, name="SINR per UE [dB] (LDMA)",
+                                          overrides={k: v for k, v in series.items() if k.endswith("/sinr_db")}))
     hide_path = rrb.TextLogColumns(text_log_columns=[rrb.encodings.TextLogColumn("entitypath", visible=False),
                                                      "loglevel", "body"])
     return rrb.Blueprint(
@@ -600,11 +613,10 @@ def _cell_blueprint(n_users: int):
                 rrb.Spatial3DView(origin="world", name=f"scene: the array and {n_users} UEs (a colour each): "
                                   "tracks, positions, beam foci, search grids", overrides=marks),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(origin="metrics", contents=gains, name="gain G/G_opt per UE and kappa",
-                                       overrides={k: v for k, v in series.items() if k.startswith("/metrics")}),
+                    *metrics,
                     rrb.TimeSeriesView(origin="frontend/holder", name="front end: the UE whose burst holds it (-1: free)",
                                        overrides={"/frontend/holder": series["/frontend/holder"]}),
-                    row_shares=[3, 2],
+                    row_shares=[3] * len(metrics) + [2],
                 ),
                 column_shares=[1, 1],
             ),

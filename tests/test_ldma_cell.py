@@ -154,3 +154,32 @@ def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path,
     path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 12\naccess = "ldma"\n')
     with pytest.raises(ScenarioError, match="at most the DMA's 10 RF chains"):
         load_scenario(path)
+
+
+def test_an_ldma_cell_recording_holds_each_ues_sinr_timeline(tmp_path):
+    import rerun as rr
+    import rerun.chunk as rc
+
+    from nfsim.recording import MemoryRecorder, RerunRecorder
+
+    link = nfsim.LinkConfig(scheme="adaptive", r0=8.0, duration=0.05)
+    cell = nfsim.simulate(CellConfig(link, users=3, access="ldma"), seed=4, keep_grids=True)
+    mem = MemoryRecorder()
+    mem.record_cell(cell)
+    table = cell.sinr
+    for u in range(3):
+        got = mem.entities[f"metrics/ue{u}/sinr_db"]
+        assert np.array_equal(got["values"], table[table.ue == u]["sinr_db"].to_numpy())
+        assert np.array_equal(got["tti"], table[table.ue == u]["tti"].to_numpy())
+    fdma = MemoryRecorder()
+    fdma.record_cell(nfsim.simulate(CellConfig(link, users=3), seed=4, keep_grids=True))
+    assert not any(e.endswith("sinr_db") for e in fdma.entities)
+    strict = rr.strict_mode()
+    rr.set_strict_mode(True)
+    try:
+        RerunRecorder(tmp_path / "ldma.rrd").record_cell(cell)
+    finally:
+        rr.set_strict_mode(strict)
+    assert len(rc.RrdReader(tmp_path / "ldma.rrd").blueprints()) == 1
+    entities = {c.entity_path.lstrip("/") for c in rc.RrdReader(tmp_path / "ldma.rrd").stream().to_chunks()}
+    assert {"metrics/ue0/sinr_db", "metrics/ue2/sinr_db", "metrics/ue1/gain"} <= entities
