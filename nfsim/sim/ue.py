@@ -88,8 +88,13 @@ class UE:
 
     # -- notifications ---------------------------------------------------------------------
     def _notify(self) -> None:
-        event, self.changed = self.changed, self.env.event()
-        event.succeed()
+        """Wake whoever waits for a change of beam or LoS. With no one waiting (NR's UE has no watcher) the
+        event stays pending and is reused: triggering it would cost a SimPy step that wakes nobody. Every
+        waiter yields ``changed`` in the step it reads it, so no one holds an older, stale event."""
+        event = self.changed
+        if event.callbacks:
+            self.changed = self.env.event()
+            event.succeed()
 
     def serve(self, tti: int, beam: BeamSchedule) -> None:
         """The BS serves the UE with ``beam`` from TTI ``tti`` on (a new segment)."""
