@@ -183,7 +183,9 @@ def _alone_with_its_strips(dma, bf, k, r, phi):
     v[strips, 0] = 1.0
     v *= np.sqrt(np.sum(np.abs(bf.precoder[:, k]) ** 2) / strips.sum())
     one = nfsim.MultiuserBeamformer(bf.element_phasors, v, bf.lorentzian)
-    return nfsim.multiuser_sinr(dma, one, [r[k]], [phi[k]], NOISE)[0]
+    alone = nfsim.multiuser_sinr(dma, one, [r[k]], [phi[k]], NOISE)[0]
+    assert nfsim.alone_on_its_strips(dma, bf, k, r, phi, NOISE) == alone  # the library's, by the same arithmetic
+    return alone
 
 
 def test_two_users_far_apart_in_range_at_one_azimuth_are_separated(dma):

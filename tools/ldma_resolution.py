@@ -32,15 +32,6 @@ P_DL = float(nfsim.dbm_to_watt(5.0))
 NOISE = float(nfsim.dbm_to_watt(-94.0))
 
 
-def _alone(dma, bf, k, r, phi):
-    strips = np.arange(dma.n_microstrips) % bf.n_users == k
-    v = np.zeros((dma.n_microstrips, 1), dtype=complex)
-    v[strips, 0] = 1.0
-    v *= np.sqrt(np.sum(np.abs(bf.precoder[:, k]) ** 2) / strips.sum())
-    one = nfsim.MultiuserBeamformer(bf.element_phasors, v, bf.lorentzian)
-    return float(nfsim.multiuser_sinr(dma, one, [r[k]], [phi[k]], NOISE)[0])
-
-
 def separation_loss_db(dma, r0: float, dr: float, dphi: float) -> float:
     """min_k 10 log10(SINR_k / SINR_k,alone) of the pair (module docstring); -inf where they coincide."""
     if dr == 0.0 and dphi == 0.0:
@@ -52,7 +43,8 @@ def separation_loss_db(dma, r0: float, dr: float, dphi: float) -> float:
     except ValueError:  # the effective channels are parallel to working precision: not separable
         return -math.inf
     sinr = nfsim.multiuser_sinr(dma, bf, r, phi, NOISE)
-    return float(min(10 * math.log10(max(sinr[k], 1e-300) / _alone(dma, bf, k, r, phi)) for k in range(2)))
+    return float(min(10 * math.log10(max(sinr[k], 1e-300) / nfsim.alone_on_its_strips(dma, bf, k, r, phi, NOISE))
+                     for k in range(2)))
 
 
 def main(argv=None) -> int:

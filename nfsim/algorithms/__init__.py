@@ -5,7 +5,7 @@ an explicit ``numpy.random.Generator``.
 """
 
 from .beamformers import (AccessChoice, BeamformerSpec, DigitalDesign, DigitalOptions, FocusedOptions, SumRateOptions,
-                          beamformer_names, choose_access, design_beamformer, fully_digital_bound, get_beamformer,
+                          alone_on_its_strips, beamformer_names, choose_access, design_beamformer, fully_digital_bound, get_beamformer,
                           register_beamformer, unregister_beamformer)
 from .codebook import COMBINERS, SweepCodebook, SweepPlan, analog_combiner, digital_combiner
 from .grid import GridPlan, PolarGrid, local_grid, polar_grid, uniform_grid
@@ -35,6 +35,7 @@ __all__ = [
     "DigitalOptions",
     "FocusedOptions",
     "SumRateOptions",
+    "alone_on_its_strips",
     "beamformer_names",
     "choose_access",
     "design_beamformer",

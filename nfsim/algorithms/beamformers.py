@@ -61,6 +61,7 @@ __all__ = [
     "fully_digital_bound",
     "AccessChoice",
     "choose_access",
+    "alone_on_its_strips",
 ]
 
 
@@ -720,6 +721,26 @@ def _focused_parts(plan: UserChannels):
     x_re = np.ascontiguousarray(plan.phasor_re[users, strips, :])
     x_im = np.ascontiguousarray(plan.phasor_im[users, strips, :])
     return x_re, x_im
+
+
+def alone_on_its_strips(dma: DMA, beamformer: MultiuserBeamformer, k: int, r, phi, noise: float) -> float:
+    """User k's SINR (= SNR) served alone by the same element weights: matched filtering on the strips a focused
+    design gave it (strip i to user i mod K), at the power of its stream.
+
+    What user k would have without the other users' beams, the aperture and power it was given kept:
+    SINR_k over this is what the beams' overlap costs the design (the LDMA resolution, docs/ldma.md).
+    ``r``, ``phi``: every user's position (user k's is used).
+    """
+    if not isinstance(beamformer, MultiuserBeamformer):
+        raise NfsimTypeError(f"'beamformer' must be an nfsim.MultiuserBeamformer (got {type(beamformer).__name__})")
+    k = check_int("k", k, ge=0, le=beamformer.n_users - 1)
+    strips = np.arange(dma.n_microstrips) % beamformer.n_users == k
+    v = np.zeros((dma.n_microstrips, 1), dtype=complex)
+    v[strips, 0] = 1.0
+    v *= np.sqrt(np.sum(np.abs(beamformer.precoder[:, k]) ** 2) / strips.sum())
+    one = MultiuserBeamformer(beamformer.element_phasors, v, beamformer.lorentzian)
+    r, phi = np.atleast_1d(np.asarray(r, dtype=float)), np.atleast_1d(np.asarray(phi, dtype=float))
+    return float(UserChannels(dma, r[k:k + 1], phi[k:k + 1], lorentzian=beamformer.lorentzian).sinr(one, noise)[0])
 
 
 def _finish(x, v, lorentzian: str, info: dict) -> MultiuserBeamformer:

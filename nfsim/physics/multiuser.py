@@ -262,21 +262,15 @@ def row_sinr_into(h_re, h_im, scale, v_re, v_im, cols, noise, out):  # pragma: n
     many positions under one design, users that left the design's streams simply not among the rows.
     """
     n_streams = v_re.shape[1]
+    row_re = np.empty((1, n_streams))
+    row_im = np.empty((1, n_streams))
     s_re = np.empty(n_streams)
     s_im = np.empty(n_streams)
     for m in range(h_re.shape[0]):
+        complex_matmul_into(h_re[m:m + 1], h_im[m:m + 1], v_re, v_im, row_re, row_im)
         for c in range(n_streams):
-            sr = 0.0
-            si = 0.0
-            for t in range(h_re.shape[1]):
-                ar = h_re[m, t]
-                ai = h_im[m, t]
-                br = v_re[t, c]
-                bi = v_im[t, c]
-                sr += ar * br - ai * bi
-                si += ar * bi + ai * br
-            s_re[c] = scale[m] * sr
-            s_im[c] = scale[m] * si
+            s_re[c] = scale[m] * row_re[0, c]
+            s_im[c] = scale[m] * row_im[0, c]
         own = cols[m]
         interference = 0.0
         for j in range(n_streams):
