@@ -142,7 +142,7 @@ def test_a_focused_sweep_whose_foci_are_not_valid_is_refused_by_name(monkeypatch
     real = base_station.plane_point
     monkeypatch.setattr(base_station, "plane_point", lambda dma, ux, uz: (np.array([0.0, 5.0]), real(dma, ux, uz)[1]))
     assert est._plane_points(sweep)[3] is False
-    with pytest.raises(ValueError, match=r"'r_hat' and 'phi_hat' must be finite with r_hat > 0 \(got \((np\.float64\()?0\.0"):
+    with pytest.raises(ValueError, match=r"'r_hat' and 'phi_hat' must be finite with r_hat > 0 \(got \(0\.0, 1\.2"):
         est.beam_sweep(sweep, 0, True)
 
 

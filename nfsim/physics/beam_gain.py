@@ -574,8 +574,8 @@ class MovingBeamGain:
             raise NfsimValueError(f"'r_hat' must have one focus per position (got {r_hat.size} for {r.size})")
         if not (np.all(r_hat > 0.0) and np.isfinite(r_hat).all() and np.isfinite(phi_hat).all()):
             bad = np.flatnonzero(~((r_hat > 0.0) & np.isfinite(r_hat) & np.isfinite(phi_hat)))[0]
-            raise NfsimValueError(f"'r_hat' and 'phi_hat' must be finite with r_hat > 0 (got ({r_hat[bad]!r}, "
-                                  f"{phi_hat[bad]!r}) at position {bad})")
+            raise NfsimValueError(f"'r_hat' and 'phi_hat' must be finite with r_hat > 0 (got ({float(r_hat[bad])!r}, "
+                                  f"{float(phi_hat[bad])!r}) at position {bad})")
         out = np.empty(r.size)
         gains_kernel(r, phi, r_hat, phi_hat, _NO_BEAM, True, self._inv_lam2, self._xs, self._xx, self._hh,
                      self._w64, self._norm, out)

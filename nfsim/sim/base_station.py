@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import simpy
@@ -58,8 +59,7 @@ class SlotOutcome:
     rsrp: object = None  # its measured RSRPs (linear, relative to the noise per RE)
 
 
-@dataclass(frozen=True)
-class Burst:
+class Burst(NamedTuple):
     """One UL pilot burst on the front end: whose, from which TTI, for how many TTIs, its air time [s].
 
     ``due``: the TTI the burst was requested for (its scheme's next slot, or an outage request's

@@ -235,6 +235,13 @@ class PlaneWave(BeamSchedule):
     active: tuple | None = None
 
     def __post_init__(self) -> None:
+        ux, uz, active = self.ux, self.uz, self.active
+        # a policy's usual beam (floats, a codebook's direction, a pair of ints) passes this test, and the
+        # checks below would return the same values (~3 us a serve less for NR's wide beams)
+        if (type(ux) is float and type(uz) is float and ux * ux + uz * uz < 1.0
+                and (active is None or (type(active) is tuple and len(active) == 2 and type(active[0]) is int
+                                        and type(active[1]) is int and active[0] >= 1 and active[1] >= 1))):
+            return
         if self.active is not None:
             object.__setattr__(self, "active", (check_int("active strips", self.active[0], ge=1),
                                                 check_int("active elements", self.active[1], ge=1)))
