@@ -34,6 +34,8 @@ honoured, so the comparison would prove nothing). ``tests/test_portability.py`` 
   nr_near (edf, random blockages, the small array of ``adaptive_small_array``); both
   ``nfsim.CellConfig`` run by ``nfsim.simulate``, hashing each UE's run as the fingerprints do
   (``ueN.tti``, ``ueN.slots``, ...), the per-UE table (``users``), the bursts and the cell's summary;
+  ``cell_ldma_k3``: 3 adaptive UEs on one band (LDMA, zero forcing, a precoder latency, random
+  blockages), also its per-TTI SINRs (``sinr``);
 - ``study_r0``: a tiny study (2 trajectories x 2 r0 points, adaptive and the fixed benchmark derived
   from it, the small array) run serially by ``nfsim.study.run_study``, hashing its per-trajectory rows
   (``parts``: the parquet parts, exact), the aggregate table recomputed from them by
@@ -111,7 +113,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TOOLS = Path(__file__).resolve().parent
 
-SKIP_COLUMNS = ("n_events", "wall_time_s")
+SKIP_COLUMNS = ("n_events", "wall_time_s", "design_time_s")
 # --quick: each fingerprint case's duration (and track_duration) capped at this many seconds, chosen
 # so each case keeps a few estimation slots (and its blockage / outage / request where it has one)
 # while the generic target, whose compiled kernels run ~100x slower here (FMAs become software calls),
@@ -149,6 +151,9 @@ CELL_CASES = {
     "cell_k3_mixed": (dict(link=dict(r0=15.0, duration=0.3, blockage_rate=10.0, dma=SMALL_DMA),
                            users=({"scheme": "predictive"}, {"scheme": "adaptive", "r0": 8.0},
                                   {"scheme": "nr_near", "r0": 30.0}), scheduler="edf"), 32, 0.1),
+    # every UE on one band: the designs (zero forcing, a latency) and each UE's SINR every TTI
+    "cell_ldma_k3": (dict(link=dict(scheme="adaptive", r0=6.0, duration=0.2, speed=10.0, blockage_rate=10.0),
+                          users=3, access="ldma", precoder_latency=2.5e-4), 33, 0.03),
 }
 
 MULTI_BS_CASES = {
@@ -257,6 +262,8 @@ def _run_cell(fp, name: str, quick: bool) -> dict:
             out[f"ue{u}.{table}"] = cols
     out["users"] = _frame_hashes(fp, cell.users)
     out["bursts"] = _frame_hashes(fp, cell.bursts)
+    if cell.sinr is not None:
+        out["sinr"] = _frame_hashes(fp, cell.sinr)
     out["summary"] = {k: _hash_value(v) for k, v in cell.summary.items() if not _skip(k)}
     return out
 

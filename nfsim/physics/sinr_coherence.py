@@ -31,6 +31,7 @@ import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar
 from .dma import DMA, check_dma
+from .fmath import cos as _cos, hypot as _hypot, log1p as _log1p, sin as _sin, vatan2, vhypot, vlog
 from .multiuser import MultiuserBeamformer, UserChannels
 
 __all__ = ["sinr_field", "SinrCoherence", "sinr_coherence", "sinr_coherence_exact"]
@@ -56,7 +57,7 @@ def sinr_field(dma: DMA, beamformer: MultiuserBeamformer, k: int, x, y, noise: f
     x, y = x.ravel(), y.ravel()
     if not (np.isfinite(x).all() and np.isfinite(y).all() and (y > 0).all()):
         raise NfsimValueError("'x' and 'y' must be finite with y > 0 (in front of the array)")
-    ch = UserChannels(dma, np.hypot(x, y), np.arctan2(y, x), lorentzian=beamformer.lorentzian)
+    ch = UserChannels(dma, vhypot(x, y), vatan2(y, x), lorentzian=beamformer.lorentzian)
     s = ch.link_matrix(beamformer)
     power = s.real * s.real + s.imag * s.imag
     signal = power[:, k]
@@ -83,14 +84,14 @@ class SinrCoherence:
 
     def distance(self, ux: float, uy: float) -> float:
         """The first t > 0 where g.u t + u^T H u t^2 / 2 = ln(1 - f) (inf where the model never falls so far)."""
-        norm = math.hypot(ux, uy)
+        norm = _hypot(ux, uy)
         if not (math.isfinite(norm) and norm > 0):
             raise NfsimValueError(f"'(ux, uy)' must be a non-zero direction (got ({ux!r}, {uy!r}))")
         ux, uy = ux / norm, uy / norm
         (gx, gy), ((hxx, hxy), (_, hyy)) = self.gradient, self.hessian
         a = gx * ux + gy * uy
         b = hxx * ux * ux + 2.0 * hxy * ux * uy + hyy * uy * uy
-        c = -math.log1p(-self.fraction)  # > 0: the allowed fall of ln SINR
+        c = -_log1p(-self.fraction)  # > 0: the allowed fall of ln SINR
         # b t^2 / 2 + a t + c = 0, the smallest positive root
         if abs(b) < 1e-300:
             return c / -a if a < 0 else math.inf
@@ -105,18 +106,18 @@ class SinrCoherence:
     def fastest(self) -> tuple[float, float]:
         """The unit direction (ux, uy) of the shortest distance (360 directions, then refined by golden section)."""
         angles = np.linspace(0.0, 2 * math.pi, 360, endpoint=False)
-        d = np.array([self.distance(math.cos(a), math.sin(a)) for a in angles])
+        d = np.array([self.distance(_cos(a), _sin(a)) for a in angles])
         j = int(np.argmin(d))
         lo, hi = angles[j] - 2 * math.pi / 360, angles[j] + 2 * math.pi / 360
         g = (math.sqrt(5) - 1) / 2
         for _ in range(40):
             a1, a2 = hi - g * (hi - lo), lo + g * (hi - lo)
-            if self.distance(math.cos(a1), math.sin(a1)) < self.distance(math.cos(a2), math.sin(a2)):
+            if self.distance(_cos(a1), _sin(a1)) < self.distance(_cos(a2), _sin(a2)):
                 hi = a2
             else:
                 lo = a1
         a = 0.5 * (lo + hi)
-        return math.cos(a), math.sin(a)
+        return _cos(a), _sin(a)
 
     @property
     def min_distance(self) -> float:
@@ -125,7 +126,7 @@ class SinrCoherence:
 
     def time(self, vx: float, vy: float) -> float:
         """The SINR coherence time [s] of a UE moving at (vx, vy) [m/s]: distance along v over |v|."""
-        speed = math.hypot(vx, vy)
+        speed = _hypot(vx, vy)
         if not (math.isfinite(speed) and speed > 0):
             raise NfsimValueError(f"'(vx, vy)' must be a non-zero finite velocity (got ({vx!r}, {vy!r}))")
         return self.distance(vx, vy) / speed
@@ -136,7 +137,8 @@ def sinr_coherence(dma: DMA, beamformer: MultiuserBeamformer, k: int, x: float, 
     """User k's SINR coherence at (x, y) under ``beamformer`` (module docstring): the local quadratic model.
 
     ``step`` [m]: the central differences' stencil; by default a tenth of the shortest distance (a first
-    model on lambda / 8 finds it). Nine or eighteen exact SINR evaluations.
+    model on lambda / 8 finds it). Nine or eighteen exact SINR evaluations. Every function is nfsim's own (fdlibm's), so the
+    distances are the same bits on every machine.
     """
     fraction = check_scalar("fraction", fraction, gt=0.0, lt=1.0)
     x, y = check_scalar("x", x), check_scalar("y", y, gt=0.0)
@@ -157,7 +159,7 @@ def _quadratic(dma, beamformer, k, x, y, noise, fraction, h) -> SinrCoherence:
     s = sinr_field(dma, beamformer, k, x + dx, y + dy, noise)
     if not (np.all(s > 0) and np.isfinite(s).all()):
         raise NfsimValueError(f"user {k}'s SINR must be positive and finite around ({x!r}, {y!r}) (got {s[0]!r})")
-    ln = np.log(s)
+    ln = vlog(s)
     gx, gy = (ln[1] - ln[2]) / (2 * h), (ln[3] - ln[4]) / (2 * h)
     hxx = (ln[1] - 2 * ln[0] + ln[2]) / (h * h)
     hyy = (ln[3] - 2 * ln[0] + ln[4]) / (h * h)
@@ -173,7 +175,7 @@ def sinr_coherence_exact(dma: DMA, beamformer: MultiuserBeamformer, k: int, x: f
     falls to (1 - f) SINR_k(p), from a scan of 400 steps up to ``max_distance`` then bisection to ``resolution``
     (inf if it does not fall so far within ``max_distance``)."""
     fraction = check_scalar("fraction", fraction, gt=0.0, lt=1.0)
-    norm = math.hypot(ux, uy)
+    norm = _hypot(ux, uy)
     ux, uy = ux / norm, uy / norm
     s0 = float(sinr_field(dma, beamformer, k, x, y, noise))
     target = (1.0 - fraction) * s0

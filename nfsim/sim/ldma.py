@@ -32,7 +32,7 @@ import numpy as np
 
 from .._validate import NfsimValueError
 from ..algorithms.beamformers import design_beamformer
-from ..physics.fmath import vlog10
+from ..physics.fmath import pow as _pow, vlog10
 from ..physics.link import dbm_to_watt
 from ..physics.multiuser import designs_sinr_into, element_coefficients
 
@@ -81,7 +81,7 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
     base = cell.link
     dma = base.dma
     power, noise = float(dbm_to_watt(base.dl_power_dbm)), float(dbm_to_watt(base.noise_dbm))
-    blocked = math.pow(10.0, -base.blockage_loss_db / 20.0)
+    blocked = _pow(10.0, -base.blockage_loss_db / 20.0)
     lengths = [int(run.summary["n_tti"]) for run in runs]
     cols = [run.tti_columns for run in runs]
     focus_r = [np.asarray(c["focus_r_m"], dtype=float) for c in cols]
