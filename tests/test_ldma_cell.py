@@ -183,3 +183,13 @@ def test_an_ldma_cell_recording_holds_each_ues_sinr_timeline(tmp_path):
     assert len(rc.RrdReader(tmp_path / "ldma.rrd").blueprints()) == 1
     entities = {c.entity_path.lstrip("/") for c in rc.RrdReader(tmp_path / "ldma.rrd").stream().to_chunks()}
     assert {"metrics/ue0/sinr_db", "metrics/ue2/sinr_db", "metrics/ue1/gain"} <= entities
+
+
+def test_users_zero_forcing_cannot_tell_apart_are_refused_in_one_line():
+    # two UEs on one straight track: their beams focus at one point, and zero forcing has nothing to invert
+    link = nfsim.LinkConfig(scheme="genie", duration=0.02, trajectory="straight", speed=5.0)
+    cell = CellConfig(link, users=2, layout="same", access="ldma")
+    with pytest.raises(ValueError, match=r"access 'ldma': the 'focused_zf' design of TTI 0 cannot serve UEs \[0, 1\] "
+                                         r"at their estimates: .*singular"):
+        nfsim.simulate(cell, seed=1)
+    nfsim.simulate(cell.replace(beamformer="focused_mf"), seed=1)  # the matched filter inverts nothing

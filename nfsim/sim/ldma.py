@@ -120,9 +120,13 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
         for g, (made, a, b) in enumerate(group):
             users = [u for u, n in enumerate(lengths) if made < n]
             t0 = time.perf_counter()
-            bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
-                                   [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
-                                   options=cell.beamformer_options)
+            try:
+                bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
+                                       [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
+                                       options=cell.beamformer_options)
+            except NfsimValueError as exc:  # e.g. zero forcing on two UEs whose beams focus at one point
+                raise NfsimValueError(f"access 'ldma': the {cell.beamformer!r} design of TTI {int(made)} cannot "
+                                      f"serve UEs {users} at their estimates: {exc}") from None
             design_time += time.perf_counter() - t0
             c_re[g], c_im[g] = element_coefficients(dma, bf)
             v_re[g, :, :len(users)] = bf.precoder.real
