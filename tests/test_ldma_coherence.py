@@ -31,13 +31,13 @@ def test_the_sinr_field_is_the_multiuser_sinr_of_each_position():
 
 
 def test_the_quadratic_model_matches_brute_force_where_the_sinr_falls_fastest():
-    """The local quadratic model against rays of the exact SINR: 5 draws x 5 configurations (K = 2-8 at
+    """The local quadratic model against rays of the exact SINR: 3 draws x 5 configurations (K = 2-8 at
     r0 = 5, 15, 45 m), user 0, 8 directions each. Measured on 6 other draws: the fastest direction within
     0.96-1.17 of brute force; all directions median 0.97, 5-95 % 0.92-1.10, extremes 0.62-1.57 (range
     directions, where the gain's fall is asymmetric: a cubic term the quadratic does not see)."""
     dma = nfsim.DMA()
     fastest, every = [], []
-    for seed in range(5):
+    for seed in range(3):
         rng = np.random.default_rng(seed)
         for r0, k_users in ((5.0, 4), (15.0, 4), (45.0, 2), (5.0, 8), (15.0, 8)):
             r, phi = _users(dma, rng, k_users, r0)

@@ -35,7 +35,7 @@ honoured, so the comparison would prove nothing). ``tests/test_portability.py`` 
   ``nfsim.CellConfig`` run by ``nfsim.simulate``, hashing each UE's run as the fingerprints do
   (``ueN.tti``, ``ueN.slots``, ...), the per-UE table (``users``), the bursts and the cell's summary;
   ``cell_ldma_k3``: 3 adaptive UEs on one band (LDMA, zero forcing, a precoder latency, random
-  blockages), also its per-TTI SINRs (``sinr``);
+  blockages), also its per-TTI SINRs (``sinr``; not in ``--quick``'s default set, name it);
 - ``study_r0``: a tiny study (2 trajectories x 2 r0 points, adaptive and the fixed benchmark derived
   from it, the small array) run serially by ``nfsim.study.run_study``, hashing its per-trajectory rows
   (``parts``: the parquet parts, exact), the aggregate table recomputed from them by
@@ -155,6 +155,9 @@ CELL_CASES = {
     "cell_ldma_k3": (dict(link=dict(scheme="adaptive", r0=6.0, duration=0.2, speed=10.0, blockage_rate=10.0),
                           users=3, access="ldma", precoder_latency=2.5e-4), 33, 0.03),
 }
+
+# cases --quick leaves out unless named: LDMA's kernels are compiled for them alone (~30 s a target)
+NOT_QUICK = ("cell_ldma_k3",)
 
 MULTI_BS_CASES = {
     # name -> (MultiBSConfig.from_flat's link fields and [multi_bs] keys, seed, --quick's duration): a Bezier track
@@ -792,7 +795,8 @@ def run(cases: list[str] | None = None, targets: list[str] | None = None, *, qui
     """
     start = time.perf_counter()
     all_cases = case_names()
-    cases = all_cases if cases is None else list(cases)
+    # the default set; --quick leaves out the cases whose kernels only they compile (the suite's time)
+    cases = ([c for c in all_cases if not (quick and c in NOT_QUICK)] if cases is None else list(cases))
     unknown = [c for c in cases if c not in all_cases]
     if unknown:
         raise SystemExit(f"unknown case(s) {', '.join(unknown)} (--list shows them)")
