@@ -193,3 +193,11 @@ def test_users_zero_forcing_cannot_tell_apart_are_refused_in_one_line():
                                          r"at their estimates: .*singular"):
         nfsim.simulate(cell, seed=1)
     nfsim.simulate(cell.replace(beamformer="focused_mf"), seed=1)  # the matched filter inverts nothing
+
+
+def test_a_cell_config_is_hashable_with_design_options():
+    link = nfsim.LinkConfig(duration=0.1)
+    for access in ("fdma", "ldma"):
+        cell = CellConfig(link, users=2, access=access, beamformer="sum_rate", beamformer_options={"max_iterations": 5})
+        hash(cell)
+        assert cell.beamformer_options.max_iterations == 5

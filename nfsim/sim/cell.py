@@ -60,9 +60,9 @@ import numpy as np
 import pandas as pd
 
 from .._validate import NfsimTypeError, NfsimValueError, check_choice, check_int, check_scalar, short_repr
+from ..algorithms.beamformers import beamformer_names, get_beamformer
 from ..physics.fmath import vlog10, vlog2, vpow
 from .config import LinkConfig
-from ..algorithms.beamformers import beamformer_names, get_beamformer
 from .ldma import LDMA_UNFOCUSED_SCHEMES
 from .schedulers import scheduler_names
 from .size import MAX_USERS
@@ -202,6 +202,8 @@ class CellConfig:
         if options is not None and not isinstance(options, dict) and not hasattr(options, "__dataclass_fields__"):
             raise NfsimTypeError(f"'beamformer_options' must be a mapping of the design's options "
                                  f"(got {short_repr(options)})")
+        # refuses an unknown or bad option by name; kept as the design's frozen options (hashable)
+        set_(self, "beamformer_options", get_beamformer(self.beamformer).make_options(options))
         if self.access != "ldma":
             return
         nm = self.link.dma.n_microstrips
@@ -212,8 +214,6 @@ class CellConfig:
             if cfg.scheme in LDMA_UNFOCUSED_SCHEMES:
                 raise NfsimValueError(f"'users[{u}].scheme' must serve focused beams for access 'ldma' (got "
                                       f"{cfg.scheme!r}: its beams are plane waves)")
-        # refuses an unknown or bad option by name; kept as the design's frozen options (hashable)
-        set_(self, "beamformer_options", get_beamformer(self.beamformer).make_options(options))
 
     @property
     def n_users(self) -> int:
