@@ -323,42 +323,46 @@ def best_plane_kernel(r, phi, ux, uz, inv_lam2, xs, xx, hh, xl, zl, w, active, n
     ``active`` elements only (those with w > 0): the UE's phasor w_i e^{j 2 pi d_i / lambda} of each element
     and position times each beam's e^{j 2 pi (u_x,b x_i + u_z,b z_i)} (once per call), summed in the eight
     lanes in order (explicit FMAs, no reassociation: the same bits on every target). Within rounding of the
-    bank's gains (a product of two phasors for the phasor of a sum)."""
+    bank's gains (a product of two phasors for the phasor of a sum). The innermost loop runs over the beams
+    (whole vectors: the padding repeats the last beam), each beam's lanes accumulating in element order."""
     nb = ux.shape[0]
     na = active.shape[0]
     nm = xs.shape[0]
     ne = hh.shape[0]
-    br = np.empty((nb, na))
-    bi = np.empty((nb, na))
-    for b in range(nb):
-        ub, vb = ux[b], uz[b]
-        for q in range(na):
-            i = active[q]
-            c, s = cis2pi(reduce_cycles(fma(ub, xl[i], vb * zl[i])))
-            br[b, q] = c
-            bi[b, q] = s
+    nbp = (nb + _LANES - 1) // _LANES * _LANES
+    br = np.empty((na, nbp))
+    bi = np.empty((na, nbp))
+    for q in range(na):
+        i = active[q]
+        for b in range(nbp):
+            src = min(b, nb - 1)
+            c, s = cis2pi(reduce_cycles(fma(ux[src], xl[i], uz[src] * zl[i])))
+            br[q, b] = c
+            bi[q, b] = s
     base = np.empty(nm)
-    ar = np.empty(na)
-    ai = np.empty(na)
-    lanes = np.empty(2 * _LANES)
+    acc = np.empty((2 * _LANES, nbp))
     for k in range(r.shape[0]):
         _bases(r[k], _cos(phi[k]), inv_lam2, xs, xx, base)
+        for t in range(2 * _LANES):
+            for b in range(nbp):
+                acc[t, b] = 0.0
         for q in range(na):
             i = active[q]
             c, s = cis2pi(reduce_cycles(_cycles(base[i // ne], hh[i % ne])))
-            ar[q] = w[i] * c
-            ai[q] = w[i] * s
+            ar = w[i] * c
+            ai = w[i] * s
+            nai = -ai
+            lr = acc[q % _LANES]
+            li = acc[_LANES + q % _LANES]
+            brq = br[q]
+            biq = bi[q]
+            # (ar + j ai)(br + j bi): real ar br - ai bi, imaginary ar bi + ai br
+            for b in range(nbp):
+                lr[b] = fma(ar, brq[b], fma(nai, biq[b], lr[b]))
+                li[b] = fma(ar, biq[b], fma(ai, brq[b], li[b]))
         best = 0.0
         for b in range(nb):
-            for j in range(2 * _LANES):
-                lanes[j] = 0.0
-            for q in range(na):
-                j = q % _LANES
-                # (ar + j ai)(br + j bi): real ar br - ai bi, imaginary ar bi + ai br
-                lanes[j] = fma(ar[q], br[b, q], fma(-ai[q], bi[b, q], lanes[j]))
-                lanes[_LANES + j] = fma(ar[q], bi[b, q], fma(ai[q], br[b, q], lanes[_LANES + j]))
-            sr = _lane_total(lanes[0], lanes[1], lanes[2], lanes[3], lanes[4], lanes[5], lanes[6], lanes[7])
-            si = _lane_total(lanes[8], lanes[9], lanes[10], lanes[11], lanes[12], lanes[13], lanes[14], lanes[15])
+            sr, si = _block_sums(acc, b)
             g = _clipped(sr, si, norm)
             if g > best:
                 best = g
