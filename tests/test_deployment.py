@@ -156,6 +156,20 @@ def test_each_sites_snr_is_the_free_space_budget_from_its_array_centre():
     assert np.array_equal(Deployment.single().snr_db(px, py)[0], run.tti["snr_db"])
 
 
+def test_the_link_budget_is_polar_serves_and_snr_bit_for_bit():
+    rng = np.random.default_rng(6)
+    dep = Deployment(tuple(_random_sites(rng, 3)), max_range=250.0)
+    x, y = rng.uniform(-300, 300, (2, 40)), rng.uniform(-300, 300, (2, 40))
+    r, phi, served, snr = dep.link_budget(x, y, tx_power_dbm=10.0, noise_dbm=-90.0)
+    pr, pphi = dep.polar(x, y)
+    assert r.shape == served.shape == (3, 2, 40) and 0 < served.sum() < served.size
+    assert np.array_equal(r, pr) and np.array_equal(phi, pphi) and np.array_equal(served, dep.serves(x, y))
+    for i, site in enumerate(dep.sites):  # each site's budget where it serves, from its own polar view
+        one = Deployment((site,), max_range=250.0).snr_db(x, y, tx_power_dbm=10.0, noise_dbm=-90.0)[0]
+        assert np.array_equal(snr[i], one)
+    assert np.all(np.isneginf(snr[~served])) and np.all(np.isfinite(snr[served]))
+
+
 # -- tracks in the world frame ---------------------------------------------------------------------------------
 def test_a_straight_corridor_track_crosses_every_cell_at_the_planted_midpoints():
     from nfsim.algorithms.handover import genie_serving

@@ -63,6 +63,38 @@ def test_a3_reports_the_best_of_the_due_neighbours():
     assert a3.step(5, np.array([-80.0, -75.0, -72.0, -72.0]), 0) == 2  # ties: the lowest index
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a3_first_makes_steps_decisions(seed):
+    # random walks of 4 cells that cross often; first() must stop where step() first reports, with its target,
+    # and leave the timers as step() leaves them when nothing fires
+    rng = np.random.default_rng(seed)
+    n = 300
+    f = np.cumsum(rng.normal(0.0, 1.5, (4, n)), axis=1) - 80.0
+    f[:, ::37] = np.round(f[:, ::37])  # some exact ties
+    ticks = np.arange(n) * 40
+    params = A3Params(a3_offset_db=float(rng.choice([0.0, 1.5])), hysteresis_db=0.5, time_to_trigger_ms=80)
+    serving, pos, reports = int(seed % 4), 0, 0
+    ref, fast = A3Trigger(params, tti=TTI, n_cells=4), A3Trigger(params, tti=TTI, n_cells=4)
+    while pos < n:
+        want = None
+        for j in range(pos, n):
+            target = ref.step(int(ticks[j]), f[:, j], serving)
+            if target is not None:
+                want = (j - pos, target)
+                break
+        got = fast.first(ticks[pos:], f[:, pos:], serving)
+        assert got == want
+        assert np.array_equal(fast._since, ref._since)
+        if got is None:
+            break
+        reports += 1
+        pos += got[0] + 1
+        serving = got[1]
+    assert reports >= 3  # the walks do cross
+    with pytest.raises(ValueError, match="'filtered_db' must be 4 x 2 RSRPs"):
+        fast.first(ticks[:2], f[:3, :2], 0)
+
+
 def test_rlf_after_exactly_n310_out_of_sync_and_t310():
     params = RLFParams(t310_ms=200, n310=3, n311=2)
     t310 = 400  # 200 ms of 0.5 ms ticks

@@ -96,13 +96,20 @@ def l3_filter(m_db, a: float) -> np.ndarray:
     if m.ndim == 0:
         raise NfsimValueError(f"'m_db' must hold samples along its last axis (got the scalar {float(m)!r})")
     a = check_scalar("a", a, gt=0.0, le=1.0)
-    out = np.empty_like(m)
+    out = np.empty(m.shape)  # C order: its rows are views
     if m.shape[-1] == 0:
         return out
-    out[..., 0] = m[..., 0]
     b = 1.0 - a
-    for n in range(1, m.shape[-1]):  # a recurrence: sample by sample, as a UE filters
-        out[..., n] = b * out[..., n - 1] + a * m[..., n]
+    flat = out.reshape(-1, m.shape[-1])
+    for row, samples in zip(flat, m.reshape(-1, m.shape[-1]).tolist()):
+        # a recurrence: sample by sample, as a UE filters (Python floats round each product and sum as
+        # numpy's element-wise ones do, at a fraction of the cost of a ufunc call per sample)
+        f = samples[0]
+        values = [f]
+        for v in samples[1:]:
+            f = b * f + a * v
+            values.append(f)
+        row[:] = values
     return out
 
 
@@ -185,6 +192,39 @@ class A3Trigger:
         target = int(np.flatnonzero(due)[np.argmax(f[due])])  # the best; ties to the lowest index
         self.reset()
         return target
+
+    def first(self, ticks, filtered_db, serving: int) -> tuple[int, int] | None:
+        """:meth:`step` at each of ``ticks`` in turn, on the columns of ``filtered_db`` (n_cells, len(ticks)),
+        until a report is triggered: (its column, the target cell), or None (the timers then run on).
+
+        The same decisions as calling :meth:`step` column by column, with the inputs checked once."""
+        t = np.asarray(ticks)
+        if t.ndim != 1 or not (t.size == 0 or np.issubdtype(t.dtype, np.integer)):
+            raise NfsimValueError(f"'ticks' must be a 1-D array of integer ticks (got {short_repr(ticks)})")
+        f = check_real("filtered_db", filtered_db, finite=False)
+        if f.shape != (self.n_cells, t.size) or np.isnan(f).any():
+            raise NfsimValueError(f"'filtered_db' must be {self.n_cells} x {t.size} RSRPs [dB], one row per cell, "
+                                  f"none NaN (got {short_repr(filtered_db)})")
+        serving = check_int("serving", serving, ge=0, le=self.n_cells - 1)
+        p = self.params
+        hysteresis, offset, ttt = p.hysteresis_db, p.a3_offset_db, self.ttt
+        since = self._since.tolist()
+        for j, (tick, column) in enumerate(zip(t.tolist(), f.T.tolist())):
+            reference = column[serving] + offset
+            best = -1
+            for i, v in enumerate(column):
+                if i != serving and v - hysteresis > reference:  # entering
+                    if since[i] < 0:
+                        since[i] = tick
+                    if tick - since[i] >= ttt and (best < 0 or v > column[best]):  # due; ties to the lowest index
+                        best = i
+                else:
+                    since[i] = -1
+            if best >= 0:
+                self.reset()
+                return j, best
+        self._since[:] = since
+        return None
 
 
 @dataclass(frozen=True)

@@ -261,16 +261,31 @@ class Deployment:
         ndarray
             Shape (n_sites, *broadcast shape of x and y).
         """
+        return self.link_budget(x, y, tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm)[3]
+
+    def link_budget(self, x, y, *, tx_power_dbm: float = 5.0,
+                    noise_dbm: float = -94.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(r, phi, served, snr_db): :meth:`polar`, :meth:`serves` and :meth:`snr_db` at once, bit for bit,
+        each site's frame computed once (a run's track in every site's view).
+
+        Returns
+        -------
+        tuple of ndarray
+            Each of shape (n_sites, *broadcast shape of x and y).
+        """
         x, y = _pair(check_real("x", x), check_real("y", y))
-        out = np.full((len(self.sites), *x.shape), -np.inf)
-        served = self.serves(x, y)
+        shape = (len(self.sites), *x.shape)
+        r, phi, snr = np.empty(shape), np.empty(shape), np.full(shape, -np.inf)
+        served = np.empty(shape, dtype=bool)
         for i, site in enumerate(self.sites):
-            r, _ = site.polar(x, y)
+            lx, ly = site.to_local(x, y)
+            r[i], phi[i] = vhypot(lx, ly), vatan2(ly, lx)
+            served[i] = (ly > 0.0) & (r[i] <= self.max_range)
             dma = site.dma
-            snr = (_snr_db(dma, dma.r0_from_r(r), tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm)
-                   + 10 * float(vlog10(optimal_gain(dma))))
-            out[i] = np.where(served[i], snr, -np.inf)
-        return out
+            budget = (_snr_db(dma, dma.r0_from_r(r[i]), tx_power_dbm=tx_power_dbm, noise_dbm=noise_dbm)
+                      + 10 * float(vlog10(optimal_gain(dma))))
+            snr[i] = np.where(served[i], budget, -np.inf)
+        return r, phi, served, snr
 
     def check_track(self, x, y, *, name: str = "track") -> None:
         """Refuse, in one line, a track with a point that no site serves (naming the first such point).

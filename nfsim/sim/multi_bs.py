@@ -356,6 +356,7 @@ class _Context:
     rng: np.random.Generator  # the handover's own draws (RSRP errors)
     minimum: int = 3  # a segment's fewest TTIs (a run's minimum, and a full burst must fit)
     _rsrp: np.ndarray | None = None
+    _a3: dict = field(default_factory=dict)  # (site, a): (the last TTI scanned, the first A3 command or None)
 
     def ticks(self, ms: float) -> int:
         return ms_to_ticks(ms, self.tti)
@@ -371,20 +372,24 @@ class _Context:
             ks = np.arange(0, self.n, period)
             raw = np.full((len(self.config.deployment), ks.size), _FLOOR_DB)
             nr = NRParams()
+            banks = {}  # per DMA (a corridor's sites share one): its SSB codebook and plane-wave bank
             for i, site in enumerate(self.config.deployment.sites):
-                cb = ssb_codebook(site.dma, nr)
                 seen = np.flatnonzero(self.served[i, ks])
                 if seen.size == 0:
                     continue
+                if id(site.dma) not in banks:
+                    cb = ssb_codebook(site.dma, nr)
+                    banks[id(site.dma)] = (cb, PlaneWaveBank(site.dma, cb.active))
+                cb, bank = banks[id(site.dma)]
                 at = ks[seen]
-                g = PlaneWaveBank(site.dma, cb.active).best_gains(self.r[i, at], self.phi[i, at], cb.ux, cb.uz)
+                g = bank.best_gains(self.r[i, at], self.phi[i, at], cb.ux, cb.uz)
                 rsrp = self.best_db[i, at] + 10.0 * vlog10(np.maximum(g, 1e-30))
                 raw[i, seen] = np.maximum(rsrp, _FLOOR_DB)
             if hp.rsrp_error_db > 0:  # Box-Muller normals from exact uniforms (numpy's ziggurat calls libm)
                 raw = raw + hp.rsrp_error_db * standard_normals(self.rng, raw.shape)
             # k of fc<k> assumes one sample per L1 measurement period: adapted to the SSB samples' rate
             a = adapted_weight(hp.a3.filter_coefficient, period * self.tti * 1e3, hp.l1_period_ms)
-            self._rsrp = (ks, np.vstack([l3_filter(row, a) for row in raw]))
+            self._rsrp = (ks, l3_filter(raw, a))
         return self._rsrp
 
 
@@ -393,7 +398,7 @@ def _rlf_end(ctx: _Context, a: int, b: int, seg) -> int | None:
     hp = ctx.config.handover
     monitor = RadioLinkMonitor(hp.rlf, tti=ctx.tti)
     step = max(1, ctx.ticks(hp.indication_ms))
-    snr = np.asarray(seg.tti["snr_db"])[:b - a + 1]
+    snr = seg.tti_columns["snr_db"][:b - a + 1]
     for j in range(0, snr.size, step):
         s = float(snr[j])
         if s > hp.qout_db and s <= hp.qin_db:
@@ -430,17 +435,21 @@ def _a3_command(ctx: _Context, site: int, a: int, b: int) -> tuple[int, int] | N
     """(the TTI of the handover command, the target) of event A3 on the measurements from TTI ``a``, or None
     up to ``b``: the measurement report, then the preparation over the inter-BS link (request and
     acknowledgement)."""
-    hp = ctx.config.handover
-    ks, filtered = ctx.filtered_rsrp()
-    trigger = A3Trigger(hp.a3, tti=ctx.tti, n_cells=filtered.shape[0])
-    prep = 2 * ctx.ticks(hp.latency_ms)
-    lo = a + ctx.minimum
-    for j in np.flatnonzero((ks >= a) & (ks <= b)):
-        target = trigger.step(int(ks[j]), filtered[:, j], site)
-        if target is not None:
-            command = max(int(ks[j]) + prep, lo)
-            return (command, target) if command <= b else None
-    return None
+    # the scan is causal: a segment's horizon and its decision ask for the same one up to different ends,
+    # so each (site, a) is scanned once, as far as asked, and its first command kept
+    scanned, hit = ctx._a3.get((site, a), (-1, None))
+    if hit is None and scanned < b:
+        hp = ctx.config.handover
+        ks, filtered = ctx.filtered_rsrp()
+        trigger = A3Trigger(hp.a3, tti=ctx.tti, n_cells=filtered.shape[0])
+        prep = 2 * ctx.ticks(hp.latency_ms)
+        lo = a + ctx.minimum
+        sel = np.flatnonzero((ks >= a) & (ks <= b))
+        found = trigger.first(ks[sel], filtered[:, sel], site)
+        if found is not None:
+            hit = (max(int(ks[sel[found[0]]]) + prep, lo), found[1])
+        ctx._a3[(site, a)] = (b, hit)
+    return hit if hit is not None and hit[0] <= b else None
 
 
 def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
@@ -450,7 +459,7 @@ def _decide_a3(ctx: _Context, site: int, a: int, b: int, seg):
     command = _a3_command(ctx, site, a, b)
     if command is not None:
         tick, target = command
-        failed = float(np.asarray(seg.tti["snr_db"])[tick - a]) < hp.qout_db  # the command does not reach the UE
+        failed = float(seg.tti_columns["snr_db"][tick - a]) < hp.qout_db  # the command does not reach the UE
         ho = (tick, "failure" if failed else "handover", None if failed else target)
     rlf = _rlf_end(ctx, a, b, seg)
     return _first(ho, None if rlf is None else (max(rlf, lo), "rlf", None))
@@ -468,18 +477,18 @@ def _decide_sensing(ctx: _Context, site: int, a: int, b: int, seg):
     dep = ctx.config.deployment
     lo = a + ctx.minimum
     ks = np.arange(0, b - a + 1, max(1, ctx.ticks(hp.indication_ms)))
-    r = np.asarray(seg.tti["focus_r_m"])[ks].copy()
-    phi = np.asarray(seg.tti["focus_phi_rad"])[ks].copy()
+    r = seg.tti_columns["focus_r_m"][ks]
+    phi = seg.tti_columns["focus_phi_rad"][ks]
     loose = ~np.isfinite(r)
     if loose.any():
-        slots = seg.slots
-        est = np.flatnonzero(np.asarray(slots["trigger"]) != "initial")
-        applied = np.asarray(slots["applied_tti"])[est]
+        slots = seg.slot_columns
+        est = np.flatnonzero(slots["trigger"] != "initial")
+        applied = slots["applied_tti"][est]
         j = np.searchsorted(applied, ks[loose], side="right") - 1
         known = j >= 0
         idx = np.flatnonzero(loose)
-        r[idx[known]] = np.asarray(slots["r_hat_m"])[est][j[known]]
-        phi[idx[known]] = np.asarray(slots["phi_hat_rad"])[est][j[known]]
+        r[idx[known]] = slots["r_hat_m"][est][j[known]]
+        phi[idx[known]] = slots["phi_hat_rad"][est][j[known]]
     keep = np.isfinite(r)
     ks, r, phi = ks[keep], r[keep], phi[keep]
     ho = None
@@ -703,10 +712,8 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
     t = np.arange(n) * link.tti
     x, y = track.position(t)
     dep.check_track(x, y, name="track")
-    r, phi = dep.polar(x, y)
-    ctx = _Context(config, n, link.tti, x, y, r, phi, dep.serves(x, y),
-                   dep.snr_db(x, y, tx_power_dbm=link.dl_power_dbm, noise_dbm=link.noise_dbm),
-                   np.random.default_rng(_child_seed(seed, 0)))
+    r, phi, served, best_db = dep.link_budget(x, y, tx_power_dbm=link.dl_power_dbm, noise_dbm=link.noise_dbm)
+    ctx = _Context(config, n, link.tti, x, y, r, phi, served, best_db, np.random.default_rng(_child_seed(seed, 0)))
     policy = get_handover(hp.policy)
     interruption = ctx.ticks(hp.interruption)
     reestablish = ctx.ticks(hp.reestablishment_ms)
@@ -768,11 +775,12 @@ def simulate_multi_bs(config: MultiBSConfig | dict | None = None, seed=0, *, tra
             decision = (b + 1, "coverage", None)  # the UE leaves the site's area
         end = n if decision is None else int(decision[0])
         m = end - a
-        seg_gain = np.asarray(run.tti["gain"])[:m]
+        columns = run.tti_columns  # numpy columns: the DataFrames cost ~10 ms a segment
+        seg_gain = columns["gain"][:m]
         serving[a:end] = site
         gain[a:end] = seg_gain
-        snr[a:end] = np.asarray(run.tti["snr_db"])[:m]
-        pilot[a:end] = np.asarray(run.tti["pilot"])[:m]
+        snr[a:end] = columns["snr_db"][:m]
+        pilot[a:end] = columns["pilot"][:m]
         segment_of[a:end] = len(segments)
         overhead_ttis += _segment_overhead(run, m) * m
         segments.append(_cut(run, m))
@@ -824,19 +832,18 @@ def _check_decision(name: str, decision, a: int, b: int, n_sites: int) -> None:
 
 def _segment_overhead(run, m: int) -> float:
     """The pilot overhead of a segment's first ``m`` TTIs (its estimation slots' air time in them, and its refocuses)."""
-    slots = run.slots
-    trig = np.asarray(slots["trigger"])
-    inside = (trig != "initial") & (np.asarray(slots["applied_tti"]) < m)  # the slots whose estimate came in time
-    air = float(np.asarray(slots["air_time_s"])[inside].sum())
-    refocus = int(np.asarray(run.tti["refocus"])[:m].sum()) * run.config.reconfiguration_time
+    slots = run.slot_columns
+    inside = (slots["trigger"] != "initial") & (slots["applied_tti"] < m)  # the slots whose estimate came in time
+    air = float(slots["air_time_s"][inside].sum())
+    refocus = int(run.tti_columns["refocus"][:m].sum()) * run.config.reconfiguration_time
     return (air + refocus) / (m * run.config.tti)
 
 
 def _cut(run, m: int) -> dict:
     """A segment's tables up to its end (TTIs 0 .. m - 1 of its run): the slots whose estimate applied before it."""
-    tti = {k: np.asarray(v)[:m] for k, v in run.tti.items()}
-    keep = np.asarray(run.slots["applied_tti"]) < m
-    slots = {k: np.asarray(v)[keep] for k, v in run.slots.items()}
+    tti = {k: v[:m].copy() for k, v in run.tti_columns.items()}
+    keep = run.slot_columns["applied_tti"] < m
+    slots = {k: v[keep] for k, v in run.slot_columns.items()}
     return {"tti": tti, "slots": slots, "scheme": run.config.scheme}
 
 
@@ -848,10 +855,10 @@ def _transfer(ctx: _Context, source: int, target: int, run, m: int, a: int, resu
     lies :data:`_TRACK_SPAN_MS` before it: on the filter's velocity, or the last estimate at least that
     much older (two estimates a TTI apart would make a velocity of their noise). None if the source has
     no estimate to send."""
-    slots = run.slots
+    slots = run.slot_columns
     dep = ctx.config.deployment
-    ks = np.asarray(slots["tti"])
-    before = np.flatnonzero(np.asarray(slots["applied_tti"]) < m)  # estimates the source had before its end
+    ks = slots["tti"]
+    before = np.flatnonzero(slots["applied_tti"] < m)  # estimates the source had before its end
     if before.size == 0:
         return None
     j2 = int(before[-1])
