@@ -135,6 +135,9 @@ def test_fdma_cells_report_their_snr_as_sinr_and_no_designs():
     (dict(users=2, access="ldma", beamformer="sum_rate", beamformer_options={"max_iter": 3}),
      r"unknown 'sum_rate' option 'max_iter'"),
     (dict(users=[{"scheme": "nr"}, {}], access="ldma"), r"'users\[0\].scheme' must serve focused beams"),
+    (dict(users=2, access="ldma", groups="some"), r"'groups' must be 'one' or 'auto' \(got 'some'\)"),
+    (dict(users=2, groups="auto"), r"'groups' time-shares LDMA designs \(access 'ldma'\)"),
+    (dict(users=2, access="ldma", groups="auto", regroup_interval=0.0), r"'regroup_interval' must be > 0"),
 ])
 def test_bad_ldma_cells_are_refused_in_one_line(kwargs, message):
     with pytest.raises((ValueError, TypeError), match=message):
@@ -147,12 +150,17 @@ def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path,
     assert "'users' must be at most the DMA's 10 RF chains" in capsys.readouterr().err
     assert main(["simulate", "--sites", "2", "--access", "ldma"]) != 0
     assert "'--access' is a cell's" in capsys.readouterr().err
+    assert main(["simulate", "--users", "2", "--groups", "auto"]) != 0
+    assert "'groups' time-shares LDMA designs (access 'ldma')" in capsys.readouterr().err
     with pytest.raises(TypeError, match="unknown LinkConfig field .access."):
         nfsim.LinkConfig.from_dict({"access": "ldma"})
     from nfsim.study.scenario import ScenarioError, load_scenario
     path = tmp_path / "bad.toml"
     path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 12\naccess = "ldma"\n')
     with pytest.raises(ScenarioError, match="at most the DMA's 10 RF chains"):
+        load_scenario(path)
+    path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 2\naccess = "ldma"\ngroups = "many"\n')
+    with pytest.raises(ScenarioError, match="'groups' must be 'one' or 'auto'"):
         load_scenario(path)
 
 
@@ -201,3 +209,51 @@ def test_a_cell_config_is_hashable_with_design_options():
         cell = CellConfig(link, users=2, access=access, beamformer="sum_rate", beamformer_options={"max_iterations": 5})
         hash(cell)
         assert cell.beamformer_options.max_iterations == 5
+
+
+def _planted_runs(positions, n=40):
+    """Static UEs at planted (r, phi), each beam focused exactly on its UE, LoS clear: stand-ins for the runs."""
+    from types import SimpleNamespace
+    runs = []
+    for r, phi in positions:
+        col = dict(r_m=np.full(n, r), phi_rad=np.full(n, phi), focus_r_m=np.full(n, r), focus_phi_rad=np.full(n, phi),
+                   los=np.ones(n, dtype=bool))
+        runs.append(SimpleNamespace(summary={"n_tti": n}, tti_columns=col))
+    return runs
+
+
+def test_the_safeguard_falls_back_to_fdma_where_one_design_cannot_serve():
+    from nfsim.sim.ldma import ldma_downlink
+    link = nfsim.LinkConfig(duration=0.1)
+    same = _planted_runs([(45.0, 1.2), (45.0, 1.2)])  # one place: zero forcing cannot separate them
+    with pytest.raises(ValueError, match="cannot serve UEs \\[0, 1\\]"):
+        ldma_downlink(CellConfig(link, users=2, access="ldma"), same, 40)
+    cols, info = ldma_downlink(CellConfig(link, users=2, access="ldma", groups="auto"), same, 40)
+    _, alone = ldma_downlink(CellConfig(link, users=1, access="ldma"), same[:1], 40)
+    for u in range(2):  # each UE alone on half the band: its own focused beam's SNR, the single link's
+        assert np.array_equal(info["sinr"][u], alone["sinr"][0])
+        assert np.all(info["share"][u] == 0.5)
+    assert np.all(cols["share"] == 0.5)
+
+
+def test_the_safeguard_keeps_one_design_where_it_separates_the_users():
+    from nfsim.sim.ldma import group_counts, ldma_downlink
+    assert group_counts(1) == (1,) and group_counts(8) == (1, 2, 4, 8) and group_counts(10) == (1, 2, 4, 8, 10)
+    link = nfsim.LinkConfig(duration=0.1)
+    apart = _planted_runs([(4.0, 1.0), (12.0, 1.0), (6.0, 2.0)])  # apart in range and angle: LDMA separates them
+    one = ldma_downlink(CellConfig(link, users=3, access="ldma"), apart, 40)[1]
+    auto = ldma_downlink(CellConfig(link, users=3, access="ldma", groups="auto", regroup_interval=5e-3), apart, 40)[1]
+    for u in range(3):
+        assert np.array_equal(auto["sinr"][u], one["sinr"][u]) and np.all(auto["share"][u] == 1.0)
+    # a redesign at each grouping decision (every 10 TTIs of 0.5 ms), the same design each time
+    assert one["n_designs"] == 1 and auto["n_designs"] == 4
+
+
+def test_a_safeguarded_cell_is_never_below_fdma_on_stacked_users_at_45m():
+    link = nfsim.LinkConfig(r0=45.0, duration=0.1)
+    fdma = nfsim.simulate(CellConfig(link, users=8, layout="same"), seed=3)
+    one = nfsim.simulate(CellConfig(link, users=8, layout="same", access="ldma"), seed=3)
+    auto = nfsim.simulate(CellConfig(link, users=8, layout="same", access="ldma", groups="auto"), seed=3)
+    assert one.summary["sum_spectral_efficiency"] < fdma.summary["sum_spectral_efficiency"]  # one design fails here
+    assert auto.summary["sum_spectral_efficiency"] >= fdma.summary["sum_spectral_efficiency"]
+    assert set(auto.sinr["share"].unique()) <= {1.0, 0.5, 0.25, 0.125}

@@ -1069,7 +1069,7 @@ def _groups(corr: np.ndarray, snr: np.ndarray, n_groups: int) -> tuple:
 
 
 def choose_access(dma: DMA, r_hat, phi_hat, power: float, noise: float, *, beamformer: str = "focused_zf",
-                  options=None, max_groups: int | None = None) -> AccessChoice:
+                  options=None, max_groups: int | None = None, counts=None) -> AccessChoice:
     """The "fewer users" safeguard: serve the K users in G time-shared groups when that gives more sum SE.
 
     For G = 1 (every user at once, LDMA), 2, ..., K (one user per group: FDMA, each user alone on
@@ -1081,6 +1081,8 @@ def choose_access(dma: DMA, r_hat, phi_hat, power: float, noise: float, *, beamf
     largest estimated sum SE is chosen (the fewest groups on a tie). Everything is computed at the
     estimates, as the base station would; :meth:`AccessChoice.sum_se_at` evaluates the choice at
     the true positions. ``max_groups`` caps G (default K); K may exceed N_m here (G >= K / N_m).
+    ``counts``: the G to try instead of 1..max_groups (each within them). A G whose design fails (zero
+    forcing on users whose estimated channels are parallel) is skipped; G = K never fails.
     """
     spec = get_beamformer(beamformer)
     r_hat, phi_hat, power, noise = _link_inputs(dma, r_hat, phi_hat, power, noise)
@@ -1091,17 +1093,26 @@ def choose_access(dma: DMA, r_hat, phi_hat, power: float, noise: float, *, beamf
     corr = corr_c.real * corr_c.real + corr_c.imag * corr_c.imag  # relative gains times (sum w)^2: same order
     amp = plan.amplitude
     snr = amp * amp  # the single link's SNR is proportional to PL(r0_hat) at an exact focus
+    if counts is None:
+        counts = range(1, max_groups + 1)
+    else:
+        counts = sorted({check_int("counts", g, ge=1, le=max_groups) for g in counts})
     candidates, best = [], None
-    for n_groups in range(1, max_groups + 1):
+    for n_groups in counts:
         if -(-k // n_groups) > dma.n_microstrips:  # a group would exceed N_m users
             continue
         groups = _groups(corr, snr, n_groups)
         bfs, sinrs = [], []
-        for members in groups:
-            idx = np.asarray(members)
-            bf = spec(dma, plan.r[idx], plan.phi[idx], power, noise, options)
-            bfs.append(bf)
-            sinrs.append(UserChannels(dma, plan.r[idx], plan.phi[idx], lorentzian=bf.lorentzian).sinr(bf, noise))
+        try:
+            for members in groups:
+                idx = np.asarray(members)
+                bf = spec(dma, plan.r[idx], plan.phi[idx], power, noise, options)
+                bfs.append(bf)
+                sinrs.append(UserChannels(dma, plan.r[idx], plan.phi[idx], lorentzian=bf.lorentzian).sinr(bf, noise))
+        except NfsimValueError:
+            if n_groups == k:
+                raise
+            continue
         value = time_shared_sum_se(sinrs)
         candidates.append((n_groups, value))
         if best is None or value > best[0]:

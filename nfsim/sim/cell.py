@@ -72,6 +72,7 @@ __all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "ACCESS_M
 
 LAYOUTS = ("azimuth", "same")
 ACCESS_MODES = ("fdma", "ldma")
+GROUPINGS = ("one", "auto")  # LDMA: every UE in one design, or the time-shared groups of the safeguard
 
 # a user may not change what the one base station fixes for all of them (its array, its frame, its
 # front end's switching time, how long the cell runs)
@@ -128,6 +129,13 @@ class CellConfig:
         The design's options (e.g. ``{"max_iterations": 200}`` for ``sum_rate``).
     precoder_latency : float
         Seconds from a new estimate to its design serving (LDMA; rounded up to whole TTIs).
+    groups : {"one", "auto"}
+        LDMA's users at once (``"one"``: every UE in one design) or the "fewer users" safeguard
+        (``"auto"``: every ``regroup_interval`` the BS splits the UEs into the G time-shared groups,
+        G in 1, 2, 4, ... and K, with the largest sum SE at its estimates, each group one design on
+        1/G of the band; G = K is FDMA: :func:`nfsim.algorithms.choose_access`).
+    regroup_interval : float
+        Seconds between two grouping decisions (``groups = "auto"``).
     """
 
     link: LinkConfig = field(default_factory=LinkConfig)
@@ -140,6 +148,8 @@ class CellConfig:
     beamformer: str = "focused_zf"
     beamformer_options: dict | None = None
     precoder_latency: float = 0.0
+    groups: str = "one"
+    regroup_interval: float = 0.01
     configs: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -198,6 +208,8 @@ class CellConfig:
         check_choice("access", self.access, ACCESS_MODES)
         check_choice("beamformer", self.beamformer, beamformer_names())
         set_(self, "precoder_latency", check_scalar("precoder_latency", self.precoder_latency, ge=0.0, le=1e3))
+        check_choice("groups", self.groups, GROUPINGS)
+        set_(self, "regroup_interval", check_scalar("regroup_interval", self.regroup_interval, gt=0.0, le=1e3))
         options = self.beamformer_options
         if options is not None and not isinstance(options, dict) and not hasattr(options, "__dataclass_fields__"):
             raise NfsimTypeError(f"'beamformer_options' must be a mapping of the design's options "
@@ -205,6 +217,9 @@ class CellConfig:
         # refuses an unknown or bad option by name; kept as the design's frozen options (hashable)
         set_(self, "beamformer_options", get_beamformer(self.beamformer).make_options(options))
         if self.access != "ldma":
+            if self.groups != "one":
+                raise NfsimValueError(f"'groups' time-shares LDMA designs (access 'ldma'); access 'fdma' already "
+                                      f"gives each UE its own subband (got groups {self.groups!r})")
             return
         nm = self.link.dma.n_microstrips
         if k > nm:
@@ -228,7 +243,8 @@ class CellConfig:
         values = dict(link=self.link, users=self.users, scheduler=self.scheduler, layout=self.layout,
                       azimuth_span=self.azimuth_span, shares=self.shares, access=self.access,
                       beamformer=self.beamformer, beamformer_options=self.beamformer_options,
-                      precoder_latency=self.precoder_latency)
+                      precoder_latency=self.precoder_latency, groups=self.groups,
+                      regroup_interval=self.regroup_interval)
         unknown = sorted(set(changes) - set(values))
         if unknown:
             raise NfsimTypeError(f"unknown CellConfig field {unknown[0]!r} (known: {', '.join(sorted(values))})")
@@ -314,9 +330,10 @@ def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int,
             sinr_db = np.asarray(run.tti_columns["snr_db"])
             rate = vlog2(1.0 + vpow(10.0, sinr_db / 10.0))
             share = cell.share(u)
-        else:  # every UE on the whole band
+        else:  # every UE on the whole band, or its group's 1/G of it (the safeguard): its share each TTI
             sinr = ldma["sinr"][u]
-            rate, share = vlog2(1.0 + sinr), 1.0
+            part = ldma["share"][u]
+            rate, share = part * vlog2(1.0 + sinr), float(part.mean()) if part.size else 1.0
             sinr_db = 10.0 * vlog10(np.maximum(sinr, 1e-300))
         all_db.append(sinr_db)
         extra = dict(mean_sinr_db=float(sinr_db.mean()), p05_sinr_db=float(np.percentile(sinr_db, 5)))
@@ -329,7 +346,8 @@ def cell_tables(cell: CellConfig, runs, bursts: dict, n_tti: int, n_events: int,
             max_lateness_ttis=int(late.max()) if late.size else 0,
             mean_queue_ttis=float(queue.mean()) if queue.size else 0.0,
             max_queue_ttis=int(queue.max()) if queue.size else 0, own_pilot_overhead=s["pilot_overhead"],
-            n_refocus=refocus[u], spectral_efficiency=float(share * (1.0 - overhead) * rate.mean()), **extra,
+            n_refocus=refocus[u], spectral_efficiency=float((share if ldma is None else 1.0) * (1.0 - overhead)
+                                                            * rate.mean()), **extra,
         ))
     users = pd.DataFrame(rows, columns=list(UE_FIELDS) + list(LDMA_UE_FIELDS))
     gains = np.concatenate([np.asarray(run.tti_columns["gain"]) for run in runs])

@@ -151,9 +151,9 @@ def _simulate(args) -> int:
         for tti, kind, src, dst, res in zip(ev["tti"], ev["kind"], ev["source"], ev["target"], ev["resumes_tti"]):
             print(f"TTI {tti}: {kind}, site {src} -> site {dst}, link again at TTI {res}")
         return 0 if record is None else _record(args.record, lambda recorder: recorder.record_multi_bs(result))
-    if args.users != 1 or args.access != "fdma":
+    if args.users != 1 or args.access != "fdma" or args.groups != "one":
         cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler, access=args.access,
-                          beamformer=args.beamformer)
+                          beamformer=args.beamformer, groups=args.groups)
         result = simulate_cell(cell, seed=args.seed, keep_grids=record is not None)
         print(format_summary(result.summary))
         with pd.option_context("display.width", 220, "display.max_columns", 30, "display.float_format", "{:.4g}".format):
@@ -322,6 +322,9 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
                           "through one multi-user design of the DMA)")
     sim.add_argument("--beamformer", default="focused_zf", metavar="NAME",
                      help="an ldma cell's design: " + ", ".join(beamformer_names()))
+    sim.add_argument("--groups", default="one", metavar="MODE",
+                     help="an ldma cell's users: one (every UE in one design) or auto (every 10 ms, the time-shared "
+                          "groups with the largest sum SE at the estimates; K groups is FDMA)")
     several = sim.add_argument_group("several base stations (a corridor of sites, the UE walks past them)")
     several.add_argument("--sites", type=int, default=None, metavar="N",
                          help="simulate N sites along a street, one serving at a time, with handover")

@@ -31,12 +31,12 @@ import time
 import numpy as np
 
 from .._validate import NfsimValueError
-from ..algorithms.beamformers import design_beamformer
+from ..algorithms.beamformers import choose_access, design_beamformer
 from ..physics.fmath import pow as _pow, vlog10
 from ..physics.link import dbm_to_watt
 from ..physics.multiuser import designs_sinr_into, element_coefficients
 
-__all__ = ["ldma_downlink", "LDMA_UNFOCUSED_SCHEMES"]
+__all__ = ["ldma_downlink", "group_counts", "LDMA_UNFOCUSED_SCHEMES"]
 
 # schemes whose served beams are plane waves (no focus to design a multi-user beam from)
 LDMA_UNFOCUSED_SCHEMES = ("nr", "nr_near")
@@ -44,11 +44,13 @@ LDMA_UNFOCUSED_SCHEMES = ("nr", "nr_near")
 _DESIGNS = 256
 
 
-def _changes(focus_r: list, focus_phi: list, lengths: list, n_tti: int) -> np.ndarray:
+def _changes(focus_r: list, focus_phi: list, lengths: list, n_tti: int, every: int = 0) -> np.ndarray:
     """The TTIs at which a design is due: 0, each TTI where a present UE's focus differs from the TTI
-    before, and each TTI where a UE has left (its track ended)."""
+    before, each TTI where a UE has left (its track ended) and, with ``every`` > 0, each grouping decision."""
     due = np.zeros(n_tti, dtype=bool)
     due[0] = True
+    if every > 0:
+        due[::every] = True
     for fr, fp, n in zip(focus_r, focus_phi, lengths):
         if n > 1:
             due[1:n] |= (fr[1:n] != fr[:n - 1]) | (fp[1:n] != fp[:n - 1])
@@ -93,7 +95,8 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
             raise NfsimValueError(f"access 'ldma' needs focused beams: UE {u}'s beam at TTI {k} has no focus "
                                   f"(scheme {cell.configs[u].scheme!r}; got ({fr[k]!r}, {fp[k]!r}))")
     latency = 0 if base.tti <= 0 else math.ceil(cell.precoder_latency / base.tti - 1e-9)
-    changes = _changes(focus_r, focus_phi, lengths, n_tti)
+    every = max(1, math.ceil(cell.regroup_interval / base.tti - 1e-9)) if cell.groups == "auto" else 0
+    changes = _changes(focus_r, focus_phi, lengths, n_tti, every)
     # design j, made at TTI changes[j], serves [changes[j] + latency, changes[j+1] + latency); the first from TTI 0
     starts = np.minimum(changes + latency, n_tti)
     starts[0] = 0
@@ -106,19 +109,28 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
     phi_all = [np.ascontiguousarray(c["phi_rad"], dtype=float) for c in cols]
     scale_all = [np.where(np.asarray(c["los"], dtype=bool), 1.0, blocked) for c in cols]
     sinr = [np.empty(n) for n in lengths]
+    share = [np.empty(n) for n in lengths]
     design_of = [np.empty(n, dtype=np.int64) for n in lengths]
     design_time = 0.0
     n_designs = 0
     k_max = len(lengths)
     serving = [(made, a, b) for made, a, b in zip(changes, starts, ends) if a < b]  # the rest were superseded
-    for first in range(0, len(serving), _DESIGNS):
-        group = serving[first:first + _DESIGNS]
+    # one design per group of each serving event: (made, a, b, its UEs, their band share 1 / G)
+    jobs = []
+    groupings: dict = {}
+    for made, a, b in serving:
+        present = tuple(u for u, n in enumerate(lengths) if made < n)
+        groups = (present,) if every == 0 else _groups_at(cell, dma, focus_r, focus_phi, lengths, power, noise,
+                                                          every, int(made), groupings)
+        jobs += [(made, a, b, members, 1.0 / len(groups)) for members in groups]
+    for first in range(0, len(jobs), _DESIGNS):
+        group = jobs[first:first + _DESIGNS]
         c_re, c_im = np.empty((len(group), nm, ne)), np.empty((len(group), nm, ne))
         v_re, v_im = np.zeros((len(group), nm, k_max)), np.zeros((len(group), nm, k_max))
         rows = []  # (user, a, stop, stream) of every design of the group, in design order
         offsets = np.zeros(len(group) + 1, dtype=np.int64)
-        for g, (made, a, b) in enumerate(group):
-            users = [u for u, n in enumerate(lengths) if made < n]
+        for g, (made, a, b, users, part) in enumerate(group):
+            users = list(users)
             t0 = time.perf_counter()
             try:
                 bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
@@ -137,6 +149,7 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
                 if a < stop:
                     rows.append((u, a, stop, c))
                     design_of[u][a:stop] = n_designs + g
+                    share[u][a:stop] = part
                     count += stop - a
             offsets[g + 1] = offsets[g] + count
         n_designs += len(group)
@@ -156,5 +169,31 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
         tti=np.concatenate([np.arange(n, dtype=np.int64) for n in lengths]),
         sinr_db=np.concatenate([10.0 * vlog10(np.maximum(s, 1e-300)) for s in sinr]),
         design=np.concatenate(design_of),
+        share=np.concatenate(share),
     )
-    return columns, dict(n_designs=n_designs, design_time_s=design_time, sinr=sinr)
+    return columns, dict(n_designs=n_designs, design_time_s=design_time, sinr=sinr, share=share)
+
+
+def group_counts(k: int) -> tuple[int, ...]:
+    """The group counts the ``"auto"`` grouping tries for k users: 1, 2, 4, ... below k, and k (FDMA)."""
+    counts, g = [], 1
+    while g < k:
+        counts.append(g)
+        g *= 2
+    return (*counts, k)
+
+
+def _groups_at(cell, dma, focus_r, focus_phi, lengths, power, noise, every: int, made: int, memo: dict) -> tuple:
+    """The groups serving the design made at TTI ``made``: those chosen at the latest grouping decision
+    (every ``every`` TTIs, from the UEs present then, at their foci then: :func:`choose_access` over
+    :func:`group_counts`), without the UEs that have left since."""
+    epoch = made // every
+    if epoch not in memo:
+        t = epoch * every
+        present = [u for u, n in enumerate(lengths) if t < n]
+        choice = choose_access(dma, [float(focus_r[u][t]) for u in present], [float(focus_phi[u][t]) for u in present],
+                               power, noise, beamformer=cell.beamformer, options=cell.beamformer_options,
+                               counts=group_counts(len(present)))
+        memo[epoch] = tuple(tuple(present[i] for i in g) for g in choice.groups)
+    kept = (tuple(u for u in g if made < lengths[u]) for g in memo[epoch])
+    return tuple(g for g in kept if g)

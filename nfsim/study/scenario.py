@@ -61,7 +61,8 @@ from .._validate import NfsimTypeError, NfsimValueError, short_repr
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
 FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "multi_bs", "none")
-CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span", "access", "beamformer", "beamformer_options", "precoder_latency")
+CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span", "access", "beamformer", "beamformer_options", "precoder_latency",
+             "groups", "regroup_interval")
 
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
