@@ -236,6 +236,23 @@ def test_the_safeguard_falls_back_to_fdma_where_one_design_cannot_serve():
     assert np.all(cols["share"] == 0.5)
 
 
+def test_users_meeting_between_two_groupings_are_served_alone():
+    from nfsim.sim.ldma import ldma_downlink
+    link = nfsim.LinkConfig(duration=0.1)
+    runs = _planted_runs([(45.0, 1.2), (20.0, 1.2)])
+    for key in ("r_m", "focus_r_m"):  # UE 1 moves onto UE 0's place at TTI 20, after the grouping of TTI 0
+        runs[1].tti_columns[key][20:] = 45.0
+    cell = CellConfig(link, users=2, access="ldma", groups="auto", regroup_interval=1.0)
+    cols, info = ldma_downlink(cell, runs, 40)
+    _, alone = ldma_downlink(CellConfig(link, users=1, access="ldma"), runs[:1], 40)
+    assert np.all(info["share"][0][:20] == info["share"][0][0])  # one grouping until TTI 20
+    for u in range(2):
+        assert np.all(info["share"][u][20:] == 0.5)
+        np.testing.assert_array_equal(info["sinr"][u][20:], alone["sinr"][0][20:])
+    with pytest.raises(ValueError, match="design of TTI 20 cannot serve UEs \\[0, 1\\]"):
+        ldma_downlink(CellConfig(link, users=2, access="ldma"), runs, 40)
+
+
 def test_the_safeguard_keeps_one_design_where_it_separates_the_users():
     from nfsim.sim.ldma import group_counts, ldma_downlink
     assert group_counts(1) == (1,) and group_counts(8) == (1, 2, 4, 8) and group_counts(10) == (1, 2, 4, 8, 10)

@@ -34,9 +34,13 @@ def test_the_published_csvs_give_the_readme_tables_line_for_line(name):
              "multi-user capacity": (RESULTS / "multi_user_capacity.csv", readme_tables.capacity_table),
              "multi-user per point": (RESULTS / "multi_user_aggregate.csv", readme_tables.per_point_table),
              "several-BS": (RESULTS / "multi_bs_aggregate.csv", readme_tables.multi_bs_table)}
-    path, make = paths[name]
     _, have = readme_tables.readme_table(README.read_text(), readme_tables.TABLES[name])
-    want = make(readme_tables.read_rows(path))
+    if name == "LDMA":  # three studies' aggregates
+        want = readme_tables.ldma_table(*(readme_tables.read_rows(RESULTS / f"ldma{part}_aggregate.csv")
+                                          for part in ("", "_safeguard", "_genie")))
+    else:
+        path, make = paths[name]
+        want = make(readme_tables.read_rows(path))
     assert len(want) > 2
     for i, (a, b) in enumerate(zip(have, want)):
         assert a == b, f"line {i} of the {name} table"
@@ -45,7 +49,7 @@ def test_the_published_csvs_give_the_readme_tables_line_for_line(name):
 
 def test_check_passes_on_the_readme_and_printing_gives_the_four_tables(capsys):
     assert readme_tables.main(["--check", str(README)]) == 0
-    assert "the 4 tables match" in capsys.readouterr().out
+    assert "the 5 tables match" in capsys.readouterr().out
     assert readme_tables.main([]) == 0
     out = capsys.readouterr().out
     assert all(start in out for start in readme_tables.TABLES.values())
@@ -55,7 +59,8 @@ def test_check_passes_on_the_readme_and_printing_gives_the_four_tables(capsys):
 def test_a_changed_value_makes_check_fail_naming_the_readme_line(tmp_path, capsys):
     # the published files under a study folder's own names, one value changed in each
     for name in ("trajectory_aware_aggregate.csv", "multi_user_aggregate.csv", "multi_user_capacity.csv",
-                 "multi_bs_aggregate.csv"):
+                 "multi_bs_aggregate.csv", "ldma_aggregate.csv", "ldma_safeguard_aggregate.csv",
+                 "ldma_genie_aggregate.csv"):
         shutil.copy(RESULTS / name, tmp_path / name)
     _edit(RESULTS / "trajectory_aware_aggregate.csv", tmp_path / "aggregate.csv",
           {"scheme": "predictive", "r0": "25", "speed": "10"}, "gain_p05", "0.9")
@@ -92,12 +97,26 @@ def test_a_changed_value_makes_check_fail_naming_the_readme_line(tmp_path, capsy
     assert f"README.md:{row_mbs}: several-BS table differs" in out
     assert out.count("table differs") == 1 and " / 25 % / " in out.split("CSV:")[1]
 
+    # the LDMA table: the safeguard's sum SE at one point
+    for part in ("", "_genie"):
+        shutil.copy(RESULTS / f"ldma{part}_aggregate.csv", tmp_path / f"l{part}.csv")
+    _edit(RESULTS / "ldma_safeguard_aggregate.csv", tmp_path / "l_safeguard.csv",
+          {"scheme": "adaptive", "r0": "45", "cell.users": "8", "cell.layout": "same"},
+          "mean_sum_spectral_efficiency", "99.04")
+    row_ldma = next(i for i, line in enumerate(lines) if line.startswith("| adaptive | stacked | 45 | ")) + 1
+    assert readme_tables.main(["--results", str(tmp_path), "--ldma", *(str(tmp_path / f"l{p}.csv") for p in
+                                                                       ("", "_safeguard", "_genie")),
+                               "--check", str(README)]) == 1
+    out = capsys.readouterr().out
+    assert f"README.md:{row_ldma}: LDMA table differs" in out
+    assert out.count("table differs") == 1 and " / 99.0 | " in out.split("CSV:")[1]
+
 
 def test_a_readme_without_the_tables_fails_the_check(tmp_path, capsys):
     readme = tmp_path / "README.md"
     readme.write_text("# nfsim\n")
     assert readme_tables.main(["--check", str(readme)]) == 1
-    assert capsys.readouterr().out.count(": no ") == 4
+    assert capsys.readouterr().out.count(": no ") == 5
     assert readme_tables.main(["--check", str(tmp_path / "missing.md")]) == 2
 
 

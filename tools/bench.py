@@ -324,8 +324,8 @@ def bench_cell(results, quick):
 
 def bench_ldma(results, quick):
     """An LDMA cell of 8 UEs (focused_zf) against the FDMA cell of the same UEs, per simulated UE-second
-    (target: within 3x), and each design's cost per recomputation (focused_zf; sum_rate capped at 200
-    iterations). Algorithm 2 at r0 = 5 and 15 m, 0.5 s, seeds 0-1; rounds of alternating order (1 quick),
+    (target: within 3x; ``safeguard_ratio_*``: with the fewer-users safeguard, not judged), and each
+    design's cost per recomputation (focused_zf; sum_rate capped at 200 iterations). Algorithm 2 at r0 = 5 and 15 m, 0.5 s, seeds 0-1; rounds of alternating order (1 quick),
     their median ratio judged; the design costs are the best of 5 on 8 users' estimates at 5 m."""
     try:
         from nfsim.sim import CellConfig, simulate_cell
@@ -338,13 +338,15 @@ def bench_ldma(results, quick):
     for r0 in (5.0, 15.0):
         link = nfsim.LinkConfig(r0=r0, duration=0.5)
         cells = {access: CellConfig(link, users=8, access=access) for access in ("fdma", "ldma")}
+        if "groups" in CellConfig.__dataclass_fields__:  # the fewer-users safeguard (not judged)
+            cells["ldma_auto"] = CellConfig(link, users=8, access="ldma", groups="auto")
         ue_s = sum(len(r.tti_columns["gain"]) for s in seeds for r in simulate_cell(cells["fdma"], seed=s).runs) * link.tti
         runs = {a: (lambda c=c: [simulate_cell(c, seed=s) for s in seeds]) for a, c in cells.items()}
         for fn in runs.values():
             fn()  # compiled and warm
         times = {a: [] for a in runs}
         for i in range(1 if quick else 3):
-            for a in (("fdma", "ldma") if i % 2 == 0 else ("ldma", "fdma")):
+            for a in (list(runs) if i % 2 == 0 else list(runs)[::-1]):
                 t0 = time.perf_counter()
                 runs[a]()
                 times[a].append(time.perf_counter() - t0)
@@ -352,6 +354,8 @@ def bench_ldma(results, quick):
         out[f"fdma_{key}"] = min(times["fdma"]) / ue_s
         out[f"ldma_{key}"] = min(times["ldma"]) / ue_s
         out[f"ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma"])]))
+        if "ldma_auto" in times:
+            out[f"safeguard_ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma_auto"])]))
         designs = sum(simulate_cell(cells["ldma"], seed=s).summary["n_designs"] for s in seeds)
         out[f"designs_per_ue_s_{key}"] = designs / ue_s
     dma = nfsim.DMA()

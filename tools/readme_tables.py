@@ -3,11 +3,13 @@
 
     python tools/readme_tables.py [--results docs/results] [--check README.md | --write README.md]
 
-Four tables: the trajectory-aware one (section "Trajectory-aware tracking", from
+Five tables: the trajectory-aware one (section "Trajectory-aware tracking", from
 ``trajectory_aware_aggregate.csv``), the multi-user capacity and per-point ones (section "Many
 users on one base station", from ``multi_user_capacity.csv`` and ``multi_user_aggregate.csv``) and
-the several-BS one (section "Several base stations", from ``multi_bs_aggregate.csv``).
-``--trajectory-aware``, ``--multi-user-aggregate``, ``--multi-user-capacity`` and ``--multi-bs`` take
+the several-BS one (section "Several base stations", from ``multi_bs_aggregate.csv``) and the LDMA
+one (section "Many users on one base station", from ``ldma_aggregate.csv``,
+``ldma_safeguard_aggregate.csv`` and ``ldma_genie_aggregate.csv``). ``--trajectory-aware``,
+``--multi-user-aggregate``, ``--multi-user-capacity``, ``--multi-bs`` and ``--ldma`` (three files) take
 other files, such as a finished study folder's ``aggregate.csv`` and ``capacity.csv``.
 
 The cells, per row of the trajectory-aware table (``predictive`` in bold): ``gain_p05`` (``%.3f``)
@@ -44,8 +46,11 @@ SCHEMES = ("adaptive", "predictive", "genie", "every_tti")
 TABLES = {"trajectory-aware": "| r0 [m] | speed [m/s] |",
           "multi-user capacity": "| scheme | r0 [m] | capacity",
           "multi-user per point": "| scheme, r0, scheduler |",
-          "several-BS": "| scheme | spacing [m] | speed [m/s] |"}
+          "several-BS": "| scheme | spacing [m] | speed [m/s] |",
+          "LDMA": "| scheme | users | r0 [m] | K = 2: FDMA / ZF / ZF+S |"}
 POLICIES = ("a3", "sensing", "genie")
+LDMA_K = ("2", "4", "8", "10")
+LAYOUT_NAMES = {"azimuth": "spread", "same": "stacked"}
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
@@ -192,6 +197,46 @@ def multi_bs_table(rows: list[dict[str, str]]) -> list[str]:
                    "SE [bit/s/Hz]: a3 / sensing / genie", "cell-edge SE: a3 / sensing / genie"], out)
 
 
+def ldma_table(rows: list[dict[str, str]], safeguard: list[dict[str, str]], genie: list[dict[str, str]]) -> list[str]:
+    """The LDMA table: mean sum SE of the cell by K, FDMA / one zero-forcing design (ZF) / zero forcing with
+    the fewer-users safeguard (ZF+S), the worst UE's SE at K = 8 and, from exact positions (the genie's
+    beams), ZF+S at K = 8: what tracking costs.
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``scenarios/ldma.toml``'s aggregate: ``scheme``, ``r0``, ``cell.users``, ``cell.layout``,
+        ``cell.access``, ``cell.beamformer``, ``mean_sum_spectral_efficiency``, ``mean_worst_spectral_efficiency``.
+    safeguard : list of dict
+        ``scenarios/ldma_safeguard.toml``'s: the same points, zero forcing with ``groups = "auto"``.
+    genie : list of dict
+        ``scenarios/ldma_genie.toml``'s: ``cell.access`` and ``cell.groups`` swept, scheme ``genie``.
+
+    Returns
+    -------
+    list of str
+        One row per (scheme, layout, r0) of ``rows``, in their order; sum SE ``%.1f``, worst UE ``%.2f``.
+    """
+    def point(r):
+        return (_g(r["r0"]), r["cell.users"], r["cell.layout"])
+
+    fdma = {(r["scheme"], *point(r)): r for r in rows if r["cell.access"] == "fdma"}
+    zf = {(r["scheme"], *point(r)): r for r in rows if r["cell.access"] == "ldma" and r["cell.beamformer"] == "focused_zf"}
+    sg = {(r["scheme"], *point(r)): r for r in safeguard}
+    exact = {point(r): r for r in genie if r["cell.access"] == "ldma" and r.get("cell.groups") == "auto"}
+    keys = list(dict.fromkeys((r["scheme"], r["cell.layout"], _g(r["r0"])) for r in rows))
+    out = []
+    for scheme, layout, r0 in keys:
+        def se(table, k, column="mean_sum_spectral_efficiency", fmt="{:.1f}", key=None):
+            return fmt.format(float(table[key or (scheme, r0, k, layout)][column]))
+
+        cells = [" / ".join(se(t, k) for t in (fdma, zf, sg)) for k in LDMA_K]
+        worst = " / ".join(se(t, "8", "mean_worst_spectral_efficiency", "{:.2f}") for t in (fdma, sg))
+        out.append([scheme, LAYOUT_NAMES.get(layout, layout), r0, *cells, worst, se(exact, "8", key=(r0, "8", layout))])
+    return _table(["scheme", "users", "r0 [m]", *(f"K = {k}: FDMA / ZF / ZF+S" for k in LDMA_K),
+                   "worst UE at K = 8: FDMA / ZF+S", "ZF+S at K = 8, exact positions"], out)
+
+
 def readme_table(text: str, start: str) -> tuple[int, list[str]] | None:
     """The first Markdown table of ``text`` whose header line starts with ``start``.
 
@@ -284,6 +329,8 @@ def main(argv=None) -> int:
     p.add_argument("--multi-user-aggregate", type=Path, help="default: RESULTS/multi_user_aggregate.csv")
     p.add_argument("--multi-user-capacity", type=Path, help="default: RESULTS/multi_user_capacity.csv")
     p.add_argument("--multi-bs", type=Path, help="default: RESULTS/multi_bs_aggregate.csv")
+    p.add_argument("--ldma", type=Path, nargs=3, metavar=("LDMA", "SAFEGUARD", "GENIE"),
+                   help="default: RESULTS/ldma_aggregate.csv, ldma_safeguard_aggregate.csv, ldma_genie_aggregate.csv")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--check", type=Path, metavar="README", help="compare with this README's tables instead")
     mode.add_argument("--write", type=Path, metavar="FILE", help="replace the tables this file holds, in place")
@@ -292,13 +339,15 @@ def main(argv=None) -> int:
              "multi-user capacity": args.multi_user_capacity or args.results / "multi_user_capacity.csv",
              "multi-user per point": args.multi_user_aggregate or args.results / "multi_user_aggregate.csv",
              "several-BS": args.multi_bs or args.results / "multi_bs_aggregate.csv"}
-    for path in [*paths.values(), *([args.check] if args.check else []), *([args.write] if args.write else [])]:
+    ldma = args.ldma or [args.results / f"ldma{part}_aggregate.csv" for part in ("", "_safeguard", "_genie")]
+    for path in [*paths.values(), *ldma, *([args.check] if args.check else []), *([args.write] if args.write else [])]:
         if not path.is_file():
             print(f"readme_tables: {path} does not exist", file=sys.stderr)
             return 2
     makers = {"trajectory-aware": trajectory_aware_table, "multi-user capacity": capacity_table,
               "multi-user per point": per_point_table, "several-BS": multi_bs_table}
     tables = {name: makers[name](read_rows(path)) for name, path in paths.items()}
+    tables["LDMA"] = ldma_table(*(read_rows(path) for path in ldma))
     if args.write is not None:
         text, missing = replace_tables(args.write.read_text(), tables)
         if len(missing) == len(tables):

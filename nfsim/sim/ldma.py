@@ -120,26 +120,35 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
     groupings: dict = {}
     for made, a, b in serving:
         present = tuple(u for u, n in enumerate(lengths) if made < n)
-        groups = (present,) if every == 0 else _groups_at(cell, dma, focus_r, focus_phi, lengths, power, noise,
-                                                          every, int(made), groupings)
-        jobs += [(made, a, b, members, 1.0 / len(groups)) for members in groups]
+        if every == 0:
+            jobs.append((made, a, b, present, 1.0, None))
+            continue
+        groups = _groups_at(cell, dma, focus_r, focus_phi, lengths, power, noise, every, int(made), groupings)
+        t0 = time.perf_counter()
+        designed = []
+        for members in groups:
+            try:
+                designed.append((members, _design(cell, dma, focus_r, focus_phi, members, made, power, noise)))
+            except NfsimValueError:  # zero forcing on UEs whose estimates met since the grouping: each alone
+                designed += [((u,), _design(cell, dma, focus_r, focus_phi, (u,), made, power, noise)) for u in members]
+        design_time += time.perf_counter() - t0
+        jobs += [(made, a, b, members, 1.0 / len(designed), bf) for members, bf in designed]
     for first in range(0, len(jobs), _DESIGNS):
         group = jobs[first:first + _DESIGNS]
         c_re, c_im = np.empty((len(group), nm, ne)), np.empty((len(group), nm, ne))
         v_re, v_im = np.zeros((len(group), nm, k_max)), np.zeros((len(group), nm, k_max))
         rows = []  # (user, a, stop, stream) of every design of the group, in design order
         offsets = np.zeros(len(group) + 1, dtype=np.int64)
-        for g, (made, a, b, users, part) in enumerate(group):
+        for g, (made, a, b, users, part, bf) in enumerate(group):
             users = list(users)
-            t0 = time.perf_counter()
-            try:
-                bf = design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
-                                       [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
-                                       options=cell.beamformer_options)
-            except NfsimValueError as exc:  # e.g. zero forcing on two UEs whose beams focus at one point
-                raise NfsimValueError(f"access 'ldma': the {cell.beamformer!r} design of TTI {int(made)} cannot "
-                                      f"serve UEs {users} at their estimates: {exc}") from None
-            design_time += time.perf_counter() - t0
+            if bf is None:
+                t0 = time.perf_counter()
+                try:
+                    bf = _design(cell, dma, focus_r, focus_phi, users, made, power, noise)
+                except NfsimValueError as exc:  # e.g. zero forcing on two UEs whose beams focus at one point
+                    raise NfsimValueError(f"access 'ldma': the {cell.beamformer!r} design of TTI {int(made)} cannot "
+                                          f"serve UEs {users} at their estimates: {exc}") from None
+                design_time += time.perf_counter() - t0
             c_re[g], c_im[g] = element_coefficients(dma, bf)
             v_re[g, :, :len(users)] = bf.precoder.real
             v_im[g, :, :len(users)] = bf.precoder.imag
@@ -172,6 +181,13 @@ def ldma_downlink(cell, runs, n_tti: int) -> tuple[dict, dict]:
         share=np.concatenate(share),
     )
     return columns, dict(n_designs=n_designs, design_time_s=design_time, sinr=sinr, share=share)
+
+
+def _design(cell, dma, focus_r, focus_phi, users, made, power: float, noise: float):
+    """The cell's design for ``users`` from their foci at TTI ``made``."""
+    return design_beamformer(cell.beamformer, dma, [float(focus_r[u][made]) for u in users],
+                             [float(focus_phi[u][made]) for u in users], power=power, noise=noise,
+                             options=cell.beamformer_options)
 
 
 def group_counts(k: int) -> tuple[int, ...]:
