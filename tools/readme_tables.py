@@ -215,7 +215,8 @@ def ldma_table(rows: list[dict[str, str]], safeguard: list[dict[str, str]], geni
     Returns
     -------
     list of str
-        One row per (scheme, layout, r0) of ``rows``, in their order; sum SE ``%.1f``, worst UE ``%.2f``.
+        One row per (scheme, layout, r0), the schemes in the rows' order and within one the points in
+        theirs; sum SE ``%.1f``, worst UE ``%.2f``.
     """
     def point(r):
         return (_g(r["r0"]), r["cell.users"], r["cell.layout"])
@@ -225,6 +226,8 @@ def ldma_table(rows: list[dict[str, str]], safeguard: list[dict[str, str]], geni
     sg = {(r["scheme"], *point(r)): r for r in safeguard}
     exact = {point(r): r for r in genie if r["cell.access"] == "ldma" and r.get("cell.groups") == "auto"}
     keys = list(dict.fromkeys((r["scheme"], r["cell.layout"], _g(r["r0"])) for r in rows))
+    schemes = list(dict.fromkeys(k[0] for k in keys))
+    keys.sort(key=lambda k: schemes.index(k[0]))  # stable: each scheme's points keep their order
     out = []
     for scheme, layout, r0 in keys:
         def se(table, k, column="mean_sum_spectral_efficiency", fmt="{:.1f}", key=None):
