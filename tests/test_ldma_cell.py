@@ -152,6 +152,12 @@ def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path,
     assert "'--access' is a cell's" in capsys.readouterr().err
     assert main(["simulate", "--users", "2", "--groups", "auto"]) != 0
     assert "'groups' time-shares LDMA designs (access 'ldma')" in capsys.readouterr().err
+    assert main(["simulate", "--sites", "2", "--groups", "auto"]) != 0
+    assert "'--groups' is a cell's" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="'counts' must hold at least one number of groups"):
+        nfsim.choose_access(nfsim.DMA(), [5.0, 6.0], [1.0, 2.0], P_DL, NOISE, counts=[])
+    with pytest.raises(ValueError, match="'counts' must be <= 2"):
+        nfsim.choose_access(nfsim.DMA(), [5.0, 6.0], [1.0, 2.0], P_DL, NOISE, counts=[3])
     with pytest.raises(TypeError, match="unknown LinkConfig field .access."):
         nfsim.LinkConfig.from_dict({"access": "ldma"})
     from nfsim.study.scenario import ScenarioError, load_scenario

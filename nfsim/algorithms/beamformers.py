@@ -1097,6 +1097,8 @@ def choose_access(dma: DMA, r_hat, phi_hat, power: float, noise: float, *, beamf
         counts = range(1, max_groups + 1)
     else:
         counts = sorted({check_int("counts", g, ge=1, le=max_groups) for g in counts})
+        if not counts:
+            raise NfsimValueError("'counts' must hold at least one number of groups (got none)")
     candidates, best = [], None
     for n_groups in counts:
         if -(-k // n_groups) > dma.n_microstrips:  # a group would exceed N_m users

@@ -134,9 +134,10 @@ def _simulate(args) -> int:
     if args.sites is not None:
         if args.users != 1:
             raise NfsimValueError(f"'--users' must be 1 with '--sites' (one UE crosses the sites; got {args.users})")
-        if args.access != "fdma":
-            raise NfsimValueError(f"'--access' is a cell's (with '--users'); with '--sites' one UE crosses the sites "
-                                  f"(got {args.access!r})")
+        for name, value, default in (("--access", args.access, "fdma"), ("--groups", args.groups, "one")):
+            if value != default:
+                raise NfsimValueError(f"'{name}' is a cell's (with '--users'); with '--sites' one UE crosses the sites "
+                                      f"(got {value!r})")
         if args.handover not in handover_names():
             raise NfsimValueError(f"'--handover' must be one of {', '.join(handover_names())} (got {args.handover!r})")
         if args.sites < 1:
