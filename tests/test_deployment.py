@@ -164,9 +164,14 @@ def test_the_link_budget_is_polar_serves_and_snr_bit_for_bit():
     pr, pphi = dep.polar(x, y)
     assert r.shape == served.shape == (3, 2, 40) and 0 < served.sum() < served.size
     assert np.array_equal(r, pr) and np.array_equal(phi, pphi) and np.array_equal(served, dep.serves(x, y))
+    from nfsim.physics import optimal_gain
+    from nfsim.physics.fmath import vlog10
+    from nfsim.physics.link import snr_db
     for i, site in enumerate(dep.sites):  # each site's budget where it serves, from its own polar view
-        one = Deployment((site,), max_range=250.0).snr_db(x, y, tx_power_dbm=10.0, noise_dbm=-90.0)[0]
-        assert np.array_equal(snr[i], one)
+        dma = site.dma
+        budget = (snr_db(dma, dma.r0_from_r(site.polar(x, y)[0]), tx_power_dbm=10.0, noise_dbm=-90.0)
+                  + 10 * float(vlog10(optimal_gain(dma))))
+        assert np.array_equal(snr[i][served[i]], budget[served[i]])
     assert np.all(np.isneginf(snr[~served])) and np.all(np.isfinite(snr[served]))
 
 
