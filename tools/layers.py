@@ -6,7 +6,7 @@
 Rules, each a contract a test plants a violation of (tests/test_layers.py):
 
 1. **Layers.** Every module belongs to a layer; a layer imports only the layers listed in
-   :data:`ALLOWED` (the package root ``nfsim/__init__.py`` and the shared ``_validate``/``_numba_env``/``_kernel_cache``
+   :data:`ALLOWED` (the package root ``nfsim/__init__.py`` and the shared ``_validate``/``_numba_env``/``_kernel_cache``/``_fastinit``
    modules are open to all). Lazy imports inside functions count too.
 2. **Heavy packages** (simpy, pandas, dask, rerun, matplotlib...) are imported only by the
    layers of :data:`HEAVY`.
@@ -42,7 +42,7 @@ ALLOWED = {
     "study": {"physics", "algorithms", "sim", "recording"},
     "cli": {"physics", "algorithms", "sim", "recording", "report", "study", "viewer"},
 }
-SHARED = {"_validate", "_numba_env", "_kernel_cache", "validation"}  # shared modules, open to every layer
+SHARED = {"_validate", "_numba_env", "_kernel_cache", "_fastinit", "validation"}  # shared modules, open to every layer
 # third-party package -> the layers that may import it
 HEAVY = {
     "simpy": {"sim", "study", "cli"},

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..._fastinit import fast_init
 from ..._validate import check_choice, check_fraction, check_int, check_real, check_scalar
 from ...physics import DMA, ANGULAR, CoherencePlan, check_dma
 from ...physics.fmath import cos as _cos, expm1 as _expm1, hypot as _hypot, log as _log, pow as _pow, sin as _sin, vpow as _vpow
@@ -168,6 +169,7 @@ class Alg2Params:
             set_(self, name, check_scalar(name, getattr(self, name), **bounds))
 
 
+@fast_init
 @dataclass(frozen=True)
 class TrackerState:
     """What an Algorithm 2 tracker knows after an estimation slot (its policy's state).

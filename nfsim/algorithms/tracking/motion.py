@@ -36,6 +36,7 @@ import numpy as np
 
 from ...physics.fmath import exp as _exp
 
+from ..._fastinit import fast_init
 from ..._validate import NfsimValueError, check_choice, check_scalar
 
 __all__ = ["ConstantVelocity", "Singer", "IMM", "FilterState", "MOTION_MODELS", "MODE_CHAINS", "discretise",
@@ -286,6 +287,7 @@ def combine_modes(means, covs, probs):  # pragma: no cover - compiled
     return mean, cov
 
 
+@fast_init
 @dataclass(frozen=True, eq=False)
 class FilterState:
     """The IMM's estimate at TTI ``tti``: per mode the mean (k, d) and covariance (k, d, d), and the mode probabilities (k,)."""

@@ -53,6 +53,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..._fastinit import fast_init
 from ..._validate import NfsimValueError, check_enumerated, check_int, check_scalar
 from ...physics import DMA, array_centre_height, direction_cosines
 from ...physics.far_field import plane_point_trusted
@@ -355,6 +356,7 @@ def quantisation_gain(dma: DMA, params: NRParams | None = None) -> float:
     return _refined_gain(dma, cb, rows, cols)
 
 
+@fast_init
 @dataclass(frozen=True)
 class NRState:
     """The NR BS's view: the next SSB occasion (TTI), the latest SSB report (best beam, RSRPs), the serving

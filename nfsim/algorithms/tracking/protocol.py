@@ -31,6 +31,7 @@ from typing import Protocol, runtime_checkable
 import numba
 import numpy as np
 
+from ..._fastinit import fast_init
 from ..._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar, short_repr
 from ...physics.fmath import atan2 as _atan2, hypot as _hypot
 
@@ -42,6 +43,7 @@ SWEEP_KINDS = ("ssb", "csi_rs", "recovery")
 NEVER = 2**62  # an interval that never comes due (e.g. T_c infinite)
 
 
+@fast_init
 @dataclass(frozen=True)
 class Fix:
     """An exactly known position (r [m], phi [rad]) at TTI ``tti``."""
@@ -51,6 +53,7 @@ class Fix:
     tti: int
 
 
+@fast_init
 @dataclass(frozen=True)
 class TrackFix(Fix):
     """A fix that arrives with the track it ends (a handover from another BS): the sender's estimate of the
@@ -63,6 +66,7 @@ class TrackFix(Fix):
     cov: tuple = ()
 
 
+@fast_init
 @dataclass(frozen=True, eq=False)
 class Estimate:
     """The outcome of one burst's sweep, as the policy sees it.
@@ -81,6 +85,7 @@ class Estimate:
     rsrp: object = None
 
 
+@fast_init
 @dataclass(frozen=True)
 class SearchPlan:
     """Where the next burst searches: the circle C(p_hat, radius) and the grid that samples it.
@@ -193,6 +198,7 @@ class BeamSchedule:
         return np.zeros(0, dtype=np.int64)
 
 
+@fast_init
 @dataclass(frozen=True)
 class FixedFocus(BeamSchedule):
     """One focus (r, phi) until the next decision: the beam of Algorithm 2 and its benchmarks."""
@@ -220,6 +226,7 @@ class FollowTruth(BeamSchedule):
         return np.asarray(r, dtype=float).copy(), np.asarray(phi, dtype=float).copy()
 
 
+@fast_init
 @dataclass(frozen=True)
 class PlaneWave(BeamSchedule):
     """A far-field (plane-wave) beam towards the direction cosines (u_x, u_z) until the next decision.
@@ -257,6 +264,7 @@ class PlaneWave(BeamSchedule):
         return np.full(n, np.nan), np.full(n, np.nan)
 
 
+@fast_init
 @dataclass(frozen=True)
 class LinearFocus(BeamSchedule):
     """A beam steered along a straight track in the UE plane, refocused every ``every`` TTIs.
@@ -332,6 +340,7 @@ def _plain_report(report: dict) -> bool:
     return True
 
 
+@fast_init
 @dataclass(frozen=True)
 class Decision:
     """What a policy decides after a slot (or at the start).
