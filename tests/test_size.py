@@ -83,3 +83,21 @@ def test_a_study_whose_workers_do_not_fit_together_is_refused_before_any_work(tm
     with pytest.raises(StudyError, match="4 workers running one run each need up to"):
         run_study(scenario, tmp_path / "o", workers=4, progress=False)
     assert not (tmp_path / "o").exists()
+
+
+def test_the_slot_log_keeps_each_reported_value_in_its_row_and_column():
+    import numpy as np
+
+    from nfsim.sim.slot_log import SlotLog
+
+    log = SlotLog()
+    reports = [{"t_c_s": 0.5, "nis": 1.0}, None, {"miss": 1.0, "nis": 2.0}, {"t_c_s": 0.25, "nis": 3.0}, {}]
+    for j, report in enumerate(reports):
+        log.append(tti=j, trigger="scheduled", applied=j, due=j, los=True, estimate=(1.0, 2.0, 0.1, 1e-3, 5.0, 1.0),
+                   grid=(2, 10, 200), report=report, interval=3, plan=None)
+    out, extra = log.columns()
+    np.testing.assert_array_equal(out["t_c_s"], [0.5, np.nan, np.nan, 0.25, np.nan])
+    assert np.all(np.isnan(out["u_hat_mps"])) and list(extra) == ["nis", "miss"]  # the order names first appear
+    np.testing.assert_array_equal(extra["nis"], [1.0, np.nan, 2.0, 3.0, np.nan])
+    np.testing.assert_array_equal(extra["miss"], [np.nan, np.nan, 1.0, np.nan, np.nan])
+    assert out["r_hat_m"].tolist() == [1.0] * 5 and out["interval_ttis"].tolist() == [3] * 5
