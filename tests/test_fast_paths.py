@@ -407,6 +407,41 @@ def test_gains_into_slices_is_gains_and_the_ue_look_ahead_fills_only_what_it_has
         assert one.gain_at(v + 3) == 7.0
 
 
+def test_the_watchers_compiled_look_is_the_gains_then_the_first_below_for_every_built_in_beam():
+    import simpy
+
+    from nfsim.algorithms.tracking import FixedFocus, LinearFocus, PlaneWave
+    from nfsim.sim.ue import UE
+
+    dma = nfsim.DMA()
+    rng = np.random.default_rng(11)
+    n = 400
+    r = 12.0 + 0.3 * rng.standard_normal(n)
+    phi = 1.1 + 0.01 * rng.standard_normal(n)
+    moving = LinearFocus(0, 12.0 * np.cos(1.1), 12.0 * np.sin(1.1), 0.5, -0.2, 1e-3, 3)
+    for beam in (FixedFocus(12.0, 1.1), PlaneWave(0.35, -0.05), moving):
+        k = np.arange(n)
+        if isinstance(beam, LinearFocus):
+            fr, fp = beam.focus_at(k)
+            ref = nfsim.MovingBeamGain(dma).gains(r, phi, fr, fp)
+        elif isinstance(beam, PlaneWave):
+            ref = nfsim.physics.FarFieldGain(dma, beam.ux, beam.uz).gains(r, phi)
+        else:
+            ref = nfsim.BeamGain(dma, beam.r, beam.phi).gains(r, phi)
+        ue = UE(simpy.Environment(), 0, dma, r, phi, outage_gain=0.5, request_delay_ttis=1)
+        ue.serve(0, beam)
+        ue._gain[50:80], ue._gain_seg[50:80] = 5.0, 0  # seen with this beam: kept
+        ue._gain_seg[200:210] = 3  # seen with another beam: evaluated again
+        assert ue._fill(0, 20, 300, chunk=64) == -1
+        np.testing.assert_array_equal(ue._gain[20:50], ref[20:50])  # bit for bit, in chunks or not
+        np.testing.assert_array_equal(ue._gain[80:300], ref[80:300])
+        assert np.all(ue._gain[50:80] == 5.0) and np.all(ue._gain_seg[20:300] == 0) and np.all(np.isnan(ue._gain[300:]))
+        thr = float(np.sort(ref[300:])[3])
+        assert ue._fill(0, 300, n, thr, chunk=32) == 300 + int(np.flatnonzero(ref[300:] < thr)[0])
+        ue._gain[399], ue._gain_seg[399] = np.nan, 0  # NaN is not below a threshold (as numpy's comparison)
+        assert ue._fill(0, 399, n, 2.0) == -1 and ue._fill(0, 398, n, 2.0) == 398
+
+
 def test_prefetched_streams_serve_the_generators_own_numbers_in_order():
     from nfsim.sim.streams import Prefetched
 

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import nfsim
 
@@ -27,7 +28,7 @@ def test_the_recording_replays_to_the_run_and_counts_one_sweep_per_slot():
     assert slots > 5 and len(sweeps) == slots and all(c[0] == "slot" for c in sweeps)
     gains = [c for c in recorder.calls if c[0] == "gain"]
     # the beam's plan (its focus's cos and cycles) and its gains
-    assert gains and {c[1].py_func.__name__ for c in gains} <= {"gains_kernel", "focus_cycles", "cos"}
+    assert gains and {c[1].py_func.__name__ for c in gains} <= {"gains_kernel", "watch_kernel", "focus_cycles", "cos"}
     for tag, dispatcher, args, result in recorder.calls:
         again = slot_floor._copy(args)
         got = dispatcher(*again)
@@ -51,6 +52,29 @@ def test_measure_reports_a_floor_below_the_slot_and_the_gains_apart():
     m = slot_floor.measure(nfsim.LinkConfig(scheme="fixed", r0=25.0, duration=0.1, **slot_floor.FIXED), [0], repeats=1)
     assert m["slots"] > 3 and 0 < m["slot_floor_us"] < m["slot_us"] and m["gain_kernels_s"] > 0
     assert m["compiled_calls_per_slot"] >= 3  # grid, burst, sweep (and the policy's closed form)
+
+
+def test_measure_pairs_each_round_and_takes_the_median_of_their_ratios(monkeypatch):
+    # planted rounds: each round's event loop and replay are one pair (a host whose speed jumps between rounds
+    # changes both), the ratio is the median of the pairs' ratios, not the best slot over the best floor
+    loops = iter([4e-3, 9e-3, 2e-3, 6e-3, 3e-3])
+    floors = iter([2e-3, 3e-3, 1e-3, 2e-3, 1.5e-3])  # ratios 2, 3, 2, 3, 2: the median 2; best over best 1.5
+
+    class Clock:
+        def __enter__(self):
+            self.seconds = next(loops)
+            return self
+
+        def __exit__(self, *exc):
+            return None
+
+    real = slot_floor.EventLoopClock
+    monkeypatch.setattr(slot_floor, "replay_seconds", lambda calls, repeats=3: {"slot": next(floors), "gain": 0.0})
+    monkeypatch.setattr(slot_floor, "EventLoopClock", lambda recorder=None: real(recorder) if recorder else Clock())
+    m = slot_floor.measure(nfsim.LinkConfig(scheme="fixed", r0=25.0, duration=0.05, **slot_floor.FIXED), [0],
+                           repeats=5)
+    assert m["rounds"] == [2.0, 3.0, 2.0, 3.0, 2.0] and m["ratio"] == pytest.approx(2.0, rel=1e-12)
+    assert m["slot_us"] == pytest.approx(4e-3 / m["slots"] * 1e6) and m["slot_floor_us"] == pytest.approx(2e-3 / m["slots"] * 1e6)
 
 
 def test_a_slot_is_judged_only_where_the_gains_are_not_most_of_the_event_loop():
@@ -79,7 +103,7 @@ def test_the_recording_keeps_the_ue_methods_keywords():
     assert runs[0].slot_columns["trigger"].size > 1 and clock.seconds > 0
     assert any(c[0] == "gain" for c in recorder.calls)
     # the beam's per-TTI gains are all tagged as gains, wherever the UE reads them (UE.gain_at's one-TTI reads too)
-    assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ == "gains_kernel")
+    assert all(c[0] == "gain" for c in recorder.calls if c[1].py_func.__name__ in ("gains_kernel", "watch_kernel"))
 
 
 def test_a_kernel_compiled_while_recording_compiles_and_works_after():

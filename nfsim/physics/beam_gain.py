@@ -35,7 +35,7 @@ from numba.extending import intrinsic
 from .fmath import cos as _cos, fma
 from .phasor import cis2pi, reduce_cycles
 
-__all__ = ["BeamGain", "MovingBeamGain", "BACKENDS", "GainArrays", "gain_arrays", "gains_kernel", "bank_kernel",
+__all__ = ["BeamGain", "MovingBeamGain", "BACKENDS", "GainArrays", "gain_arrays", "gains_kernel", "watch_kernel", "bank_kernel",
            "bank_rsrp_kernel", "rsrp_kernel",
            "focus_cycles", "plane_beam"]
 
@@ -420,6 +420,53 @@ def gain_arrays(dma: DMA) -> GainArrays:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def watch_kernel(r, phi, a, e, r_hat, phi_hat, beam, moving, inv_lam2, xs, xx, hh, w, norm, gain, stamp, v,
+                 threshold):  # pragma: no cover - compiled
+    """A watcher's look at TTIs [a, e) of one beam (segment ``v``): the gains not yet stamped ``v`` (those
+    of :func:`gains_kernel`, each position's value independent of the others), stamped; then the first
+    TTI in [a, e) whose gain is below ``threshold`` (NaN is not), or -1.
+
+    ``r``, ``phi``, ``gain`` and ``stamp`` are the whole track's arrays; ``r_hat``, ``phi_hat`` the foci
+    of TTIs a..e-1 (``moving``; otherwise unused).
+    """
+    fresh = 0
+    for k in range(a, e):
+        if stamp[k] != v:
+            fresh += 1
+    if fresh == e - a:
+        rs, ps = r[a:e], phi[a:e]
+        if moving:
+            gains_kernel(rs, ps, r_hat, phi_hat, beam, True, inv_lam2, xs, xx, hh, w, norm, gain[a:e])
+        else:
+            gains_kernel(rs, ps, rs, ps, beam, False, inv_lam2, xs, xx, hh, w, norm, gain[a:e])
+        for k in range(a, e):
+            stamp[k] = v
+    elif fresh > 0:  # part of the span was evaluated with this beam (an earlier, shorter look)
+        idx = np.empty(fresh, dtype=np.int64)
+        rs, ps, rh, ph = np.empty(fresh), np.empty(fresh), np.empty(fresh), np.empty(fresh)
+        j = 0
+        for k in range(a, e):
+            if stamp[k] != v:
+                idx[j], rs[j], ps[j] = k, r[k], phi[k]
+                if moving:
+                    rh[j], ph[j] = r_hat[k - a], phi_hat[k - a]
+                j += 1
+        out = np.empty(fresh)
+        if moving:
+            gains_kernel(rs, ps, rh, ph, beam, True, inv_lam2, xs, xx, hh, w, norm, out)
+        else:
+            gains_kernel(rs, ps, rs, ps, beam, False, inv_lam2, xs, xx, hh, w, norm, out)
+        for j in range(fresh):
+            gain[idx[j]] = out[j]
+            stamp[idx[j]] = v
+    if threshold > -math.inf:
+        for k in range(a, e):
+            if gain[k] < threshold:
+                return k
+    return -1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def plane_beam(ux, uz, xl, zl, out):  # pragma: no cover - compiled by numba
     """out[i] = -(u_x x_i + u_z z_i) (``x_i``, ``z_i`` in wavelengths): a plane wave's beam for :func:`gains_kernel`,
     by :func:`bank_kernel`'s arithmetic."""
@@ -495,6 +542,14 @@ class BeamGain:
         (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
         gains_kernel(r, phi, r, phi, self._beam_cycles, False, self._inv_lam2, self._xs, self._xx, self._hh,
                      self._w64, self._norm, out)
+
+    def watch_into(self, r: np.ndarray, phi: np.ndarray, a: int, e: int, gain: np.ndarray, stamp: np.ndarray,
+                   version: int, threshold: float) -> int:
+        """A watcher's span [a, e) of a track (:func:`watch_kernel`): the gains not yet stamped ``version``
+        written into ``gain`` and stamped, then the first TTI below ``threshold`` (-1 for none). Trusted
+        inputs: the track's float64 arrays r, phi, gain and its int64 ``stamp``, 0 <= a < e <= their length."""
+        return watch_kernel(r, phi, a, e, _NO_BEAM, _NO_BEAM, self._beam_cycles, False, self._inv_lam2, self._xs,
+                            self._xx, self._hh, self._w64, self._norm, gain, stamp, version, threshold)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at the positions (r, phi) (validated, broadcast together), in [0, 1]."""
@@ -592,6 +647,13 @@ class MovingBeamGain:
         :class:`~nfsim.algorithms.tracking.protocol.LinearFocus`, whose foci are so by construction)."""
         gains_kernel(r, phi, r_hat, phi_hat, _NO_BEAM, True, self._inv_lam2, self._xs, self._xx, self._hh,
                      self._w64, self._norm, out)
+
+    def watch_into(self, r: np.ndarray, phi: np.ndarray, a: int, e: int, r_hat: np.ndarray, phi_hat: np.ndarray,
+                   gain: np.ndarray, stamp: np.ndarray, version: int, threshold: float) -> int:
+        """:meth:`BeamGain.watch_into` of this moving beam, its foci ``r_hat``, ``phi_hat`` those of TTIs
+        a..e-1 (C-contiguous float64, finite with r_hat > 0, as :meth:`gains_into` trusts them)."""
+        return watch_kernel(r, phi, a, e, r_hat, phi_hat, _NO_BEAM, True, self._inv_lam2, self._xs, self._xx,
+                            self._hh, self._w64, self._norm, gain, stamp, version, threshold)
 
     def __call__(self, r, phi, r_hat, phi_hat) -> np.ndarray:
         """Relative gains of each position against its own focus (validated, broadcast together), in [0, 1]."""

@@ -25,7 +25,8 @@ import math
 import numpy as np
 
 from .._validate import NfsimValueError, check_real
-from .beam_gain import bank_kernel, bank_rsrp_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam
+from .beam_gain import (bank_kernel, bank_rsrp_kernel, best_plane_kernel, gain_arrays, gains_kernel, plane_beam,
+                        watch_kernel)
 from .channel import element_distances
 from .dma import DMA, check_dma
 from .fmath import acos as _acos, vacos, vcos
@@ -189,6 +190,9 @@ def _plane_constants(dma: DMA, active) -> tuple:
     return c
 
 
+_NO_FOCUS = np.empty(0)  # a plane wave has no foci: watch_kernel's unused arguments
+
+
 class FarFieldGain:
     """The relative gain of one plane-wave beam at many UE positions: a compiled plan (``far_field_gain``'s fast path).
 
@@ -233,6 +237,13 @@ class FarFieldGain:
         (e.g. slices of a track and of the simulator's gain cache; no copies, no checks)."""
         a = self._arrays
         gains_kernel(r, phi, r, phi, self._beam, False, a.inv_lam2, a.xs, a.xx, a.hh, self._w, self._norm, out)
+
+    def watch_into(self, r: np.ndarray, phi: np.ndarray, a: int, e: int, gain: np.ndarray, stamp: np.ndarray,
+                   version: int, threshold: float) -> int:
+        """:meth:`nfsim.physics.BeamGain.watch_into` of this plane-wave beam (:func:`watch_kernel`)."""
+        c = self._arrays
+        return watch_kernel(r, phi, a, e, _NO_FOCUS, _NO_FOCUS, self._beam, False, c.inv_lam2, c.xs, c.xx, c.hh, self._w,
+                            self._norm, gain, stamp, version, threshold)
 
     def __call__(self, r, phi) -> np.ndarray:
         """Relative gains at (r, phi) (validated, broadcast together)."""

@@ -34,6 +34,7 @@ __all__ = ["UE", "Request"]
 
 # TTIs whose gains the watcher evaluates per vectorised call while it looks for an outage.
 _WATCH_CHUNK = 2048
+_PLANS_KEPT = 32  # beam plans a UE keeps (a fixed focus's is ~16 kB with 2000 elements)
 
 
 @dataclass
@@ -83,7 +84,8 @@ class UE:
         self.requests: list[Request] = []
         self.tracker = None  # the BS's tracker serving this UE (set by the BaseStation)
         self.recovering = False  # NR: a beam failure was declared and its recovery has not completed
-        self._plan = None
+        self._plan = None  # (segment, its plan)
+        self._plans: dict = {}  # the plans of recent fixed-focus and plane-wave beams, by value (_keep)
         self._moving = None
 
     # -- notifications ---------------------------------------------------------------------
@@ -136,18 +138,33 @@ class UE:
                                   np.ascontiguousarray(phi_hat, dtype=float))
 
     def _fixed_plan(self, v: int) -> BeamGain:
-        """Segment v's plan (a FixedFocus beam), one per segment (FixedFocus checked its focus)."""
+        """Segment v's plan (a FixedFocus beam; FixedFocus checked its focus)."""
         if self._plan is None or self._plan[0] != v:
             beam = self.seg_beam[v]
-            self._plan = (v, BeamGain.trusted(self.dma, beam.r, beam.phi))
+            plan = self._plans.get(beam) if type(beam) is FixedFocus else None
+            if plan is None:
+                plan = self._keep(beam, BeamGain.trusted(self.dma, beam.r, beam.phi))
+            self._plan = (v, plan)
         return self._plan[1]
 
     def _plane_plan(self, v: int) -> FarFieldGain:
-        """Segment v's plan (a PlaneWave beam), one per segment."""
+        """Segment v's plan (a PlaneWave beam; PlaneWave checked its direction)."""
         if self._plan is None or self._plan[0] != v:
             beam = self.seg_beam[v]
-            self._plan = (v, FarFieldGain.trusted(self.dma, beam.ux, beam.uz, beam.active))  # PlaneWave checked it
+            plan = self._plans.get(beam) if type(beam) is PlaneWave else None
+            if plan is None:
+                plan = self._keep(beam, FarFieldGain.trusted(self.dma, beam.ux, beam.uz, beam.active))
+            self._plan = (v, plan)
         return self._plan[1]
+
+    def _keep(self, beam, plan):
+        """Remember a built-in beam's plan by its value: a codebook's beams (NR) serve again and again, and the
+        watcher and the closing fill alternate between segments (the same plan, the same numbers)."""
+        if type(beam) is FixedFocus or type(beam) is PlaneWave:
+            if len(self._plans) >= _PLANS_KEPT:
+                self._plans.clear()
+            self._plans[beam] = plan
+        return plan
 
     def _write(self, v: int, a: int, e: int) -> None:
         """Segment v's gains over [a, e) into the cache: a fixed or a plane-wave beam's kernel writing into
@@ -179,6 +196,24 @@ class UE:
             if stamp[a] != v:
                 self._write(v, a, b)
             return a if gain[a] < threshold else -1
+        beam = self.seg_beam[v]
+        kind = type(beam)
+        if kind is FixedFocus or kind is PlaneWave or kind is LinearFocus:
+            # the built-in beams: one compiled call a chunk evaluates what is new, stamps it and scans it
+            plan = self._fixed_plan(v) if kind is FixedFocus else self._plane_plan(v) if kind is PlaneWave else None
+            if plan is None and self._moving is None:
+                self._moving = MovingBeamGain(self.dma)
+            while a < b:
+                e = min(b, a + chunk)
+                if plan is None:
+                    r_hat, phi_hat = beam.focus_at(np.arange(a, e))
+                    k = self._moving.watch_into(self.r, self.phi, a, e, r_hat, phi_hat, gain, stamp, v, threshold)
+                else:
+                    k = plan.watch_into(self.r, self.phi, a, e, gain, stamp, v, threshold)
+                if k >= 0:
+                    return k
+                a = e
+            return -1
         while a < b:
             e = min(b, a + chunk)
             seen = stamp[a:e] == v
