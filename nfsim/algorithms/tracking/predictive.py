@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..._fastinit import fast_init
 from ..._validate import NfsimValueError, check_choice, check_int, check_scalar
 from ...physics import CoherencePlan, check_dma, cos_step, focus_limit_range
 from ...physics.closed_forms import coherence_closed, depth_closed_form, depth_pair, width_closed, width_closed_form
@@ -134,6 +135,7 @@ class PredictiveParams:
             raise NfsimValueError(f"'refine_estimates' must be True or False (got {self.refine_estimates!r})")
 
 
+@fast_init
 @dataclass(frozen=True, eq=False)
 class PredictiveState:
     """The tracker's state: the filter, the TTI of its last measurement, consecutive misses/outages, counts."""
@@ -344,10 +346,21 @@ def _update_cv(means, covs, probs, q, pi1, evals, evecs, tti, r, phi, range_regi
     z[0], z[1] = r * _cos(phi), r * _sin(phi)
     m2, c2, p2, nis = imm_update(means, covs, probs, pi1, z, r_cov)
     n_due = _first_due_cv(m2, c2, p2, q, tti, evals, evecs, r_lim, step, k_sigma, ladder)
-    mean, cov = combine_modes(m2, c2, p2)
-    # the beam (PredictivePolicy._beam)
-    if n_beam > 0:
-        bm, bc, bp = _carried_cv(m2, c2, p2, q, evals, evecs, n_beam * tti)
+    mean, cov, x, y, vx, vy, every, sigma, mode, speed, ok = _decision_cv(
+        m2, c2, p2, q, evals, evecs, tti, n_beam, r_lim, step, refocus_every, refocus_fraction, r_floor)
+    return (False, m2, c2, p2, nis, n_due, mean, cov, x, y, vx, vy, every, sigma, mode, speed, ok)
+
+
+@numba.njit(cache=True, nogil=True)
+def _decision_cv(means, covs, probs, q, evals, evecs, tti, n_beam, r_lim, step, refocus_every, refocus_fraction,
+                 r_floor):  # pragma: no cover - compiled
+    """What :meth:`PredictivePolicy._decision` derives from a constant-velocity filter state, each value as the
+    Python steps compute it: the combined mean and covariance, the beam (the track predicted ``n_beam`` TTIs on,
+    its refocus interval), the position's largest standard deviation, the mean mode index and the speed.
+    ``ok`` is False where the beam's centre or interval is not a valid value."""
+    mean, cov = combine_modes(means, covs, probs)
+    if n_beam > 0:  # PredictivePolicy._beam
+        bm, bc, bp = _carried_cv(means, covs, probs, q, evals, evecs, n_beam * tti)
         ahead, _ = combine_modes(bm, bc, bp)
         x, y, vx, vy = ahead[0], ahead[1], ahead[2], ahead[3]
     else:
@@ -370,10 +383,9 @@ def _update_cv(means, covs, probs, q, pi1, evals, evecs, tti, r, phi, range_regi
             elif f < 1e6:  # max(1, min(int(f), 10**6))
                 every = max(1, int(f))
     mode = 0.0
-    for m in range(k):  # sum(p * j for j, p in enumerate(probs)), in mode order
-        mode += p2[m] * m
-    return (False, m2, c2, p2, nis, n_due, mean, cov, x, y, vx, vy, every, _sigma_pair(cov), mode,
-            _hypot(mean[2], mean[3]), ok)
+    for m in range(means.shape[0]):  # sum(p * j for j, p in enumerate(probs)), in mode order
+        mode += probs[m] * m
+    return mean, cov, x, y, vx, vy, every, _sigma_pair(cov), mode, _hypot(mean[2], mean[3]), ok
 
 
 class PredictivePolicy:
@@ -555,9 +567,16 @@ class PredictivePolicy:
                 grid.range_regions, grid.azimuth_regions, grid.level_sizes, grid.azimuth_index, float(rc), float(pc),
                 float(grid.radius), p.measurement_scale, p.k_sigma, self._ladder, self.r_lim, self.step,
                 int(now) - fs.tti, p.refocus_every, p.refocus_fraction, _R_FLOOR)
-            if edge:
-                state = PredictiveState(state.filter, state.streak + 1, state.misses + 1, state.sweeps + 1)
-                return self._decision(state, now, {"miss": 1.0}, interval=1)
+            if edge:  # a miss (as in _update_steps): the prediction kept, the next sweep at once and wider
+                last = state.filter
+                state = PredictiveState(last, state.streak + 1, state.misses + 1, state.sweeps + 1)
+                mean, cov, x, y, vx, vy, every, sigma, mode, speed, ok = _decision_cv(
+                    last.means, last.covs, last.probs, filt._q, filt._evals, filt._evecs, self.tti, int(now) - last.tti,
+                    self.r_lim, self.step, p.refocus_every, p.refocus_fraction, _R_FLOOR)
+                if not ok:
+                    return self._decision(state, now, {"miss": 1.0}, interval=1)
+                report = self._report(state, 1, sigma, mean, cov, {"miss": 1.0}, mode, speed)
+                return Decision(state, 1, LinearFocus(int(now), x, y, vx, vy, self.tti, every), report)
             if ok:
                 fs = FilterState(fs.tti, means, covs, probs)
                 object.__setattr__(fs, "_mix", (mean, cov))
