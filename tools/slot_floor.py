@@ -177,25 +177,37 @@ def replay_seconds(calls, repeats: int = 3) -> dict:
     return out
 
 
-def measure(config: nfsim.LinkConfig, seeds, repeats: int = 3) -> dict:
-    """slot_us and slot_floor_us of ``config`` over ``seeds`` (module docstring)."""
+def measure(config: nfsim.LinkConfig, seeds, repeats: int = 5) -> dict:
+    """slot_us and slot_floor_us of ``config`` over ``seeds`` (module docstring), in ``repeats`` rounds.
+
+    This host's speed drifts by 10-25 % within minutes (docs/performance.md), more than the margin
+    the ratio is judged on, so each round times the event loop and replays the compiled calls back
+    to back, and the ratio is the median of the rounds' own ratios (slot_us and slot_floor_us: the
+    medians of the rounds' values).
+    """
     for s in seeds:  # compiled code loaded, caches warm
         nfsim.simulate(config, seed=s, keep_grids=False)
     recorder = Recorder()
     with recorder, EventLoopClock(recorder):
         runs = [nfsim.simulate(config, seed=s, keep_grids=False) for s in seeds]
     slots = sum(int(np.sum(r.slot_columns["trigger"] != "initial")) for r in runs)
-    replay = replay_seconds(recorder.calls)
-    best = np.inf
+    loops, gains, floors = [], [], []
     for _ in range(repeats):
         with EventLoopClock() as clock:
             for s in seeds:
                 nfsim.simulate(config, seed=s, keep_grids=False)
-        best = min(best, clock.seconds)
+        replay = replay_seconds(recorder.calls)
+        loops.append(clock.seconds)
+        gains.append(replay["gain"])
+        floors.append(replay["slot"])
+    slot_us = [(loop - gain) / slots * 1e6 for loop, gain in zip(loops, gains)]
+    floor_us = [f / slots * 1e6 for f in floors]
     calls = sum(1 for c in recorder.calls if c[0] == "slot")
-    return {"slots": slots, "slot_us": (best - replay["gain"]) / slots * 1e6,
-            "slot_floor_us": replay["slot"] / slots * 1e6, "compiled_calls_per_slot": calls / slots,
-            "event_loop_s": best, "gain_kernels_s": replay["gain"]}
+    return {"slots": slots, "slot_us": float(np.median(slot_us)), "slot_floor_us": float(np.median(floor_us)),
+            "ratio": float(np.median(np.divide(slot_us, floor_us))),
+            "rounds": [round(a / b, 3) for a, b in zip(slot_us, floor_us)],
+            "compiled_calls_per_slot": calls / slots, "event_loop_s": float(np.median(loops)),
+            "gain_kernels_s": float(np.median(gains))}
 
 
 def measurable(m: dict) -> bool:
@@ -211,8 +223,7 @@ def bench(quick: bool = False) -> dict:
             continue
         extra = FIXED if fields["scheme"] == "fixed" else {}
         config = nfsim.LinkConfig(**fields, **extra, duration=0.25 if quick else 1.0)
-        m = measure(config, seeds, repeats=1 if quick else 3)
-        m["ratio"] = m["slot_us"] / m["slot_floor_us"]
+        m = measure(config, seeds, repeats=1 if quick else 5)
         # slot_us is the event loop minus the replayed gains: where the gains are most of the loop
         # (a few slots over long segments: Algorithm 2 and predictive at 45 m) it is mostly the error
         # of that subtraction (it can come out below the floor), and no target is judged on it
