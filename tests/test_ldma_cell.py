@@ -138,6 +138,9 @@ def test_fdma_cells_report_their_snr_as_sinr_and_no_designs():
     (dict(users=2, access="ldma", groups="some"), r"'groups' must be 'one' or 'auto' \(got 'some'\)"),
     (dict(users=2, groups="auto"), r"'groups' time-shares LDMA designs \(access 'ldma'\)"),
     (dict(users=2, access="ldma", groups="auto", regroup_interval=0.0), r"'regroup_interval' must be > 0"),
+    (dict(users=2, access="ldma", coherence="snr"), r"'coherence' must be 'gain' or 'sinr' \(got 'snr'\)"),
+    (dict(users=2, coherence="sinr"), r"'coherence' 'sinr' times the estimations by the SINR under an LDMA design"),
+    (dict(users=2, access="ldma", groups="auto", coherence="sinr"), r"'coherence' 'sinr' takes the design of every UE"),
 ])
 def test_bad_ldma_cells_are_refused_in_one_line(kwargs, message):
     with pytest.raises((ValueError, TypeError), match=message):
@@ -154,6 +157,10 @@ def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path,
     assert "'groups' time-shares LDMA designs (access 'ldma')" in capsys.readouterr().err
     assert main(["simulate", "--sites", "2", "--groups", "auto"]) != 0
     assert "'--groups' is a cell's" in capsys.readouterr().err
+    assert main(["simulate", "--sites", "2", "--coherence", "sinr"]) != 0
+    assert "'--coherence' is a cell's" in capsys.readouterr().err
+    assert main(["simulate", "--users", "2", "--coherence", "sinr"]) != 0
+    assert "'coherence' 'sinr' times the estimations by the SINR under an LDMA design" in capsys.readouterr().err
     with pytest.raises(ValueError, match="'counts' must hold at least one number of groups"):
         nfsim.choose_access(nfsim.DMA(), [5.0, 6.0], [1.0, 2.0], P_DL, NOISE, counts=[])
     with pytest.raises(ValueError, match="'counts' must be <= 2"):
@@ -167,6 +174,9 @@ def test_access_belongs_to_a_cell_on_the_command_line_and_in_scenarios(tmp_path,
         load_scenario(path)
     path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 2\naccess = "ldma"\ngroups = "many"\n')
     with pytest.raises(ScenarioError, match="'groups' must be 'one' or 'auto'"):
+        load_scenario(path)
+    path.write_text('[study]\nname = "x"\ntrajectories = 1\n[cell]\nusers = 2\ncoherence = "sinr"\n')
+    with pytest.raises(ScenarioError, match="'coherence' 'sinr' times the estimations by the SINR"):
         load_scenario(path)
 
 
@@ -280,3 +290,61 @@ def test_a_safeguarded_cell_is_never_below_fdma_on_stacked_users_at_45m():
     assert one.summary["sum_spectral_efficiency"] < fdma.summary["sum_spectral_efficiency"]  # one design fails here
     assert auto.summary["sum_spectral_efficiency"] >= fdma.summary["sum_spectral_efficiency"]
     assert set(auto.sinr["share"].unique()) <= {1.0, 0.5, 0.25, 0.125}
+
+
+@pytest.mark.parametrize("scheme, r0, users", [("adaptive", 15.0, 3), ("predictive", 15.0, 3), ("adaptive", 45.0, 1)])
+def test_the_sinr_rule_cuts_each_interval_to_the_sinr_coherence_of_the_design_at_the_foci(scheme, r0, users):
+    from nfsim.algorithms.beamformers import design_beamformer
+    from nfsim.physics.sinr_coherence import sinr_coherence
+
+    link = nfsim.LinkConfig(scheme=scheme, r0=r0, duration=0.12)
+    gain = nfsim.simulate(CellConfig(link, users=users, access="ldma"), seed=2)
+    cell = nfsim.simulate(CellConfig(link, users=users, access="ldma", coherence="sinr"), seed=2)
+    assert cell.summary["sinr_rule_evaluations"] >= users and cell.summary["sinr_rule_s"] > 0
+    # re-estimated at least as often as by the gain: the rule only shortens intervals
+    assert all(len(c.slot_columns["tti"]) >= len(g.slot_columns["tti"]) for c, g in zip(cell.runs, gain.runs))
+    tti = cell.tti
+    from nfsim.algorithms.tracking.predictive import PredictiveParams
+    k_sigma = PredictiveParams().k_sigma if scheme == "predictive" else 0.0
+    checked = 0
+    for u, run in enumerate(cell.runs):
+        slots = run.slots
+        for j in np.flatnonzero(np.isfinite(slots["sinr_distance_m"].to_numpy())):
+            row = slots.iloc[j]
+            now = int(row["applied_tti"])
+            # the design of every present UE's focus at that TTI (this UE's new beam serves from it); a UE whose
+            # beam changed in the same TTI may have been decided after this one: such rows are left out
+            foci = tti[tti["tti"] == now].sort_values("ue")
+            before = tti[tti["tti"] == now - 1].sort_values("ue")
+            others = (foci["ue"] != u).to_numpy()
+            if now == 0 or not np.array_equal(foci["focus_r_m"].to_numpy()[others], before["focus_r_m"].to_numpy()[others]):
+                continue
+            if checked >= 3 * (u + 1):
+                break
+            rs, phis = foci["focus_r_m"].tolist(), foci["focus_phi_rad"].tolist()
+            me = foci["ue"].tolist().index(u)
+            bf = design_beamformer("focused_zf", link.dma, rs, phis, power=P_DL, noise=NOISE)
+            model = sinr_coherence(link.dma, bf, me, rs[me] * math.cos(phis[me]), rs[me] * math.sin(phis[me]), NOISE,
+                                   fraction=1.0 - link.kappa)
+            if scheme == "predictive":
+                distance = model.distance(row["filter_vx_mps"], row["filter_vy_mps"])
+            else:
+                distance = model.min_distance
+            assert row["sinr_distance_m"] == pytest.approx(distance, rel=1e-9)
+            t = max(distance - k_sigma * (row["sigma_m"] if scheme == "predictive" else 0.0), 0.0) / row["u_hat_mps"]
+            assert row["sinr_t_c_s"] == pytest.approx(t, rel=1e-9)
+            assert row["interval_ttis"] <= max(1, int(t / link.tti) + 1)
+            checked += 1
+    assert checked >= 1
+
+
+def test_a_lone_ues_sinr_coherence_distance_is_its_gain_coherence_distance():
+    # K = 1: SINR = SNR, proportional to the beam's gain, so the SINR falling to kappa of its value is the
+    # gain falling to kappa: the rule's distance (the quadratic model of ln SINR in the fastest direction) and
+    # Algorithm 2's c_kappa (the chapter's closed form) measure one thing; at 45 m they agree within 2 %
+    link = nfsim.LinkConfig(scheme="adaptive", r0=45.0, duration=0.3)
+    slots = nfsim.simulate(CellConfig(link, users=1, access="ldma", coherence="sinr"), seed=1).runs[0].slots
+    d, c = slots["sinr_distance_m"].to_numpy(), slots["c_kappa_m"].to_numpy()
+    ok = np.isfinite(d) & np.isfinite(c)
+    assert ok.sum() >= 3
+    np.testing.assert_allclose(d[ok], c[ok], rtol=0.02)

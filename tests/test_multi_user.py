@@ -222,7 +222,7 @@ def test_the_capacity_is_the_largest_k_up_to_which_95_percent_keep_kappa():
 
 @pytest.mark.parametrize("raw, message", [
     ({"cell": {"users": 0}}, "[cell] 'users' must be >= 1 (got 0)"),
-    ({"cell": {"colour": 1}}, "unknown key 'cell.colour' (known: users, scheduler, layout, azimuth_span, access, beamformer, beamformer_options, precoder_latency, groups, regroup_interval)"),
+    ({"cell": {"colour": 1}}, "unknown key 'cell.colour' (known: users, scheduler, layout, azimuth_span, access, beamformer, beamformer_options, precoder_latency, groups, regroup_interval, coherence)"),
     ({"sweep": {"cell.users": [1, 2000]}}, "'users' must be <= 1024 (got 2000)"),
     ({"sweep": {"cell.scheduler": ["edf", "lifo"]}}, "'scheduler' must be one of fifo, round_robin, edf (got 'lifo')"),
     ({"sweep": {"cell.queue": [1]}}, "unknown key 'sweep.cell.queue' (cell keys: users, scheduler, layout"),

@@ -31,7 +31,7 @@ import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, check_int, check_scalar
 from .dma import DMA, check_dma
-from .fmath import cos as _cos, hypot as _hypot, log1p as _log1p, sin as _sin, vatan2, vhypot, vlog
+from .fmath import cos as _cos, hypot as _hypot, log1p as _log1p, sin as _sin, vatan2, vcos, vhypot, vlog, vsin
 from .multiuser import MultiuserBeamformer, UserChannels
 
 __all__ = ["sinr_field", "SinrCoherence", "sinr_coherence", "sinr_coherence_exact"]
@@ -102,11 +102,27 @@ class SinrCoherence:
         roots = [t for t in ((-a - root) / b, (-a + root) / b) if t > 0]
         return min(roots) if roots else math.inf
 
+    def _distances(self, angles: np.ndarray) -> np.ndarray:
+        """:meth:`distance` along the unit directions of ``angles``, vectorised (the same operations per direction)."""
+        ux, uy = vcos(angles), vsin(angles)
+        (gx, gy), ((hxx, hxy), (_, hyy)) = self.gradient, self.hessian
+        a = gx * ux + gy * uy
+        b = hxx * ux * ux + 2.0 * hxy * ux * uy + hyy * uy * uy
+        c = -_log1p(-self.fraction)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            disc = a * a - 2.0 * b * c
+            root = np.sqrt(np.maximum(disc, 0.0))
+            t1, t2 = (-a - root) / b, (-a + root) / b
+            t1, t2 = np.where(t1 > 0, t1, np.inf), np.where(t2 > 0, t2, np.inf)
+            quadratic = np.where(disc < 0, np.inf, np.minimum(t1, t2))
+            linear = np.where(a < 0, c / -a, np.inf)
+        return np.where(np.abs(b) < 1e-300, linear, quadratic)
+
     @property
     def fastest(self) -> tuple[float, float]:
         """The unit direction (ux, uy) of the shortest distance (360 directions, then refined by golden section)."""
         angles = np.linspace(0.0, 2 * math.pi, 360, endpoint=False)
-        d = np.array([self.distance(_cos(a), _sin(a)) for a in angles])
+        d = self._distances(angles)
         j = int(np.argmin(d))
         lo, hi = angles[j] - 2 * math.pi / 360, angles[j] + 2 * math.pi / 360
         g = (math.sqrt(5) - 1) / 2

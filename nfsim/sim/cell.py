@@ -67,12 +67,13 @@ from .ldma import LDMA_UNFOCUSED_SCHEMES
 from .schedulers import scheduler_names
 from .size import MAX_USERS
 
-__all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "ACCESS_MODES", "LAYOUTS", "UE_FIELDS",
+__all__ = ["CellConfig", "CellResult", "cell_tables", "burst_columns", "ACCESS_MODES", "COHERENCE_RULES", "LAYOUTS", "UE_FIELDS",
            "CELL_FIELDS", "LDMA_UE_FIELDS", "LDMA_CELL_FIELDS"]
 
 LAYOUTS = ("azimuth", "same")
 ACCESS_MODES = ("fdma", "ldma")
 GROUPINGS = ("one", "auto")  # LDMA: every UE in one design, or the time-shared groups of the safeguard
+COHERENCE_RULES = ("gain", "sinr")  # LDMA: when a UE's next estimation is due (its scheme's rule, or also its SINR's)
 
 # a user may not change what the one base station fixes for all of them (its array, its frame, its
 # front end's switching time, how long the cell runs)
@@ -136,6 +137,10 @@ class CellConfig:
         1/G of the band; G = K is FDMA: :func:`nfsim.algorithms.choose_access`).
     regroup_interval : float
         Seconds between two grouping decisions (``groups = "auto"``).
+    coherence : {"gain", "sinr"}
+        When a UE's next estimation is due in an LDMA cell: its scheme's own rule on its beam's gain
+        (``"gain"``), or also when its SINR coherence expires under the design of every UE's current
+        beam (``"sinr"``: :class:`nfsim.sim.ldma.SinrRule`, Algorithm 2's rule on the SINR).
     """
 
     link: LinkConfig = field(default_factory=LinkConfig)
@@ -150,6 +155,7 @@ class CellConfig:
     precoder_latency: float = 0.0
     groups: str = "one"
     regroup_interval: float = 0.01
+    coherence: str = "gain"
     configs: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -209,6 +215,7 @@ class CellConfig:
         check_choice("beamformer", self.beamformer, beamformer_names())
         set_(self, "precoder_latency", check_scalar("precoder_latency", self.precoder_latency, ge=0.0, le=1e3))
         check_choice("groups", self.groups, GROUPINGS)
+        check_choice("coherence", self.coherence, COHERENCE_RULES)
         set_(self, "regroup_interval", check_scalar("regroup_interval", self.regroup_interval, gt=0.0, le=1e3))
         options = self.beamformer_options
         if options is not None and not isinstance(options, dict) and not hasattr(options, "__dataclass_fields__"):
@@ -220,7 +227,13 @@ class CellConfig:
             if self.groups != "one":
                 raise NfsimValueError(f"'groups' time-shares LDMA designs (access 'ldma'); access 'fdma' already "
                                       f"gives each UE its own subband (got groups {self.groups!r})")
+            if self.coherence != "gain":
+                raise NfsimValueError(f"'coherence' 'sinr' times the estimations by the SINR under an LDMA design "
+                                      f"(access 'ldma'); with access 'fdma' nothing interferes (got {self.coherence!r})")
             return
+        if self.coherence == "sinr" and self.groups != "one":
+            raise NfsimValueError("'coherence' 'sinr' takes the design of every UE at once (groups 'one'); the "
+                                  f"time-shared groups change at each grouping decision (got groups {self.groups!r})")
         nm = self.link.dma.n_microstrips
         if k > nm:
             raise NfsimValueError(f"'users' must be at most the DMA's {nm} RF chains (n_microstrips) for access "

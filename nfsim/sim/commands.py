@@ -134,7 +134,8 @@ def _simulate(args) -> int:
     if args.sites is not None:
         if args.users != 1:
             raise NfsimValueError(f"'--users' must be 1 with '--sites' (one UE crosses the sites; got {args.users})")
-        for name, value, default in (("--access", args.access, "fdma"), ("--groups", args.groups, "one")):
+        for name, value, default in (("--access", args.access, "fdma"), ("--groups", args.groups, "one"),
+                                     ("--coherence", args.coherence, "gain")):
             if value != default:
                 raise NfsimValueError(f"'{name}' is a cell's (with '--users'); with '--sites' one UE crosses the sites "
                                       f"(got {value!r})")
@@ -152,9 +153,9 @@ def _simulate(args) -> int:
         for tti, kind, src, dst, res in zip(ev["tti"], ev["kind"], ev["source"], ev["target"], ev["resumes_tti"]):
             print(f"TTI {tti}: {kind}, site {src} -> site {dst}, link again at TTI {res}")
         return 0 if record is None else _record(args.record, lambda recorder: recorder.record_multi_bs(result))
-    if args.users != 1 or args.access != "fdma" or args.groups != "one":
+    if args.users != 1 or args.access != "fdma" or args.groups != "one" or args.coherence != "gain":
         cell = CellConfig(_config(args, args.scheme), users=args.users, scheduler=args.scheduler, access=args.access,
-                          beamformer=args.beamformer, groups=args.groups)
+                          beamformer=args.beamformer, groups=args.groups, coherence=args.coherence)
         result = simulate_cell(cell, seed=args.seed, keep_grids=record is not None)
         print(format_summary(result.summary))
         with pd.option_context("display.width", 220, "display.max_columns", 30, "display.float_format", "{:.4g}".format):
@@ -326,6 +327,9 @@ def add_sim_commands(sub, add_dma_args, make_dma) -> None:
     sim.add_argument("--groups", default="one", metavar="MODE",
                      help="an ldma cell's users: one (every UE in one design) or auto (every 10 ms, the time-shared "
                           "groups with the largest sum SE at the estimates; K groups is FDMA)")
+    sim.add_argument("--coherence", default="gain", metavar="RULE",
+                     help="when an ldma cell's UE is estimated again: gain (its scheme's rule) or sinr (also when "
+                          "its SINR coherence under the others' beams expires)")
     several = sim.add_argument_group("several base stations (a corridor of sites, the UE walks past them)")
     several.add_argument("--sites", type=int, default=None, metavar="N",
                          help="simulate N sites along a street, one serving at a time, with handover")

@@ -35,7 +35,7 @@ from ..physics.draws import exponentials
 from .base_station import BaseStation, Estimator
 from .cell import CellConfig, CellResult, burst_columns, cell_tables
 from .config import LinkConfig
-from .ldma import ldma_downlink
+from .ldma import SinrRule, ldma_downlink
 from .mobility import Trajectory, bezier_control_box, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
 from .size import check_run_size
@@ -227,12 +227,15 @@ def check_start(start) -> tuple[Fix, Fix]:
     return fixes[0], fixes[1]
 
 
-def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None, wrap=None):
+def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool = True, starts=None, wrap=None,
+              policies=None):
     """Run one cell for ``n_tti`` TTIs: one base station serving each (config, trajectory, streams) member's UE.
 
     ``n_tti``: one number for every UE, or one per UE (a UE leaves when its track ends; the cell runs
     until the last one does). ``starts``: per member, None or the two fixes of a track handed over
-    (:meth:`BaseStation.track`); ``wrap``: :func:`simulate`'s ``estimator``. Returns (env, base station,
+    (:meth:`BaseStation.track`); ``wrap``: :func:`simulate`'s ``estimator``; ``policies``: None or
+    ``policies(index, policy, ue, config)``, the policy UE ``index``'s tracker runs (an LDMA cell's
+    :class:`~nfsim.sim.ldma.SinrRule`). Returns (env, base station,
     [(ue, tracker, grids) per member]). A one-UE link is a cell of one.
     """
     env = CountingEnvironment()
@@ -244,6 +247,8 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         r, phi = trajectory.polar(np.arange(n_ue) * config.tti)
         ue = UE(env, index, config.dma, np.asarray(r, dtype=float), np.asarray(phi, dtype=float),
                 outage_gain=config.outage_gain, request_delay_ttis=config.request_delay_ttis)
+        if policies is not None:
+            policy = policies(index, policy, ue, config)
         grids: list[np.ndarray] | None = [] if keep_grids else None
         blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
@@ -427,7 +432,9 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
             cfg, d = _derive(cfg, spec, ue_seed(seed, u), track, durations[u])
         members.append((cfg, track, s))
         derived.append(d)
-    env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids)
+    rule = SinrRule(cell) if cell.coherence == "sinr" else None
+    env, bs, served = _run_cell(members, lengths, scheduler=cell.scheduler, keep_grids=keep_grids,
+                                policies=None if rule is None else rule.wrap)
     seed_value = seed_label(seed)
     runs = tuple(build_result(cfg, seed_value, track, ue, tracker, bs.front_end, grids, n_events=env.n_events,
                               start_wall=start_wall, derived=d)
@@ -437,6 +444,8 @@ def simulate_cell(cell: CellConfig, seed=0, *, record=None, keep_grids: bool = F
     if cell.access == "ldma":  # the downlink of the trackers' beams through one multi-user design
         ldma_columns, ldma = ldma_downlink(cell, runs, n_tti)
     users, summary = cell_tables(cell, runs, bursts, n_tti, env.n_events, ldma)
+    if rule is not None:  # the SINR rule's work: its designs and coherence models during the run
+        summary["sinr_rule_s"], summary["sinr_rule_evaluations"] = rule.seconds, rule.evaluations
     summary["wall_time_s"] = time.perf_counter() - start_wall
     result = CellResult(cell, seed_value, runs, users, summary, bursts, int(env.n_events), summary["wall_time_s"],
                         ldma_columns)

@@ -21,6 +21,17 @@ the foci of their current beams. The model:
 
 The trackers run unchanged; what LDMA changes is what their beams deliver. The beams must have a
 focus: schemes whose beams are plane waves (5G NR's codebooks) are refused for LDMA cells.
+
+**Estimations timed by the SINR** (``CellConfig(coherence="sinr")``, :class:`SinrRule`). With the
+default ``"gain"`` each UE's next estimation is due when its scheme says (Algorithm 2: its beam's
+gain coherence over its predicted speed). Under ``"sinr"`` it is also due when the UE's SINR
+coherence expires: after each decision the BS designs the beamformer of every present UE's current
+beam (the decided one for this UE) and takes the distance :func:`~nfsim.physics.sinr_coherence`
+gives for this UE at its focus (the SINR may fall to kappa of its value, the link's kappa): along
+its predicted velocity where the scheme reports one (``predictive``: less ``k_sigma`` times the
+position's standard deviation), else in the fastest-degradation direction (Algorithm 2). Over the
+reported speed it is the SINR coherence time; the decision's interval is the shorter of the two
+(at least one TTI). The slot table gains ``sinr_t_c_s`` and ``sinr_distance_m``.
 """
 
 from __future__ import annotations
@@ -32,11 +43,13 @@ import numpy as np
 
 from .._validate import NfsimValueError
 from ..algorithms.beamformers import choose_access, design_beamformer
-from ..physics.fmath import pow as _pow, vlog10
+from ..algorithms.tracking import NEVER, Decision
+from ..physics.fmath import cos as _cos, hypot as _hypot, pow as _pow, sin as _sin, vlog10
 from ..physics.link import dbm_to_watt
 from ..physics.multiuser import designs_sinr_into, element_coefficients
+from ..physics.sinr_coherence import sinr_coherence
 
-__all__ = ["ldma_downlink", "group_counts", "LDMA_UNFOCUSED_SCHEMES"]
+__all__ = ["ldma_downlink", "group_counts", "LDMA_UNFOCUSED_SCHEMES", "SinrRule"]
 
 # schemes whose served beams are plane waves (no focus to design a multi-user beam from)
 LDMA_UNFOCUSED_SCHEMES = ("nr", "nr_near")
@@ -213,3 +226,91 @@ def _groups_at(cell, dma, focus_r, focus_phi, lengths, power, noise, every: int,
         memo[epoch] = tuple(tuple(present[i] for i in g) for g in choice.groups)
     kept = (tuple(u for u in g if made < lengths[u]) for g in memo[epoch])
     return tuple(g for g in kept if g)
+
+
+class SinrRule:
+    """The ``"sinr"`` coherence rule of an LDMA cell (module docstring): caps each decision's interval by the
+    UE's SINR coherence time under the design of every present UE's current beam.
+
+    ``wrap(index, policy, ue, config)`` gives the policy the cell's tracker of UE ``index`` runs;
+    ``seconds`` and ``evaluations`` count the rule's work (its designs and coherence models).
+    """
+
+    def __init__(self, cell) -> None:
+        base = cell.link
+        self.cell, self.dma, self.tti = cell, base.dma, base.tti
+        self.power, self.noise = float(dbm_to_watt(base.dl_power_dbm)), float(dbm_to_watt(base.noise_dbm))
+        self.ues: dict = {}
+        self.fraction: dict = {}
+        self.k_sigma: dict = {}
+        self.seconds = 0.0
+        self.evaluations = 0
+
+    def wrap(self, index: int, policy, ue, config):
+        self.ues[index] = ue
+        self.fraction[index] = 1.0 - config.kappa  # the SINR may fall to kappa of its value
+        # the predictive scheme's k sigma: its due rule's margin on the predicted position (0: none, Algorithm 2)
+        self.k_sigma[index] = float(getattr(getattr(policy, "params", None), "k_sigma", 0.0))
+        return _SinrTimed(policy, index, self) if policy.estimates else policy
+
+    def cap(self, index: int, decision: Decision, now: int) -> Decision:
+        """``decision`` with its interval cut to the UE's SINR coherence time, and that time in its report."""
+        t0 = time.perf_counter()
+        now = int(now)
+        users, rs, phis = [], [], []
+        at = np.array([now], dtype=np.int64)
+        for w, ue in sorted(self.ues.items()):
+            if now >= ue.n_tti or (w != index and not ue.seg_beam):
+                continue
+            beam = decision.beam if w == index else ue.seg_beam[ue.version]
+            fr, fp = beam.focus_at(at, ue.r[now:now + 1], ue.phi[now:now + 1])
+            r, phi = float(fr[0]), float(fp[0])
+            if 0.0 < r < math.inf and math.isfinite(phi):
+                users.append(w)
+                rs.append(r)
+                phis.append(phi)
+        report = dict(decision.report)
+        distance = t = math.nan
+        if index in users:
+            me = users.index(index)
+            try:
+                bf = design_beamformer(self.cell.beamformer, self.dma, rs, phis, power=self.power, noise=self.noise,
+                                       options=self.cell.beamformer_options)
+                model = sinr_coherence(self.dma, bf, me, rs[me] * _cos(phis[me]), rs[me] * _sin(phis[me]), self.noise,
+                                       fraction=self.fraction[index])
+            except NfsimValueError:  # e.g. zero forcing on two foci at one point: the scheme's own rule holds
+                model = None
+            if model is not None:
+                self.evaluations += 1
+                vx, vy = report.get("filter_vx_mps", math.nan), report.get("filter_vy_mps", math.nan)
+                along = math.isfinite(vx) and math.isfinite(vy) and _hypot(vx, vy) > 0.0
+                distance = model.distance(vx, vy) if along else model.min_distance
+                margin = self.k_sigma[index] * report.get("sigma_m", 0.0)  # a predicted position's uncertainty
+                speed = report.get("u_hat_mps", math.nan)
+                t = max(distance - margin, 0.0) / speed if speed > 0.0 else math.inf
+        interval = decision.interval_ttis
+        if t < math.inf:  # NaN (no model) and inf leave the scheme's interval
+            interval = min(interval, max(1, int(t / self.tti)))
+        report["sinr_t_c_s"] = t if t == t else math.nan
+        report["sinr_distance_m"] = distance
+        self.seconds += time.perf_counter() - t0
+        return Decision(decision.state, min(interval, NEVER), decision.beam, report, decision.delay_ttis)
+
+
+class _SinrTimed:
+    """A tracker's policy under :class:`SinrRule`: the scheme's own plan and decisions, each decision capped."""
+
+    def __init__(self, inner, index: int, rule: SinrRule) -> None:
+        self.inner, self.index, self.rule = inner, index, rule
+
+    def __getattr__(self, name):  # estimates, params, name, ...: the scheme's own
+        return getattr(self.inner, name)
+
+    def start(self, first, second) -> Decision:
+        return self.rule.cap(self.index, self.inner.start(first, second), second.tti)
+
+    def plan(self, state, now: int, trigger: str):
+        return self.inner.plan(state, now, trigger)
+
+    def update(self, state, estimate, now: int) -> Decision:
+        return self.rule.cap(self.index, self.inner.update(state, estimate, now), now)

@@ -62,7 +62,7 @@ __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_dict"]
 
 FIGURES = ("kappa", "r0", "overhead", "tracking", "multi_user", "nr", "multi_bs", "none")
 CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span", "access", "beamformer", "beamformer_options", "precoder_latency",
-             "groups", "regroup_interval")
+             "groups", "regroup_interval", "coherence")
 
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}

@@ -68,7 +68,7 @@ def plan_tasks(scenario: Scenario) -> list[Task]:
 # keys that do not change what a cell draws: every scheduler, K, access and design of a point sees the same cells
 # (cell j's UE u has the same streams whatever the scheduler and K; common random numbers)
 CELL_CRN_KEYS = ("cell.scheduler", "cell.users", "cell.access", "cell.beamformer", "cell.beamformer_options",
-                 "cell.precoder_latency", "cell.groups", "cell.regroup_interval")
+                 "cell.precoder_latency", "cell.groups", "cell.regroup_interval", "cell.coherence")
 # nor what a UE crossing several BSs draws: every key but the corridor's and the track's (every handover
 # policy, setting and cooperation of a point sees the same tracks)
 MULTI_BS_TRACK_KEYS = ("multi_bs.sites", "multi_bs.spacing", "multi_bs.max_range", "multi_bs.track", "multi_bs.lane",
