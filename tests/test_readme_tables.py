@@ -140,3 +140,23 @@ def test_write_refuses_a_readme_without_the_tables_and_leaves_it(tmp_path, capsy
     assert readme_tables.main(["--write", str(readme)]) == 1
     assert "nothing written" in capsys.readouterr().out
     assert readme.read_text() == "# nfsim\n"
+
+
+def test_the_sinr_timed_table_of_docs_ldma_is_the_published_pairs_and_pairs_only_shared_cells():
+    import ldma_sinr
+
+    rows = readme_tables.read_rows(RESULTS / "ldma_sinr_paired.csv")
+    want = ldma_sinr.table(rows)
+    text = (ROOT / "docs" / "ldma.md").read_text().splitlines()
+    start = text.index(want[0])
+    assert text[start:start + len(want)] == want and len(want) > 2
+    # planted: two cells of one point in both studies, one cell only in the SINR study (left out)
+    base = {"scheme": "adaptive", "r0": "15", "cell.users": "2", "cell.layout": "azimuth", "worst_spectral_efficiency": "1",
+            "mean_sinr_db": "20", "pilot_overhead": "0.1", "n_bursts": "10"}
+    ldma = [dict(base, **{"cell.access": a, "cell.beamformer": "focused_zf", "trajectory_index": str(j),
+                          "sum_spectral_efficiency": str(se)})
+            for a, j, se in (("ldma", 0, 10.0), ("ldma", 1, 12.0), ("fdma", 0, 5.0), ("fdma", 1, 7.0))]
+    sinr = [dict(base, trajectory_index=str(j), sum_spectral_efficiency=str(se)) for j, se in ((0, 11.0), (1, 15.0), (2, 99.0))]
+    (row,) = ldma_sinr.paired(sinr, ldma)
+    assert row["cells"] == 2 and row["gain_sum_se"] == 11.0 and row["sinr_sum_se"] == 13.0 and row["fdma_sum_se"] == 6.0
+    assert row["diff_sum_se"] == 2.0 and row["diff_sum_se_stderr"] == pytest.approx(1.0)  # differences 1 and 3

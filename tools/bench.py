@@ -324,7 +324,8 @@ def bench_cell(results, quick):
 
 def bench_ldma(results, quick):
     """An LDMA cell of 8 UEs (focused_zf) against the FDMA cell of the same UEs, per simulated UE-second
-    (target: within 3x; ``safeguard_ratio_*``: with the fewer-users safeguard, not judged), and each
+    (target: within 3x; ``safeguard_ratio_*``: with the fewer-users safeguard, ``sinr_rule_ratio_*``: with
+    estimations timed by the SINR and the rule's cost per evaluation, not judged), and each
     design's cost per recomputation (focused_zf; sum_rate capped at 200 iterations). Algorithm 2 at r0 = 5 and 15 m, 0.5 s, seeds 0-1; rounds of alternating order (1 quick),
     their median ratio judged; the design costs are the best of 5 on 8 users' estimates at 5 m."""
     try:
@@ -340,6 +341,8 @@ def bench_ldma(results, quick):
         cells = {access: CellConfig(link, users=8, access=access) for access in ("fdma", "ldma")}
         if "groups" in CellConfig.__dataclass_fields__:  # the fewer-users safeguard (not judged)
             cells["ldma_auto"] = CellConfig(link, users=8, access="ldma", groups="auto")
+        if "coherence" in CellConfig.__dataclass_fields__:  # estimations timed by the SINR (not judged)
+            cells["ldma_sinr"] = CellConfig(link, users=8, access="ldma", coherence="sinr")
         ue_s = sum(len(r.tti_columns["gain"]) for s in seeds for r in simulate_cell(cells["fdma"], seed=s).runs) * link.tti
         runs = {a: (lambda c=c: [simulate_cell(c, seed=s) for s in seeds]) for a, c in cells.items()}
         for fn in runs.values():
@@ -356,6 +359,11 @@ def bench_ldma(results, quick):
         out[f"ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma"])]))
         if "ldma_auto" in times:
             out[f"safeguard_ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma_auto"])]))
+        if "ldma_sinr" in times:
+            out[f"sinr_rule_ratio_{key}"] = float(np.median([b / a for a, b in zip(times["fdma"], times["ldma_sinr"])]))
+            timed = [simulate_cell(cells["ldma_sinr"], seed=s).summary for s in seeds]
+            out[f"sinr_rule_s_per_evaluation_{key}"] = (sum(t["sinr_rule_s"] for t in timed)
+                                                        / max(1, sum(t["sinr_rule_evaluations"] for t in timed)))
         designs = sum(simulate_cell(cells["ldma"], seed=s).summary["n_designs"] for s in seeds)
         out[f"designs_per_ue_s_{key}"] = designs / ue_s
     dma = nfsim.DMA()

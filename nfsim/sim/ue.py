@@ -189,7 +189,8 @@ class UE:
         """Segment v's beam, ``chunk`` TTIs at a time over [a, b): the gains not yet evaluated with it,
         cached, then the first TTI whose gain is below ``threshold`` (-1 for none).
 
-        A chunk nothing of which was evaluated with this beam is one call (:meth:`_write`).
+        A chunk of a built-in beam (fixed focus, plane wave, linear track) is one compiled call
+        (:func:`~nfsim.physics.beam_gain.watch_kernel`); other schedules go through :meth:`_evaluate`.
         """
         gain, stamp = self._gain, self._gain_seg
         if b - a == 1:  # one TTI (a slot every TTI, NR's indications): no masks
