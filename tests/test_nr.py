@@ -141,6 +141,8 @@ def test_a_focused_sweep_whose_foci_are_not_valid_is_refused_by_name(monkeypatch
     est._snr_base = np.zeros(4)
     real = base_station.plane_point
     monkeypatch.setattr(base_station, "plane_point", lambda dma, ux, uz: (np.array([0.0, 5.0]), real(dma, ux, uz)[1]))
+    assert est._plane_points(sweep)[3] is True  # a sweep's points are kept while it lives, across estimators
+    sweep = BeamSweep("csi_rs", [0.3, 0.1], [-0.5, -0.4], focused=True)  # a new sweep: its points are computed
     assert est._plane_points(sweep)[3] is False
     with pytest.raises(ValueError, match=r"'r_hat' and 'phi_hat' must be finite with r_hat > 0 \(got \(0\.0, 1\.2"):
         est.beam_sweep(sweep, 0, True)

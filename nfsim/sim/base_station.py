@@ -19,6 +19,7 @@ request reaches the BS (:meth:`Tracker.receive`).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -36,6 +37,9 @@ from .slot_log import SlotLog
 from .streams import Prefetched
 
 __all__ = ["BaseStation", "FrontEnd", "Tracker", "Estimator", "SlotOutcome", "Burst"]
+
+# BeamSweep -> (its array, its UE-plane points): kept while the sweep lives (Estimator._plane_points)
+_PLANE_POINTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 # A grid with more radial levels than pilots cannot be swept (M = floor(N_p / S_r) >= 1): the
 # radius is shrunk by this factor until it fits.
@@ -164,10 +168,16 @@ class Estimator:
         writable, so the gain kernel sees the track's array type and compiles one signature, not two."""
         memo = self._points.get(plan)
         if memo is None:
-            r_all, phi_all = plane_point(self.config.dma, plan.ux, plan.uz)
-            ok = bool(np.all(r_all > 0.0) and np.isfinite(r_all).all() and np.isfinite(phi_all).all())
-            memo = (r_all, phi_all, np.stack([r_all, phi_all], axis=1), ok)
-            memo[2].setflags(write=False)
+            dma = self.config.dma
+            shared = _PLANE_POINTS.get(plan)  # a policy's sweeps outlive a run (NR's are shared): so do their points
+            if shared is not None and shared[0] is dma:
+                memo = shared[1]
+            else:
+                r_all, phi_all = plane_point(dma, plan.ux, plan.uz)
+                ok = bool(np.all(r_all > 0.0) and np.isfinite(r_all).all() and np.isfinite(phi_all).all())
+                memo = (r_all, phi_all, np.stack([r_all, phi_all], axis=1), ok)
+                memo[2].setflags(write=False)
+                _PLANE_POINTS[plan] = (dma, memo)
             if len(self._points) > 256:
                 self._points.clear()
             self._points[plan] = memo

@@ -306,6 +306,10 @@ def ssb_codebook(dma: DMA, params: NRParams | None = None) -> Codebook:
     return Codebook(ux, uz, rows, cols, dx, dz, active, float(gain))
 
 
+# (dma, params, near, beam times) -> {"ssb": the P-1 sweep, "csi": {SSB beam: its P-2 sweep}}: NRPolicy's sweeps
+_SWEEPS: dict = {}
+
+
 def refinement_directions(codebook: Codebook, beam: int, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
     """The P-2 CSI-RS directions: a rows x cols grid tiling SSB beam ``beam``'s cell (each at its sub-cell's centre)."""
     i, j = np.divmod(np.arange(rows * cols), cols)
@@ -424,9 +428,16 @@ class NRPolicy:
         self.failure_detection = BeamFailureDetection(
             max(1, round(max(2e-3, rs_period) / tti)), p.q_out_snr_db,
             p.beam_failure_instance_max_count, p.beam_failure_detection_timer)
-        # the sweeps are the same for every UE and occasion (P-1) or per SSB beam (P-2): built and checked once
-        self._ssb_sweep = None
-        self._csi_sweeps: dict = {}
+        # the sweeps are the same for every UE and occasion (P-1) or per SSB beam (P-2): built and checked once,
+        # and shared by every policy of the same array, parameters and timing (a study's runs)
+        key = (dma, params, self.near, self.ssb_beam_time, self.csi_beam_time)
+        shared = _SWEEPS.get(key)
+        if shared is None:
+            if len(_SWEEPS) >= 16:
+                _SWEEPS.clear()
+            shared = _SWEEPS[key] = {"ssb": None, "csi": {}}
+        self._shared = shared
+        self._csi_sweeps = shared["csi"]
         self._zc = array_centre_height(dma)
 
     # -- schedule ---------------------------------------------------------------------------------
@@ -475,10 +486,11 @@ class NRPolicy:
             ux, uz = (cb.ux[best], cb.uz[best]) if best >= 0 else (state.ux, state.uz)
             return BeamSweep("recovery", [ux], [uz], extra_time=p.recovery_time_ms * 1e-3)
         if kind == "ssb":
-            if self._ssb_sweep is None:
-                self._ssb_sweep = BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time,
-                                            resource_elements=SSS_RESOURCE_ELEMENTS, active=cb.active)
-            return self._ssb_sweep
+            sweep = self._shared["ssb"]
+            if sweep is None:
+                sweep = self._shared["ssb"] = BeamSweep("ssb", cb.ux, cb.uz, beam_time=self.ssb_beam_time,
+                                                        resource_elements=SSS_RESOURCE_ELEMENTS, active=cb.active)
+            return sweep
         return self._csi_sweep(state.ssb_best)
 
     def _csi_sweep(self, best: int) -> BeamSweep:
