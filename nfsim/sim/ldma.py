@@ -291,7 +291,7 @@ class SinrRule:
         interval = decision.interval_ttis
         if t < math.inf:  # NaN (no model) and inf leave the scheme's interval
             interval = min(interval, max(1, int(t / self.tti)))
-        report["sinr_t_c_s"] = t if t == t else math.nan
+        report["sinr_t_c_s"] = t
         report["sinr_distance_m"] = distance
         self.seconds += time.perf_counter() - t0
         return Decision(decision.state, min(interval, NEVER), decision.beam, report, decision.delay_ttis)
