@@ -34,7 +34,9 @@ __all__ = ["UE", "Request"]
 
 # TTIs whose gains the watcher evaluates per vectorised call while it looks for an outage.
 _WATCH_CHUNK = 2048
-_PLANS_KEPT = 32  # beam plans a UE keeps (a fixed focus's is ~16 kB with 2000 elements)
+# beam plans a UE keeps: at most 32 and ~64 kB of them (a plan holds 8 B an active element: a fixed focus's
+# 16 kB with 2000 elements, an SSB beam's 2 kB), so a cell of many UEs stays within its size estimate
+_PLANS_KEPT, _PLAN_BYTES_KEPT = 32, 1 << 16
 
 
 @dataclass
@@ -86,6 +88,7 @@ class UE:
         self.recovering = False  # NR: a beam failure was declared and its recovery has not completed
         self._plan = None  # (segment, its plan)
         self._plans: dict = {}  # the plans of recent fixed-focus and plane-wave beams, by value (_keep)
+        self._plan_bytes = 0
         self._moving = None
 
     # -- notifications ---------------------------------------------------------------------
@@ -161,9 +164,13 @@ class UE:
         """Remember a built-in beam's plan by its value: a codebook's beams (NR) serve again and again, and the
         watcher and the closing fill alternate between segments (the same plan, the same numbers)."""
         if type(beam) is FixedFocus or type(beam) is PlaneWave:
-            if len(self._plans) >= _PLANS_KEPT:
+            active = getattr(beam, "active", None)
+            size = 8 * (active[0] * active[1] if active is not None else self.dma.n_total)
+            if len(self._plans) >= _PLANS_KEPT or self._plan_bytes + size > _PLAN_BYTES_KEPT:
                 self._plans.clear()
+                self._plan_bytes = 0
             self._plans[beam] = plan
+            self._plan_bytes += size
         return plan
 
     def _write(self, v: int, a: int, e: int) -> None:
