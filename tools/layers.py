@@ -37,10 +37,11 @@ ALLOWED = {
     "algorithms": {"physics"},
     "recording": set(),  # a sink for finished runs: reads their tables by column name
     "viewer": set(),  # `nfsim view`: checks a recording file and runs the Rerun viewer on it
-    "sim": {"physics", "algorithms", "recording"},
+    "sim": {"physics", "algorithms", "recording", "scenes"},
     "report": {"physics"},
-    "study": {"physics", "algorithms", "sim", "recording"},
-    "cli": {"physics", "algorithms", "sim", "recording", "report", "study", "viewer"},
+    "scenes": {"physics"},  # ray-traced scenes: Sionna RT's paths in a BS's frame
+    "study": {"physics", "algorithms", "sim", "recording", "scenes"},
+    "cli": {"physics", "algorithms", "sim", "recording", "report", "study", "viewer", "scenes"},
 }
 SHARED = {"_validate", "_numba_env", "_kernel_cache", "_fastinit", "validation"}  # shared modules, open to every layer
 # third-party package -> the layers that may import it
@@ -53,6 +54,9 @@ HEAVY = {
     "matplotlib": {"study"},
     "rerun": {"recording", "viewer"},
     "psutil": {"sim", "study"},
+    "sionna": {"scenes"},
+    "mitsuba": {"scenes"},
+    "drjit": {"scenes"},
 }
 
 

@@ -1,0 +1,201 @@
+"""Multipath channels from traced propagation paths: the exact per-element response of each path.
+
+A ray tracer (:mod:`nfsim.scenes`) finds the paths between one reference point of the array and a UE:
+the line of sight and specular reflections off planar faces. It traces with one antenna per end,
+because a per-element trace of the chapter's 2000-element DMA does not fit in memory; this module
+gives each element its own response, exactly, from the traced geometry:
+
+* a specular path with reflections off planes P_1, ..., P_m (in order from the BS) has, from element
+  e, the length |e - S| with S the UE mirrored in P_m, then in P_(m-1), ..., then in P_1 (the image
+  source: unfolding the path makes it straight), so its response is the chapter's spherical wave
+  g lambda / (4 pi |e - S|) e^{-jk |e - S|} from S, eq. (LoS_TX_to_UE_channel) with the element
+  distances measured from the image;
+* ``g`` is the path's coefficient relative to free space over its length (the product of its
+  reflection coefficients and of the antennas' polarisation projections, as traced); the line of
+  sight has g = 1 in free space, and then the path channel is :func:`~nfsim.physics.channel.los_channel`
+  itself, bit for bit.
+
+Coordinates are the base station's frame (:mod:`nfsim.physics.dma`): x along the array, y its
+boresight, z up, the origin at the centre of the strips in the UE plane; element (i, n) sits at
+(x_i, 0, h_n) (``DMA.element_positions``). Every function is pure and vectorised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_real
+from .channel import los_channel
+from .dma import DMA, check_dma
+from .phasor import phasors
+
+__all__ = ["PathSet", "mirror", "image_sources", "reflection_planes", "path_channel",
+           "LOS_FREE_SPACE"]
+
+
+def mirror(points, normal, offset) -> np.ndarray:
+    """Points mirrored in the plane {p : n . p = c}: p - 2 (n . p - c) n, for a unit normal n.
+
+    ``points`` (..., 3), ``normal`` (..., 3) and ``offset`` (...) broadcast against each other.
+    """
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    c = np.asarray(offset, dtype=float)
+    s = np.sum(p * n, axis=-1) - c
+    return p - 2.0 * s[..., None] * n
+
+
+def image_sources(ue, normals, offsets, depth) -> np.ndarray:
+    """The image of a UE for each path: the UE mirrored in the path's planes from the last to the first.
+
+    Parameters
+    ----------
+    ue : array_like, shape (3,)
+        The UE's position in the BS frame [m].
+    normals : array_like, shape (P, D, 3)
+        Unit normals of each path's reflecting planes, in order from the BS (unused rows past ``depth``).
+    offsets : array_like, shape (P, D)
+        The planes' offsets c of n . p = c [m].
+    depth : array_like of int, shape (P,)
+        Each path's number of reflections (0: the line of sight, whose image is the UE).
+
+    Returns
+    -------
+    ndarray, shape (P, 3)
+        The image sources S: the length of path p from a point e is |e - S_p| (module docstring).
+    """
+    normals = np.asarray(normals, dtype=float)
+    offsets = np.asarray(offsets, dtype=float)
+    depth = np.asarray(depth, dtype=np.int64)
+    img = np.broadcast_to(np.asarray(ue, dtype=float), (depth.size, 3)).copy()
+    for level in range(normals.shape[1] - 1, -1, -1):
+        on = depth > level
+        if on.any():
+            img[on] = mirror(img[on], normals[on, level], offsets[on, level])
+    return img
+
+
+def reflection_planes(start, vertices, end) -> tuple[np.ndarray, np.ndarray]:
+    """The planes of a specular path from its traced vertices: at each vertex v, the normal bisects the
+    directions to the previous and the next point (the law of reflection), and the plane holds v.
+
+    Parameters
+    ----------
+    start, end : array_like, shape (3,)
+        The path's ends (the BS's reference point, the UE).
+    vertices : array_like, shape (m, 3)
+        Its reflection points, in order from ``start``.
+
+    Returns
+    -------
+    (ndarray (m, 3), ndarray (m,))
+        Unit normals (pointing to the side the path lies on) and offsets n . v.
+    """
+    pts = np.vstack([np.asarray(start, dtype=float)[None], np.asarray(vertices, dtype=float).reshape(-1, 3),
+                     np.asarray(end, dtype=float)[None]])
+    v = pts[1:-1]
+    to_prev = pts[:-2] - v
+    to_next = pts[2:] - v
+    n = to_prev / np.linalg.norm(to_prev, axis=-1, keepdims=True) + to_next / np.linalg.norm(to_next, axis=-1, keepdims=True)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    if np.any(norm <= 1e-9):
+        raise NfsimValueError("'vertices' must be specular reflection points (got a vertex on the straight "
+                              "line between its neighbours: not a reflection)")
+    n = n / norm
+    return n, np.sum(n * v, axis=-1)
+
+
+@dataclass(frozen=True)
+class PathSet:
+    """The propagation paths of one UE position, in the BS frame.
+
+    Parameters
+    ----------
+    gain : complex array, shape (P,)
+        Each path's coefficient relative to free space over its length (module docstring).
+    depth : int array, shape (P,)
+        Its number of specular reflections; 0 is the line of sight.
+    normals : array, shape (P, D, 3)
+        Unit normals of its planes, in order from the BS; rows at and past ``depth`` are ignored.
+    offsets : array, shape (P, D)
+        The planes' offsets [m].
+    """
+
+    gain: np.ndarray
+    depth: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+
+    def __post_init__(self) -> None:
+        gain = np.asarray(self.gain)
+        if gain.ndim != 1 or gain.dtype.kind not in "fc":
+            raise NfsimTypeError(f"'gain' must be a 1-D complex array (got {gain.dtype} with shape {gain.shape})")
+        gain = gain.astype(complex)
+        if not np.isfinite(gain).all():
+            raise NfsimValueError("'gain' must be finite (got a non-finite entry)")
+        p = gain.size
+        depth = np.asarray(self.depth)
+        if depth.shape != (p,) or depth.dtype.kind not in "iu" or (depth < 0).any():
+            raise NfsimValueError(f"'depth' must hold {p} non-negative integers (got {depth!r})")
+        normals = as_float_array("normals", self.normals)
+        offsets = as_float_array("offsets", self.offsets)
+        levels = normals.shape[1] if normals.ndim == 3 else -1
+        if normals.shape != (p, levels, 3) or offsets.shape != (p, levels) or (p and depth.max() > levels):
+            raise NfsimValueError(f"'normals' and 'offsets' must have shapes ({p}, D, 3) and ({p}, D) with "
+                                  f"D >= max depth (got {normals.shape} and {offsets.shape})")
+        check_real("normals", normals)
+        check_real("offsets", offsets)
+        for name, value in (("gain", gain), ("depth", depth.astype(np.int64)), ("normals", normals),
+                            ("offsets", offsets)):
+            value = np.array(value)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @property
+    def n_paths(self) -> int:
+        """The number of paths P."""
+        return int(self.gain.size)
+
+    @property
+    def has_los(self) -> bool:
+        """Whether the line of sight is among the paths (False: it is blocked)."""
+        return bool(np.any(self.depth == 0))
+
+
+# the line of sight alone, in free space
+LOS_FREE_SPACE = PathSet(gain=np.ones(1, complex), depth=np.zeros(1, np.int64), normals=np.zeros((1, 0, 3)),
+                         offsets=np.zeros((1, 0)))
+
+
+def path_channel(dma: DMA, r: float, phi: float, paths: PathSet) -> np.ndarray:
+    """The multipath channel h = sum_p g_p lambda / (4 pi |e - S_p|) e^{-jk |e - S_p|} of a UE at (r, phi).
+
+    The line of sight (depth 0) is g times :func:`~nfsim.physics.channel.los_channel`, eq.
+    (LoS_TX_to_UE_channel); a reflected path is the same spherical wave from its image source
+    (:func:`image_sources`), element by element. ``(r, phi)`` are the UE's polar coordinates in the
+    BS frame (the UE plane, z = 0).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The channel to every element (zeros without paths).
+    """
+    check_dma(dma)
+    r = float(check_real("r", r, gt=0.0))
+    phi = float(check_real("phi", phi))
+    if not isinstance(paths, PathSet):
+        raise NfsimTypeError(f"'paths' must be a PathSet (got {type(paths).__name__})")
+    h = np.zeros(dma.n_total, complex)
+    los = paths.depth == 0
+    if los.any():
+        h += np.sum(paths.gain[los]) * los_channel(dma, r, phi)
+    refl = ~los
+    if refl.any():
+        ue = np.array([r * np.cos(phi), r * np.sin(phi), 0.0])
+        img = image_sources(ue, paths.normals[refl], paths.offsets[refl], paths.depth[refl])
+        d = np.linalg.norm(dma.element_positions[None, :, :] - img[:, None, :], axis=-1)  # (P', N)
+        waves = dma.wavelength / (4 * np.pi * d) * phasors(d / dma.wavelength)
+        h += paths.gain[refl] @ waves
+    return h

@@ -1,0 +1,452 @@
+"""Sionna RT's path solver behind :func:`trace`, with the LLVM lookup and the on-disk trace cache.
+
+Sionna RT (Mitsuba 3 and Dr.Jit) is imported only when a trace is computed, so nfsim and its default
+commands run without it.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import math
+import os
+import re
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_int, check_scalar, short_repr
+from ..physics.dma import DMA, check_dma
+from ..physics.paths import PathSet, reflection_planes
+
+__all__ = ["Placement", "TraceSettings", "ScenePaths", "SCENE_NAMES", "find_llvm", "sionna_available", "trace",
+           "trace_cache_dir"]
+
+# Sionna RT 2.x's built-in scenes (sionna.rt.scene.<name>); any Mitsuba XML file is accepted too
+SCENE_NAMES = ("simple_street_canyon", "simple_street_canyon_with_cars", "etoile", "munich", "florence",
+               "san_francisco", "simple_reflector", "double_reflector", "triple_reflector", "floor_wall", "box",
+               "box_one_screen", "box_two_screens", "simple_wedge")
+
+SPEED_OF_LIGHT = 299_792_458.0  # m/s, Sionna RT's constant: the carrier is c / lambda
+_FORMAT = 1  # the cache files' layout: a new one is a new key
+_LLVM_MIN = 16
+_LLVM_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib", "/usr/local/lib",
+              "/opt/homebrew/opt/llvm/lib", "/usr/local/opt/llvm/lib")
+_SPECULAR, _NONE = 1, 0
+
+
+def _llvm_version(path: str) -> int:
+    m = re.search(r"libLLVM[-.]?(?:so\.)?(\d+)", os.path.basename(path)) or re.search(r"llvm-(\d+)", path)
+    return int(m.group(1)) if m else 0
+
+
+def find_llvm() -> str:
+    """The LLVM shared library Dr.Jit's CPU backend will load, also set as ``DRJIT_LIBLLVM_PATH``.
+
+    ``DRJIT_LIBLLVM_PATH`` wins when set (it must name an existing file); otherwise the newest
+    ``libLLVM-<v>.so`` with v >= 16 in the usual library folders (older versions crash or are refused by
+    Dr.Jit). Raises a one-line :class:`~nfsim._validate.NfsimValueError` saying how to install one.
+    """
+    given = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if given:
+        if not os.path.isfile(given):
+            raise NfsimValueError(f"'DRJIT_LIBLLVM_PATH' must name LLVM's shared library (got {given!r}: no such file)")
+        return given
+    found = []
+    for folder in _LLVM_DIRS:
+        found += glob.glob(os.path.join(folder, "libLLVM-*.so")) + glob.glob(os.path.join(folder, "libLLVM.so.*"))
+        found += glob.glob(os.path.join(folder, "llvm-*", "lib", "libLLVM*.so*"))
+        found += glob.glob(os.path.join(folder, "libLLVM.dylib"))
+    usable = sorted((p for p in found if _llvm_version(p) >= _LLVM_MIN), key=_llvm_version, reverse=True)
+    if not usable:
+        raise NfsimValueError(f"'DRJIT_LIBLLVM_PATH' must name LLVM's shared library, version {_LLVM_MIN} or newer, "
+                              f"for Sionna RT on the CPU (got none in {', '.join(_LLVM_DIRS[:3])}, ...; "
+                              "Debian/Ubuntu: apt-get install libllvm19)")
+    os.environ["DRJIT_LIBLLVM_PATH"] = usable[0]
+    return usable[0]
+
+
+def sionna_available() -> bool:
+    """Whether Sionna RT is installed and its LLVM library found (no import of Sionna itself)."""
+    import importlib.util
+
+    if importlib.util.find_spec("sionna") is None or importlib.util.find_spec("sionna.rt") is None:
+        return False
+    try:
+        find_llvm()
+    except NfsimValueError:
+        return False
+    return True
+
+
+_RT = None
+_RT_LOCK = threading.Lock()
+
+
+def _rt():
+    """sionna.rt, imported once, after :func:`find_llvm` (a missing package or library: one line)."""
+    global _RT
+    with _RT_LOCK:
+        if _RT is None:
+            find_llvm()
+            try:
+                import sionna.rt as rt
+            except ImportError as exc:
+                raise NfsimValueError("'scene' needs Sionna RT: pip install -e '.[rt]' "
+                                      f"(got {short_repr(str(exc))})") from None
+            _RT = rt
+    return _RT
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a base station sits in a scene.
+
+    Parameters
+    ----------
+    scene : str
+        A built-in scene's name (:data:`SCENE_NAMES`) or the path of a Mitsuba XML scene file.
+    x, y : float
+        Scene coordinates [m] of the BS frame's origin: the centre of its strips, in the UE plane.
+    yaw : float
+        Angle [rad] from the scene's x axis to the array's axis, counter-clockwise; the boresight points
+        along (-sin yaw, cos yaw) (as :class:`~nfsim.physics.deployment.Site`).
+    ue_height : float
+        Height [m] of the UE plane above the scene's z = 0; the elements are ``dma.element_heights`` above it.
+    """
+
+    scene: str = "simple_street_canyon"
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    ue_height: float = 1.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.scene, (str, os.PathLike)):
+            raise NfsimTypeError(f"'scene' must be a built-in scene's name or an XML file's path (got {short_repr(self.scene)})")
+        scene = os.fspath(self.scene)
+        if scene not in SCENE_NAMES and not scene.endswith(".xml"):
+            raise NfsimValueError(f"'scene' must be one of {', '.join(SCENE_NAMES)} or a Mitsuba .xml file "
+                                  f"(got {scene!r})")
+        if scene.endswith(".xml") and not os.path.isfile(scene):
+            raise NfsimValueError(f"'scene' must be an existing Mitsuba .xml file (got {scene!r}: no such file)")
+        object.__setattr__(self, "scene", scene)
+        for name in ("x", "y", "yaw"):
+            object.__setattr__(self, name, check_scalar(name, getattr(self, name)))
+        object.__setattr__(self, "ue_height", check_scalar("ue_height", self.ue_height, ge=0.0))
+
+    def _rotation(self) -> np.ndarray:
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def to_scene(self, local) -> np.ndarray:
+        """Points (..., 3) of the BS frame to scene coordinates."""
+        local = np.asarray(local, dtype=float)
+        return local @ self._rotation().T + np.array([self.x, self.y, self.ue_height])
+
+    def to_local(self, world) -> np.ndarray:
+        """Scene points (..., 3) to the BS frame (:meth:`to_scene`'s inverse)."""
+        world = np.asarray(world, dtype=float)
+        return (world - np.array([self.x, self.y, self.ue_height])) @ self._rotation()
+
+    def turn_to_local(self, vectors) -> np.ndarray:
+        """Directions (..., 3) from the scene's axes to the BS frame's (no shift)."""
+        return np.asarray(vectors, dtype=float) @ self._rotation()
+
+
+@dataclass(frozen=True)
+class TraceSettings:
+    """The path solver's settings: specular reflections up to ``max_depth`` (0: the line of sight only),
+    ``samples_per_src`` rays shot from the BS, and the solver's ``seed``. Refraction, diffuse scattering
+    and diffraction are off: every path is then a chain of plane mirrors, whose per-element response
+    is exact (:mod:`nfsim.physics.paths`). ``threads`` is Dr.Jit's thread count during the trace: with
+    one, a trace is a function of its inputs on a machine; with more, it is faster, but its parallel
+    loops combine in the threads' order and the float32 results differ in their last bits from one
+    trace to the next. ``chunk`` receivers are traced at once."""
+
+    max_depth: int = 2
+    samples_per_src: int = 1_000_000
+    seed: int = 42
+    chunk: int = 500
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "max_depth", check_int("max_depth", self.max_depth, ge=0, le=6))
+        object.__setattr__(self, "samples_per_src", check_int("samples_per_src", self.samples_per_src, ge=1000,
+                                                              le=100_000_000))
+        object.__setattr__(self, "seed", check_int("seed", self.seed, ge=0, le=2**31 - 1))
+        object.__setattr__(self, "chunk", check_int("chunk", self.chunk, ge=1, le=10_000))
+        object.__setattr__(self, "threads", check_int("threads", self.threads, ge=1, le=1024))
+
+
+@dataclass(frozen=True)
+class ScenePaths:
+    """The traced paths of M UE positions, in the BS frame (padded to P paths and D reflections).
+
+    ``valid[m, p]`` marks the real paths; :meth:`at` gives position m's :class:`PathSet`.
+    """
+
+    positions: np.ndarray  # (M, 3) the UE positions, BS frame
+    valid: np.ndarray  # (M, P) bool
+    gain: np.ndarray  # (M, P) complex
+    depth: np.ndarray  # (M, P) int
+    normals: np.ndarray  # (M, P, D, 3)
+    offsets: np.ndarray  # (M, P, D)
+    length: np.ndarray  # (M, P) the traced length from the array's centre [m]
+
+    @property
+    def n_positions(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def los(self) -> np.ndarray:
+        """(M,) whether each position sees the array's centre (False: the line of sight is blocked)."""
+        return np.any(self.valid & (self.depth == 0), axis=1)
+
+    def at(self, m: int) -> PathSet:
+        """The paths of position m."""
+        m = check_int("m", m, ge=0, le=self.n_positions - 1)
+        keep = self.valid[m]
+        return PathSet(gain=self.gain[m, keep], depth=self.depth[m, keep], normals=self.normals[m, keep],
+                       offsets=self.offsets[m, keep])
+
+    def _arrays(self) -> dict:
+        return {name: getattr(self, name) for name in ("positions", "valid", "gain", "depth", "normals", "offsets",
+                                                        "length")}
+
+
+def trace_cache_dir() -> Path:
+    """Where traces are cached: ``$NFSIM_TRACE_CACHE``, else ``$XDG_CACHE_HOME/nfsim/traces`` (~/.cache)."""
+    given = os.environ.get("NFSIM_TRACE_CACHE")
+    if given:
+        return Path(given)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "nfsim" / "traces"
+
+
+def _scene_file(scene: str) -> Path:
+    if scene.endswith(".xml"):
+        return Path(scene)
+    return Path(getattr(_rt().scene, scene))
+
+
+def _scene_digest(scene: str) -> str:
+    """A hash of the scene's XML and every file beside it (its meshes), so an edited scene is a new key."""
+    path = _scene_file(scene)
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.parent.rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(path.parent)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("sionna-rt", "mitsuba", "drjit"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:  # pragma: no cover - _rt() imported them
+            out[pkg] = None
+    return out
+
+
+def _key(placement: Placement, dma: DMA, positions: np.ndarray, settings: TraceSettings) -> str:
+    desc = {"format": _FORMAT, "scene": os.path.basename(placement.scene), "digest": _scene_digest(placement.scene),
+            "versions": _versions(), "placement": [placement.x, placement.y, placement.yaw, placement.ue_height],
+            "wavelength": dma.wavelength, "centre": float(np.mean(dma.element_heights)),
+            "settings": [settings.max_depth, settings.samples_per_src, settings.seed, settings.threads]}
+    h = hashlib.sha256(json.dumps(desc, sort_keys=True).encode())
+    h.update(np.ascontiguousarray(positions, dtype=np.float64).tobytes())
+    return h.hexdigest()[:32]
+
+
+_SCENES: dict = {}
+
+
+def _scene(placement: Placement, dma: DMA):
+    """The loaded scene with its one-antenna arrays and the BS transmitter at the array's centre (cached per process)."""
+    rt = _rt()
+    key = (placement, dma.wavelength, float(np.mean(dma.element_heights)))
+    if key not in _SCENES:
+        scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True)
+        scene.frequency = SPEED_OF_LIGHT / dma.wavelength
+        scene.tx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
+        scene.rx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
+        centre = placement.to_scene([0.0, 0.0, float(np.mean(dma.element_heights))])
+        scene.add(rt.Transmitter("bs", position=[float(v) for v in centre]))
+        _SCENES.clear()  # one scene a process: they hold the ray tracer's buffers
+        _SCENES[key] = scene
+    return _SCENES[key]
+
+
+def _solve(placement: Placement, dma: DMA, world: np.ndarray, settings: TraceSettings) -> dict:
+    """Trace every position (scene coordinates, (M, 3)) in chunks; the raw arrays, padded."""
+    rt = _rt()
+    scene = _scene(placement, dma)
+    solver = rt.PathSolver()
+    centre = placement.to_scene([0.0, 0.0, float(np.mean(dma.element_heights))])
+    rows = []
+    threads = rt.dr.thread_count()
+    rt.dr.set_thread_count(settings.threads)
+    try:
+        for start in range(0, world.shape[0], settings.chunk):
+            rows += _solve_chunk(rt, scene, solver, placement, centre, world[start:start + settings.chunk], settings,
+                                 dma.wavelength)
+    finally:
+        rt.dr.set_thread_count(threads)
+    return rows
+
+
+def _solve_chunk(rt, scene, solver, placement, centre, block, settings, wavelength) -> list:
+    """One solver call for the receivers at ``block`` (scene coordinates); their paths."""
+    names = [f"ue{i}" for i in range(block.shape[0])]
+    for name in list(scene.receivers):
+        scene.remove(name)
+    for name, p in zip(names, block):
+        scene.add(rt.Receiver(name, position=[float(v) for v in p]))
+    scene.targets = _targets(rt, block)
+    paths = solver(scene, max_depth=settings.max_depth, max_num_paths_per_src=1_000_000,
+                   samples_per_src=settings.samples_per_src, synthetic_array=True, los=True,
+                   specular_reflection=settings.max_depth > 0, diffuse_reflection=False, refraction=False,
+                   diffraction=False, seed=settings.seed)
+    a_re, a_im = paths.a
+    a = (np.asarray(a_re, dtype=np.float64) + 1j * np.asarray(a_im, dtype=np.float64)).reshape(block.shape[0], -1)
+    tau = np.asarray(paths.tau, dtype=np.float64).reshape(block.shape[0], -1)
+    valid = np.asarray(paths.valid).reshape(block.shape[0], -1)
+    n_paths = a.shape[1]
+    inter = np.asarray(paths.interactions).reshape(-1, block.shape[0], n_paths)
+    verts = np.asarray(paths.vertices, dtype=np.float64).reshape(-1, block.shape[0], n_paths, 3)
+    rows = []
+    for m in range(block.shape[0]):
+        rows.append(_paths_of(placement, centre, block[m], a[m], tau[m], valid[m], inter[:, m], verts[:, m],
+                              wavelength))
+    return rows
+
+
+def _targets(rt, block: np.ndarray):
+    """Scene.targets for one-antenna receivers at ``block``'s positions, built at once: Sionna's own builds
+    them one device at a time (~9 ms a receiver, more than the trace itself)."""
+    mi, dr = rt.mi, rt.dr
+
+    def targets(synthetic_array: bool, return_velocities: bool):
+        n = block.shape[0]
+        f32 = block.astype(np.float32)
+        positions = mi.Point3f(f32[:, 0], f32[:, 1], f32[:, 2])
+        zeros = dr.zeros(mi.Point3f, n)
+        rel = dr.zeros(mi.Point3f, n) if synthetic_array else None  # one antenna at each receiver's position
+        velocities = dr.zeros(mi.Vector3f, n) if return_velocities else None
+        return positions, zeros, rel, velocities
+
+    return targets
+
+
+def _paths_of(placement, centre, ue_world, a, tau, valid, inter, verts, wavelength):
+    """One position's paths: (gain, depth, normals (P, D, 3), offsets (P, D), length), BS frame."""
+    out = []
+    for p in np.flatnonzero(valid):
+        kinds = inter[:, p]
+        depth = int(np.sum(kinds != _NONE))
+        if np.any((kinds != _NONE) & (kinds != _SPECULAR)) or np.any(kinds[depth:] != _NONE):
+            continue  # pragma: no cover - the solver runs with specular reflections only
+        length = float(tau[p]) * SPEED_OF_LIGHT
+        # Sionna's coefficient carries the free-space loss lambda / (4 pi L) but not the phase of L
+        gain = complex(a[p]) * (4 * math.pi * length / wavelength)
+        if depth:
+            n, c = reflection_planes(centre, verts[:depth, p], ue_world)
+            n_local = placement.turn_to_local(n)
+            c_local = c - n @ np.array([placement.x, placement.y, placement.ue_height])
+        else:
+            n_local, c_local = np.zeros((0, 3)), np.zeros(0)
+        out.append((gain, depth, n_local, c_local, length))
+    return out
+
+
+def _pad(rows: list, positions_local: np.ndarray, max_depth: int) -> ScenePaths:
+    m = len(rows)
+    p = max([len(r) for r in rows] + [1])
+    d = max(max_depth, 1)
+    valid = np.zeros((m, p), bool)
+    gain = np.zeros((m, p), complex)
+    depth = np.zeros((m, p), np.int64)
+    normals = np.zeros((m, p, d, 3))
+    offsets = np.zeros((m, p, d))
+    length = np.zeros((m, p))
+    for i, row in enumerate(rows):
+        for j, (g, k, n, c, ln) in enumerate(row):
+            valid[i, j], gain[i, j], depth[i, j], length[i, j] = True, g, k, ln
+            normals[i, j, :k], offsets[i, j, :k] = n, c
+    return ScenePaths(positions=positions_local, valid=valid, gain=gain, depth=depth, normals=normals,
+                      offsets=offsets, length=length)
+
+
+def _load(path: Path) -> ScenePaths | None:
+    try:
+        with np.load(path) as f:
+            return ScenePaths(**{k: f[k] for k in f.files})
+    except (OSError, ValueError, KeyError, TypeError):  # a damaged cache file is traced again
+        return None
+
+
+def _save(path: Path, paths: ScenePaths) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **paths._arrays())
+    os.replace(tmp, path)  # atomic: a reader sees the whole file or none
+
+
+def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSettings | None = None, *,
+          cache: bool | str | os.PathLike = True) -> ScenePaths:
+    """The paths from the BS to UE positions in a scene (Sionna RT, one antenna per end).
+
+    Parameters
+    ----------
+    placement : Placement
+        The scene and where the BS sits in it.
+    dma : DMA, optional
+        The array (its wavelength sets the carrier, its centre is the trace's transmitter; default: the chapter's).
+    positions : array_like, shape (M, 2) or (M, 3)
+        UE positions in the BS frame [m]: (x, y) in the UE plane, or (x, y, z) with z its height above it.
+    settings : TraceSettings, optional
+        The solver's settings.
+    cache : bool or path
+        True: the trace cache of :func:`trace_cache_dir`; a folder: that one; False: no cache.
+
+    Returns
+    -------
+    ScenePaths
+        Every position's paths in the BS frame; the per-element channel of position m is
+        ``path_channel(dma, r, phi, result.at(m))`` (:mod:`nfsim.physics.paths`).
+    """
+    if not isinstance(placement, Placement):
+        raise NfsimTypeError(f"'placement' must be a Placement (got {type(placement).__name__})")
+    dma = DMA() if dma is None else dma
+    check_dma(dma)
+    settings = TraceSettings() if settings is None else settings
+    if not isinstance(settings, TraceSettings):
+        raise NfsimTypeError(f"'settings' must be a TraceSettings (got {type(settings).__name__})")
+    pts = as_float_array("positions", positions)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] == 0:
+        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) with M >= 1 (got {pts.shape})")
+    if not np.isfinite(pts).all():
+        raise NfsimValueError("'positions' must be finite (got a non-finite entry)")
+    if pts.shape[1] == 2:
+        pts = np.hstack([pts, np.zeros((pts.shape[0], 1))])
+    file = None
+    if cache is not False:
+        folder = trace_cache_dir() if cache is True else Path(cache)
+        file = folder / f"{_key(placement, dma, pts, settings)}.npz"
+        if file.is_file():
+            hit = _load(file)
+            if hit is not None:
+                return hit
+    rows = _solve(placement, dma, placement.to_scene(pts), settings)
+    result = _pad(rows, pts, settings.max_depth)
+    if file is not None:
+        _save(file, result)
+    return result
