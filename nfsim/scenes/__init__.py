@@ -15,8 +15,8 @@ Dr.Jit's LLVM backend, which needs LLVM's shared library (16 or newer): :func:`f
 or says in one line how to install it.
 """
 
-from .sionna_rt import (SCENE_NAMES, Placement, ScenePaths, TraceSettings, find_llvm, sionna_available, trace,
-                        trace_cache_dir)
+from .sionna_rt import (SCENE_NAMES, Environment, Placement, ScenePaths, TraceSettings, crossing, find_llvm,
+                        sionna_available, trace, trace_cache_dir)
 
-__all__ = ["Placement", "ScenePaths", "TraceSettings", "SCENE_NAMES", "find_llvm", "sionna_available", "trace",
-           "trace_cache_dir"]
+__all__ = ["Environment", "Placement", "ScenePaths", "TraceSettings", "SCENE_NAMES", "crossing", "find_llvm",
+           "sionna_available", "trace", "trace_cache_dir"]

@@ -22,8 +22,8 @@ from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_i
 from ..physics.dma import DMA, check_dma
 from ..physics.paths import PathSet, reflection_planes
 
-__all__ = ["Placement", "TraceSettings", "ScenePaths", "SCENE_NAMES", "find_llvm", "sionna_available", "trace",
-           "trace_cache_dir"]
+__all__ = ["Placement", "TraceSettings", "ScenePaths", "Environment", "SCENE_NAMES", "find_llvm", "sionna_available",
+           "trace", "trace_cache_dir", "crossing"]
 
 # Sionna RT 2.x's built-in scenes (sionna.rt.scene.<name>); any Mitsuba XML file is accepted too
 SCENE_NAMES = ("simple_street_canyon", "simple_street_canyon_with_cars", "etoile", "munich", "florence",
@@ -218,6 +218,104 @@ class ScenePaths:
                                                         "length")}
 
 
+@dataclass(frozen=True)
+class Environment:
+    """A ray-traced scene as a link's propagation environment (``LinkConfig.environment``).
+
+    Parameters
+    ----------
+    scene, x, y, yaw, ue_height
+        The scene and the BS's place in it (:class:`Placement`).
+    max_depth : int
+        Specular reflections per path (0: the line of sight only, still occluded by the scene).
+    spacing : float
+        Distance [m] along the track between traced positions. A TTI takes the paths of the traced
+        position nearest along the track; each path's per-element response is then exact at the
+        TTI's own position (its image source moves with the UE), so the spacing sets only where a
+        path appears or vanishes and its coefficient's steps. 0.1 m is a third of the first Fresnel
+        zone's radius sqrt(lambda d) at 10 m (30 GHz), below which a ray model's shadow edge means nothing.
+    samples_per_src : int
+        Rays the solver shoots from the BS.
+    """
+
+    scene: str = "simple_street_canyon"
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    ue_height: float = 1.5
+    max_depth: int = 2
+    spacing: float = 0.1
+    samples_per_src: int = 1_000_000
+
+    def __post_init__(self) -> None:
+        placement = Placement(self.scene, self.x, self.y, self.yaw, self.ue_height)
+        settings = TraceSettings(max_depth=self.max_depth, samples_per_src=self.samples_per_src)
+        for name in ("scene", "x", "y", "yaw", "ue_height"):
+            object.__setattr__(self, name, getattr(placement, name))
+        object.__setattr__(self, "max_depth", settings.max_depth)
+        object.__setattr__(self, "samples_per_src", settings.samples_per_src)
+        object.__setattr__(self, "spacing", check_scalar("spacing", self.spacing, ge=1e-3, le=10.0))
+
+    @classmethod
+    def from_dict(cls, values) -> "Environment":
+        """From a mapping (a scenario file's ``[environment]`` table), unknown keys refused by name."""
+        from dataclasses import fields
+
+        from .._validate import check_keys
+
+        if not isinstance(values, dict):
+            raise NfsimTypeError(f"'environment' must be a mapping of scene settings (got {short_repr(values)})")
+        check_keys("environment key", values, {f.name for f in fields(cls)})
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        """The fields as plain values; ``from_dict(to_dict())`` round-trips."""
+        from dataclasses import asdict
+
+        return asdict(self)
+
+    @property
+    def placement(self) -> Placement:
+        return Placement(self.scene, self.x, self.y, self.yaw, self.ue_height)
+
+    @property
+    def settings(self) -> TraceSettings:
+        return TraceSettings(max_depth=self.max_depth, samples_per_src=self.samples_per_src)
+
+
+def crossing(placement: Placement, positions) -> int:
+    """The first segment of a polyline of UE positions (BS frame, (M, 2) or (M, 3)) that passes through the
+    scene's geometry: its index j (from position j to j + 1), or -1 when the whole track is in the open."""
+    rt = _rt()
+    mi, dr = rt.mi, rt.dr
+    pts = as_float_array("positions", positions)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) (got {pts.shape})")
+    if pts.shape[1] == 2:
+        pts = np.hstack([pts, np.zeros((pts.shape[0], 1))])
+    if pts.shape[0] < 2:
+        return -1
+    world = placement.to_scene(pts)
+    step = np.diff(world, axis=0)
+    length = np.linalg.norm(step, axis=1)
+    keep = length > 0
+    direction = np.zeros_like(step)
+    direction[keep] = step[keep] / length[keep, None]
+    direction[~keep] = [1.0, 0.0, 0.0]
+    o = world[:-1].astype(np.float32)
+    d = direction.astype(np.float32)
+    ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
+    ray.maxt = mi.Float(np.where(keep, length, 0.0).astype(np.float32))
+    scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True) if placement not in _MI else _MI[placement]
+    _MI.clear()
+    _MI[placement] = scene
+    hit = np.asarray(scene.mi_scene.ray_test(ray)) & keep
+    return int(np.argmax(hit)) if hit.any() else -1
+
+
+_MI: dict = {}
+
+
 def trace_cache_dir() -> Path:
     """Where traces are cached: ``$NFSIM_TRACE_CACHE``, else ``$XDG_CACHE_HOME/nfsim/traces`` (~/.cache)."""
     given = os.environ.get("NFSIM_TRACE_CACHE")
@@ -228,9 +326,17 @@ def trace_cache_dir() -> Path:
 
 
 def _scene_file(scene: str) -> Path:
+    """The scene's XML file; a built-in's is found beside sionna.rt without importing it (a cached trace
+    needs no Sionna, whose import takes seconds)."""
     if scene.endswith(".xml"):
         return Path(scene)
-    return Path(getattr(_rt().scene, scene))
+    import importlib.util
+
+    spec = importlib.util.find_spec("sionna")  # a top-level package's spec imports nothing
+    if spec is None or not spec.submodule_search_locations:
+        return Path(getattr(_rt().scene, scene))  # refuses in one line: Sionna RT is missing
+    path = Path(list(spec.submodule_search_locations)[0]) / "rt" / "scenes" / scene / f"{scene}.xml"
+    return path if path.is_file() else Path(getattr(_rt().scene, scene))
 
 
 def _scene_digest(scene: str) -> str:
@@ -401,7 +507,7 @@ def _save(path: Path, paths: ScenePaths) -> None:
 
 
 def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSettings | None = None, *,
-          cache: bool | str | os.PathLike = True) -> ScenePaths:
+          cache: bool | str | os.PathLike = True, track: bool = False) -> ScenePaths:
     """The paths from the BS to UE positions in a scene (Sionna RT, one antenna per end).
 
     Parameters
@@ -416,6 +522,9 @@ def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSetti
         The solver's settings.
     cache : bool or path
         True: the trace cache of :func:`trace_cache_dir`; a folder: that one; False: no cache.
+    track : bool
+        The positions are a UE's track, in order: one that passes through the scene's geometry between
+        two of them (:func:`crossing`) is refused in one line before it is traced.
 
     Returns
     -------
@@ -445,6 +554,14 @@ def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSetti
             hit = _load(file)
             if hit is not None:
                 return hit
+    if track:
+        hit = crossing(placement, pts)
+        if hit >= 0:
+            a, b = pts[hit], pts[hit + 1]
+            raise NfsimValueError(
+                f"'environment' must leave the UE's track in the open: it passes through {os.path.basename(placement.scene)}'s "
+                f"geometry between ({a[0]:.2f}, {a[1]:.2f}) m and ({b[0]:.2f}, {b[1]:.2f}) m of the BS frame, "
+                f"positions {hit} and {hit + 1} (move the BS or the track)")
     rows = _solve(placement, dma, placement.to_scene(pts), settings)
     result = _pad(rows, pts, settings.max_depth)
     if file is not None:

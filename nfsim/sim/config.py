@@ -123,6 +123,11 @@ class LinkConfig:
         Forced blockages at known times (in addition to the random ones).
     blockage_loss_db : float
         LoS attenuation while blocked (30 dB), in the DL SNR and in the UL channel of a burst.
+    environment : nfsim.scenes.Environment or mapping, optional
+        A ray-traced scene (Sionna RT, the ``rt`` extra) as the propagation environment: the track's
+        multipath channel, its LoS occluded by the scene's geometry, and the gains against the best
+        focused beam on that channel (:mod:`nfsim.sim.scene_link`). None (default): the chapter's LoS
+        plus one drawn scatterer.
 
     Fixed benchmark
     ---------------
@@ -180,6 +185,7 @@ class LinkConfig:
     dr_fix: float | None = None
     dphi_fix: float | None = None
     scheme_options: tuple = ()
+    environment: object = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -252,6 +258,7 @@ class LinkConfig:
         options = _scheme_options(self.scheme_options)
         set_(self, "scheme_options", options)
         set_(self, "params", _params(self, spec, dict(options).get(self.scheme, ())))
+        set_(self, "environment", _environment(self))
 
     # -- construction helpers -------------------------------------------------------------------
     @classmethod
@@ -268,6 +275,10 @@ class LinkConfig:
         out["dma"] = {f.name: getattr(self.dma, f.name) for f in fields(self.dma)}
         out["blockages"] = [list(b) for b in self.blockages]
         out["scheme_options"] = {name: dict(opts) for name, opts in self.scheme_options}
+        if self.environment is None:  # a link in free space: the mapping it always had
+            del out["environment"]
+        else:
+            out["environment"] = self.environment.to_dict()
         return out
 
     def replace(self, **changes) -> "LinkConfig":
@@ -341,6 +352,30 @@ def _params(config: "LinkConfig", spec, options: tuple):
             raise NfsimValueError(f"the '{spec.name}' parameter '{name}' has the name of a LinkConfig field: "
                                   "a scheme's own parameter needs another name")
     return spec.make_params(values)
+
+
+def _environment(config: "LinkConfig"):
+    """``environment``: None (the chapter's channel) or a ray-traced scene (:class:`nfsim.scenes.Environment`, or
+    a mapping of its fields). A scene blocks the LoS by its geometry and is the only scatterer, so the drawn
+    blockages are refused with it; so are the schemes whose sweeps the scene does not model yet."""
+    value = config.environment
+    if value is None:
+        return None
+    from ..scenes import Environment
+
+    env = Environment.from_dict(value) if isinstance(value, dict) else value
+    if not isinstance(env, Environment):
+        raise NfsimTypeError(f"'environment' must be an nfsim.scenes.Environment or a mapping (got {short_repr(value)})")
+    if config.blockage_rate > 0 or config.blockages:
+        raise NfsimValueError("'blockage_rate' must be 0 and 'blockages' empty with an environment: its geometry "
+                              f"blocks the LoS (got blockage_rate={config.blockage_rate!r}, blockages={list(config.blockages)!r})")
+    if config.scheme in _SCENE_REFUSED:
+        raise NfsimValueError(f"'scheme' must be one of the near-field trackers in an environment: the SSB and CSI-RS "
+                              f"sweeps of '{config.scheme}' are not traced in scenes yet (got {config.scheme!r})")
+    return env
+
+
+_SCENE_REFUSED = ("nr", "nr_near")
 
 
 def _blockages(value) -> tuple:

@@ -38,6 +38,7 @@ from .config import LinkConfig
 from .ldma import SinrRule, ldma_downlink
 from .mobility import Trajectory, bezier_control_box, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
+from .scene_link import SceneChannel
 from .size import check_run_size
 from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
@@ -250,7 +251,11 @@ def _run_cell(members, n_tti: int, *, scheduler: str = "fifo", keep_grids: bool 
         if policies is not None:
             policy = policies(index, policy, ue, config)
         grids: list[np.ndarray] | None = [] if keep_grids else None
-        blockages = _blockage_intervals(config, streams["blockage"], n_ue)
+        if config.environment is not None:  # a ray-traced scene: its channel, its LoS (nfsim.sim.scene_link)
+            ue.scene = SceneChannel(config, ue.r, ue.phi)
+            blockages = ue.scene.blockage_intervals()
+        else:
+            blockages = _blockage_intervals(config, streams["blockage"], n_ue)
         estimator = Estimator(config, streams, grids, ue) if policy.estimates else None
         if wrap is not None and estimator is not None:
             estimator = wrap(estimator)

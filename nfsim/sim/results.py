@@ -191,7 +191,10 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
     dma = config.dma
     gain = arrays["gain"]
     los = arrays["los"]
-    effective = np.where(los, gain, gain * _pow(10.0, -config.blockage_loss_db / 10.0))
+    if "channel_power" in arrays:  # a scene: the multipath channel's own power, no blockage loss
+        effective = gain * arrays["channel_power"]
+    else:
+        effective = np.where(los, gain, gain * _pow(10.0, -config.blockage_loss_db / 10.0))
     r0_true = dma.r0_from_r(ue.r)
     base_db = snr_db(dma, r0_true, tx_power_dbm=config.dl_power_dbm, noise_dbm=config.noise_dbm)
     snr = base_db + 10 * float(vlog10(optimal_gain(dma))) + 10 * vlog10(np.maximum(effective, 1e-30))

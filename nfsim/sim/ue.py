@@ -90,6 +90,7 @@ class UE:
         self._plans: dict = {}  # the plans of recent fixed-focus and plane-wave beams, by value (_keep)
         self._plan_bytes = 0
         self._moving = None
+        self.scene = None  # a ray-traced scene's channel (nfsim.sim.scene_link.SceneChannel), set by the engine
 
     # -- notifications ---------------------------------------------------------------------
     def _notify(self) -> None:
@@ -127,6 +128,15 @@ class UE:
         """Exact relative gains of segment v's beam at the true positions of TTIs ``idx`` (a slice or an array)."""
         beam = self.seg_beam[v]
         r, phi = self.r[idx], self.phi[idx]
+        if self.scene is not None:  # the multipath channel of a scene, against its best focused beam
+            ttis = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else np.asarray(idx)
+            if isinstance(beam, PlaneWave):
+                raise NfsimTypeError("'beam' must be focused in a scene (got a PlaneWave)")  # refused by the config
+            if isinstance(beam, FixedFocus):
+                r_hat, phi_hat = np.full(ttis.size, beam.r), np.full(ttis.size, beam.phi)
+            else:
+                r_hat, phi_hat = beam.focus_at(ttis, r, phi)
+            return self.scene.gains(ttis, np.broadcast_to(r_hat, ttis.shape), np.broadcast_to(phi_hat, ttis.shape))
         if isinstance(beam, FixedFocus):
             return self._fixed_plan(v).gains(r, phi)
         if isinstance(beam, FollowTruth):  # the focus is the true position: every phase is 0, the gain exactly 1
@@ -177,7 +187,9 @@ class UE:
         """Segment v's gains over [a, e) into the cache: a fixed or a plane-wave beam's kernel writing into
         the cache's slice (no index arrays, copies or checks), the other beams through ``_evaluate``."""
         beam = self.seg_beam[v]
-        if isinstance(beam, FixedFocus):
+        if self.scene is not None:
+            self._gain[a:e] = self._evaluate(v, slice(a, e))
+        elif isinstance(beam, FixedFocus):
             self._fixed_plan(v).gains_into(self.r[a:e], self.phi[a:e], self._gain[a:e])
         elif isinstance(beam, PlaneWave):
             self._plane_plan(v).gains_into(self.r[a:e], self.phi[a:e], self._gain[a:e])
@@ -206,7 +218,7 @@ class UE:
             return a if gain[a] < threshold else -1
         beam = self.seg_beam[v]
         kind = type(beam)
-        if kind is FixedFocus or kind is PlaneWave or kind is LinearFocus:
+        if (kind is FixedFocus or kind is PlaneWave or kind is LinearFocus) and self.scene is None:
             # the built-in beams: one compiled call a chunk evaluates what is new, stamps it and scans it
             plan = self._fixed_plan(v) if kind is FixedFocus else self._plane_plan(v) if kind is PlaneWave else None
             if plan is None and self._moving is None:
@@ -295,8 +307,11 @@ class UE:
         for v, is_fixed in enumerate(fixed):
             if not is_fixed:
                 refocus[self.seg_beam[v].refocus_ttis(bounds[v], bounds[v + 1])] = True
-        return {"focus_r": focus_r, "focus_phi": focus_phi, "gain": self._gain.copy(), "los": los, "segment": seg,
-                "refocus": refocus}
+        out = {"focus_r": focus_r, "focus_phi": focus_phi, "gain": self._gain.copy(), "los": los, "segment": seg,
+               "refocus": refocus}
+        if self.scene is not None:
+            out["channel_power"] = self.scene.channel_power()
+        return out
 
     # -- processes ----------------------------------------------------------------------------------
     def blockages(self, intervals: list[tuple[int, int]]):

@@ -1,0 +1,162 @@
+"""A link in a ray-traced scene: the UE's multipath channel at every TTI, its LoS, and its beams' gains.
+
+With ``LinkConfig.environment`` set (:class:`nfsim.scenes.Environment`), a run traces its UE's track
+in the scene (positions ``spacing`` apart along it; :func:`nfsim.scenes.trace`, cached on disk) and:
+
+* **the channel** of TTI k is the sum of the paths of the traced position nearest along the track,
+  each with its exact per-element response at the UE's TTI-k position
+  (:func:`nfsim.physics.paths.path_channel`): the pilot bursts see it (no drawn scatterer);
+* **the LoS** is blocked where the scene occludes it (no drawn blockage process, no blockage loss:
+  the reflections that remain are the channel);
+* **the gain** of a beam focused at (r_hat, phi_hat) is |sum_e w_e a_e(r_hat, phi_hat)^* h_e|^2 (w the
+  microstrip taper, as in the chapter's relative gain), relative to the best of the beams focused
+  at the UE and at each reflected path's image source in the UE plane, on the same channel: 1 for
+  the beam at the true position in free space, and below 1 where a reflection carries more than the
+  LoS (a beam that beats every candidate, focused between them, reads slightly above 1);
+* **the SNR** is the chapter's link budget at the UE's range times that relative gain times the
+  channel's power: the best candidate's |.|^2 over the free-space LoS one's at the same position
+  (1 in free space, the reflections' share where the LoS is blocked).
+
+A track that passes through the scene's geometry is refused in one line before any trace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..physics.channel import element_distances, focusing_vector, los_channel
+from ..physics.paths import mirror, path_channel
+from ..physics.phasor import phasors
+
+__all__ = ["SceneChannel"]
+
+_CHUNK = 64  # TTIs evaluated at once: ~(64 x paths x N) complex numbers in flight
+
+
+class SceneChannel:
+    """One UE's multipath channel along its track (module docstring).
+
+    Parameters
+    ----------
+    config : LinkConfig
+        The link (its ``dma`` and ``environment``).
+    r, phi : ndarray
+        The UE's true polar position at every TTI (the BS frame).
+    """
+
+    def __init__(self, config, r: np.ndarray, phi: np.ndarray) -> None:
+        from ..scenes import trace
+
+        env = config.environment
+        self.dma, self.env = config.dma, env
+        self.r, self.phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
+        x, y = self.r * np.cos(self.phi), self.r * np.sin(self.phi)
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])  # arc length per TTI
+        n_samples = int(math.floor(s[-1] / env.spacing + 1e-9)) + 1
+        at = np.minimum(np.searchsorted(s, np.arange(n_samples) * env.spacing), s.size - 1)
+        ttis = np.unique(np.concatenate([at, [s.size - 1]]))
+        points = np.stack([x[ttis], y[ttis]], axis=1)
+        self.paths = trace(env.placement, self.dma, points, env.settings, track=True)
+        # TTI -> the traced position nearest along the track
+        self.sample = np.clip(np.searchsorted(s[ttis], s, side="left"), 0, ttis.size - 1)
+        before = np.maximum(self.sample - 1, 0)
+        nearer = np.abs(s[ttis][before] - s) <= np.abs(s[ttis][self.sample] - s)
+        self.sample = np.where(nearer, before, self.sample)
+        self.los = self.paths.los[self.sample]
+        self._sets = [self.paths.at(m) for m in range(self.paths.n_positions)]
+        self._best = np.full(self.r.size, np.nan)  # the reference |.|^2 per TTI, filled on demand
+        self._free = np.full(self.r.size, np.nan)
+        self._weights = self.dma.amplitude_taper
+
+    # -- the channel --------------------------------------------------------------------------------
+    def channel(self, k: int) -> np.ndarray:
+        """The per-element channel of TTI k (the pilot bursts')."""
+        return path_channel(self.dma, float(self.r[k]), float(self.phi[k]), self._sets[int(self.sample[k])])
+
+    def blockage_intervals(self) -> list[tuple[int, int]]:
+        """The [start, end) TTIs in which the scene occludes the LoS, sorted."""
+        blocked = ~self.los
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], blocked.astype(np.int8), [0]])))
+        return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+    # -- gains ----------------------------------------------------------------------------------------
+    def _channels(self, ttis: np.ndarray) -> np.ndarray:
+        """The channels of TTIs that share one traced position, (T, N): path_channel at each TTI's position."""
+        paths = self._sets[int(self.sample[ttis[0]])]
+        r, phi = self.r[ttis], self.phi[ttis]
+        h = np.zeros((ttis.size, self.dma.n_total), complex)
+        los = paths.depth == 0
+        if los.any():
+            h += np.sum(paths.gain[los]) * los_channel(self.dma, r, phi)
+        refl = ~los
+        if refl.any():
+            img = self._images(ttis, paths)  # (T, P', 3)
+            d = np.linalg.norm(self.dma.element_positions[None, None] - img[:, :, None], axis=-1)  # (T, P', N)
+            waves = self.dma.wavelength / (4 * np.pi * d) * phasors(d / self.dma.wavelength)
+            h += np.einsum("p,tpn->tn", paths.gain[refl], waves)
+        return h
+
+    def _images(self, ttis: np.ndarray, paths) -> np.ndarray:
+        """Each reflected path's image source for the UE at each TTI, (T, P', 3)."""
+        refl = paths.depth > 0
+        ue = np.stack([self.r[ttis] * np.cos(self.phi[ttis]), self.r[ttis] * np.sin(self.phi[ttis]),
+                       np.zeros(ttis.size)], axis=1)
+        normals, offsets, depth = paths.normals[refl], paths.offsets[refl], paths.depth[refl]
+        img = np.repeat(ue[:, None, :], depth.size, axis=1)
+        for level in range(normals.shape[1] - 1, -1, -1):
+            on = depth > level
+            if on.any():
+                img[:, on] = mirror(img[:, on], normals[on, level], offsets[on, level])
+        return img
+
+    def _correlations(self, h: np.ndarray, r_f: np.ndarray, phi_f: np.ndarray) -> np.ndarray:
+        """|sum_e w_e a_e(f)^* h_e|^2 of channels (T, N) against foci (T, C) -> (T, C)."""
+        a = focusing_vector(self.dma, r_f, phi_f)  # (T, C, N)
+        return np.abs(np.einsum("tcn,tn->tc", np.conj(a) * self._weights, h)) ** 2
+
+    def _reference(self, ttis: np.ndarray, h: np.ndarray) -> None:
+        """The best candidate's |.|^2 and the free-space LoS one's for TTIs sharing one traced position."""
+        paths = self._sets[int(self.sample[ttis[0]])]
+        r, phi = self.r[ttis], self.phi[ttis]
+        rc, pc = r[:, None], phi[:, None]
+        if np.any(paths.depth > 0):
+            img = self._images(ttis, paths)
+            front = img[0, :, 1] > 0  # a path's image stays on its side of the array along a short stretch
+            rc = np.concatenate([rc, np.hypot(img[:, front, 0], img[:, front, 1])], axis=1)
+            pc = np.concatenate([pc, np.arctan2(img[:, front, 1], img[:, front, 0])], axis=1)
+        self._best[ttis] = np.max(self._correlations(h, rc, pc), axis=1)
+        d = element_distances(self.dma, r, phi)
+        self._free[ttis] = np.sum(self._weights * (self.dma.wavelength / (4 * np.pi * d)), axis=1) ** 2
+
+    def _groups(self, ttis: np.ndarray):
+        """``ttis`` split into runs that share one traced position, at most _CHUNK long."""
+        cuts = np.flatnonzero(np.diff(self.sample[ttis])) + 1
+        for part in np.split(np.arange(ttis.size), cuts):
+            for start in range(0, part.size, _CHUNK):
+                yield part[start:start + _CHUNK]
+
+    def gains(self, ttis: np.ndarray, r_hat: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
+        """The relative gains of the beams focused at (r_hat, phi_hat)[i] in TTIs ``ttis[i]`` (module docstring)."""
+        ttis = np.asarray(ttis, dtype=np.int64)
+        r_hat, phi_hat = np.asarray(r_hat, dtype=float), np.asarray(phi_hat, dtype=float)
+        out = np.empty(ttis.size)
+        for part in self._groups(ttis):
+            k = ttis[part]
+            h = self._channels(k)
+            todo = ~np.isfinite(self._best[k])
+            if todo.any():
+                self._reference(k[todo], h[todo])
+            g = self._correlations(h, r_hat[part, None], phi_hat[part, None])[:, 0]
+            best = self._best[k]
+            out[part] = np.where(best > 0, g / np.where(best > 0, best, 1.0), 0.0)
+        return out
+
+    def channel_power(self) -> np.ndarray:
+        """Per TTI, the best candidate beam's |.|^2 over the free-space LoS one's at the UE (module docstring)."""
+        missing = np.flatnonzero(~np.isfinite(self._best))
+        for part in self._groups(missing):
+            k = missing[part]
+            self._reference(k, self._channels(k))
+        return self._best / self._free

@@ -1,0 +1,129 @@
+"""A link in a ray-traced scene (nfsim/sim/scene_link.py): the channel the sweeps see, the LoS the scene
+occludes, the gains against the best focused beam, and the refusals. Needs the ``rt`` extra (test_scenes.py)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nfsim import DMA, LinkConfig, simulate
+from nfsim._validate import NfsimTypeError, NfsimValueError
+from nfsim.physics.channel import los_channel, relative_gain
+from nfsim.physics.paths import image_sources, path_channel
+from nfsim.scenes import Environment, Placement
+from nfsim.sim.mobility import PolylineTrajectory
+from nfsim.sim.scene_link import SceneChannel
+
+from test_scenes import needs_rt
+
+CANYON = dict(scene="simple_street_canyon", x=0.0, y=0.0, yaw=-math.pi / 2, ue_height=1.5)
+SMALL = DMA(n_microstrips=4, n_elements=40)
+
+
+def _corner_track(duration=0.5):
+    """Down the street at the BS (LoS), then into the first cross street, where a building hides the BS."""
+    pl = Placement(**CANYON)
+    a, b = pl.to_local([[29.0, 6.0, 1.5], [29.0, 26.0, 1.5]])
+    return PolylineTrajectory(np.array([0.0, duration]), np.array([a[0], b[0]]), np.array([a[1], b[1]]), name="corner")
+
+
+def test_environment_config_is_validated_by_name():
+    with pytest.raises(NfsimTypeError, match="unknown environment key 'floor'"):
+        LinkConfig(environment={"floor": 2})
+    with pytest.raises(NfsimValueError, match="'spacing' must be"):
+        LinkConfig(environment={"spacing": 0.0})
+    with pytest.raises(NfsimTypeError, match="'environment' must be an nfsim.scenes.Environment or a mapping"):
+        LinkConfig(environment="street")
+    with pytest.raises(NfsimValueError, match="'blockage_rate' must be 0 and 'blockages' empty with an environment"):
+        LinkConfig(environment=CANYON, blockage_rate=1.0)
+    with pytest.raises(NfsimValueError, match="'scheme' must be one of the near-field trackers in an environment"):
+        LinkConfig(environment=CANYON, scheme="nr")
+
+
+def test_environment_round_trips_and_leaves_free_space_dicts_alone():
+    assert "environment" not in LinkConfig().to_dict()
+    cfg = LinkConfig(environment=CANYON)
+    assert isinstance(cfg.environment, Environment)
+    again = LinkConfig.from_dict(cfg.to_dict())
+    assert again.environment == cfg.environment and again == cfg
+
+
+@needs_rt
+def test_free_space_scene_is_the_chapters_link(tmp_path):
+    """Nothing in the scene: one LoS path, channel power 1, the genie's gain 1, and a beam's gain the chapter's
+    relative gain up to the elements' 1/r spread."""
+    empty = tmp_path / "empty.xml"
+    empty.write_text('<scene version="2.1.0"></scene>\n')
+    cfg = LinkConfig(dma=SMALL, r0=8.0, speed=5.0, duration=0.2, environment={"scene": str(empty), "spacing": 0.25})
+    run = simulate(cfg.replace(scheme="genie"), seed=3)
+    assert np.allclose(run.tti["gain"], 1.0, atol=1e-12) and run.tti["los"].all()
+    r, phi = run.tti["r_m"].to_numpy(), run.tti["phi_rad"].to_numpy()
+    sc = SceneChannel(cfg, r, phi)
+    assert np.allclose(sc.channel_power(), 1.0, atol=2e-5)  # Sionna's float32 coefficient
+    k = np.arange(0, r.size, 17)
+    r_hat, phi_hat = r[k] + 0.05, phi[k] - 0.004
+    got = sc.gains(k, r_hat, phi_hat)
+    want = relative_gain(SMALL, r[k], phi[k], r_hat, phi_hat)
+    assert np.allclose(got, want, rtol=0.02, atol=1e-3)
+    assert np.allclose(sc.channel(5), los_channel(SMALL, r[5], phi[5]), rtol=2e-5, atol=0)
+
+
+@needs_rt
+def test_the_scene_blocks_the_los_and_the_gain_is_against_the_best_focused_beam():
+    cfg = LinkConfig(dma=SMALL, scheme="genie", environment=CANYON)
+    traj = _corner_track()
+    run = simulate(cfg, seed=1, trajectory=traj)
+    los = run.tti["los"].to_numpy()
+    assert los[0] and not los[-1]  # blocked once, by the building, for good
+    assert np.count_nonzero(np.diff(los.astype(int))) == 1
+    r, phi = run.tti["r_m"].to_numpy(), run.tti["phi_rad"].to_numpy()
+    sc = SceneChannel(cfg, r, phi)
+    assert sc.blockage_intervals() == [(int(np.argmin(los)), r.size)]
+    for k in (10, r.size - 10):  # brute force: the channel, and every candidate focus
+        paths = sc.paths.at(int(sc.sample[k]))
+        h = path_channel(SMALL, r[k], phi[k], paths)
+        assert np.allclose(sc.channel(k), h)
+        w = SMALL.amplitude_taper
+        ue = np.array([r[k] * math.cos(phi[k]), r[k] * math.sin(phi[k]), 0.0])
+        img = image_sources(ue, paths.normals, paths.offsets, paths.depth)
+        front = (img[:, 1] > 0) & (paths.depth > 0)
+        foci = [(r[k], phi[k])] + [(math.hypot(p[0], p[1]), math.atan2(p[1], p[0])) for p in img[front]]
+
+        def power(rf, pf):
+            a = np.exp(-2j * np.pi * np.linalg.norm(SMALL.element_positions - [rf * math.cos(pf), rf * math.sin(pf), 0],
+                                                    axis=1) / SMALL.wavelength)
+            return abs(np.sum(w * np.conj(a) * h)) ** 2
+
+        best = max(power(*f) for f in foci)
+        assert sc.gains(np.array([k]), np.array([r[k]]), np.array([phi[k]]))[0] == pytest.approx(power(r[k], phi[k]) / best,
+                                                                                                rel=1e-9)
+    # in LoS the genie's beam at the UE is (nearly) the best focused beam; blocked, a reflection's is better
+    gain = run.tti["gain"].to_numpy()
+    assert gain[los].min() > 0.95 and np.median(gain[~los]) < 0.7
+    power = sc.channel_power()
+    assert (power[~los] < 0.5).all() and abs(np.median(power[los]) - 1) < 0.1
+    # the SNR is the channel's own: no blockage loss on top
+    snr = run.tti["snr_db"].to_numpy()
+    assert np.all(np.isfinite(snr))
+
+
+@needs_rt
+def test_sweeping_schemes_lock_on_a_reflection_when_the_scene_blocks_the_los():
+    cfg = LinkConfig(dma=SMALL, scheme="every_tti", environment=CANYON, pilots=60)
+    run = simulate(cfg, seed=1, trajectory=_corner_track())
+    los = run.tti["los"].to_numpy()
+    genie = simulate(cfg.replace(scheme="genie"), seed=1, trajectory=_corner_track())
+    blocked = ~los
+    assert run.tti["gain"].to_numpy()[blocked].mean() > genie.tti["gain"].to_numpy()[blocked].mean() + 0.2
+
+
+@needs_rt
+def test_a_track_through_a_building_is_refused_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("NFSIM_TRACE_CACHE", str(tmp_path))
+    pl = Placement(**CANYON)
+    a, b = pl.to_local([[10.0, 0.0, 1.5], [10.0, 30.0, 1.5]])  # across the street's wall
+    traj = PolylineTrajectory(np.array([0.0, 3.0]), np.array([a[0], b[0]]), np.array([a[1], b[1]]), name="wall")
+    with pytest.raises(NfsimValueError, match="'environment' must leave the UE's track in the open") as info:
+        simulate(LinkConfig(dma=SMALL, environment=CANYON), seed=1, trajectory=traj)
+    assert "\n" not in str(info.value)
+    assert not list(tmp_path.glob("*"))  # nothing traced, nothing written
