@@ -22,16 +22,18 @@ boresight, z up, the origin at the centre of the strips in the UE plane; element
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_real
 from .channel import los_channel
 from .dma import DMA, check_dma
-from .phasor import phasors
+from .phasor import cis2pi, reduce_cycles
 
-__all__ = ["PathSet", "mirror", "image_sources", "reflection_planes", "path_channel",
+__all__ = ["PathSet", "mirror", "image_sources", "reflection_planes", "path_channel", "image_waves_into",
            "LOS_FREE_SPACE"]
 
 
@@ -195,7 +197,40 @@ def path_channel(dma: DMA, r: float, phi: float, paths: PathSet) -> np.ndarray:
     if refl.any():
         ue = np.array([r * np.cos(phi), r * np.sin(phi), 0.0])
         img = image_sources(ue, paths.normals[refl], paths.offsets[refl], paths.depth[refl])
-        d = np.linalg.norm(dma.element_positions[None, :, :] - img[:, None, :], axis=-1)  # (P', N)
-        waves = dma.wavelength / (4 * np.pi * d) * phasors(d / dma.wavelength)
-        h += paths.gain[refl] @ waves
+        image_waves_into(img[None], paths.gain[refl], dma.element_positions, dma.wavelength, h[None])
     return h
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _image_waves_kernel(img, g_re, g_im, pos, lam, out):  # pragma: no cover - compiled by numba
+    """out[t, e] += sum_p g_p lambda / (4 pi d) e^{-j 2 pi d / lambda}, d = |pos_e - img[t, p]|. No fastmath: the
+    same bits on every machine (plain IEEE products and sums, sqrt, the phasor polynomial)."""
+    c4 = lam / (4 * math.pi)
+    inv_lam = 1.0 / lam
+    for t in range(img.shape[0]):
+        for e in range(pos.shape[0]):
+            acc_r = 0.0
+            acc_i = 0.0
+            for p in range(img.shape[1]):
+                dx = pos[e, 0] - img[t, p, 0]
+                dy = pos[e, 1] - img[t, p, 1]
+                dz = pos[e, 2] - img[t, p, 2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                cr, ci = cis2pi(reduce_cycles(d * inv_lam))  # e^{-j 2 pi c} = cr - j ci
+                a = c4 / d
+                acc_r += a * (g_re[p] * cr + g_im[p] * ci)
+                acc_i += a * (g_im[p] * cr - g_re[p] * ci)
+            out[t, e] += complex(acc_r, acc_i)
+
+
+def image_waves_into(img: np.ndarray, gain: np.ndarray, positions: np.ndarray, wavelength: float,
+                     out: np.ndarray) -> None:
+    """Add the spherical waves of image sources to channels: ``out[t] += sum_p gain[p] lambda / (4 pi |e - img[t, p]|)
+    e^{-jk |e - img[t, p]|}`` for every element position e (eq. (LoS_TX_to_UE_channel) from each image).
+
+    ``img`` (T, P, 3), ``gain`` (P,) complex, ``positions`` (N, 3), ``out`` (T, N) complex128, C-contiguous.
+    """
+    gain = np.asarray(gain, dtype=complex)
+    _image_waves_kernel(np.ascontiguousarray(img, dtype=float), np.ascontiguousarray(gain.real),
+                        np.ascontiguousarray(gain.imag), np.ascontiguousarray(positions, dtype=float), float(wavelength),
+                        out)

@@ -16,7 +16,7 @@ or says in one line how to install it.
 """
 
 from .sionna_rt import (SCENE_NAMES, Environment, Placement, ScenePaths, TraceSettings, crossing, find_llvm,
-                        sionna_available, trace, trace_cache_dir)
+                        is_traced, sionna_available, trace, trace_cache_dir)
 
 __all__ = ["Environment", "Placement", "ScenePaths", "TraceSettings", "SCENE_NAMES", "crossing", "find_llvm",
-           "sionna_available", "trace", "trace_cache_dir"]
+           "is_traced", "sionna_available", "trace", "trace_cache_dir"]

@@ -23,7 +23,7 @@ from ..physics.dma import DMA, check_dma
 from ..physics.paths import PathSet, reflection_planes
 
 __all__ = ["Placement", "TraceSettings", "ScenePaths", "Environment", "SCENE_NAMES", "find_llvm", "sionna_available",
-           "trace", "trace_cache_dir", "crossing"]
+           "trace", "trace_cache_dir", "crossing", "is_traced"]
 
 # Sionna RT 2.x's built-in scenes (sionna.rt.scene.<name>); any Mitsuba XML file is accepted too
 SCENE_NAMES = ("simple_street_canyon", "simple_street_canyon_with_cars", "etoile", "munich", "florence",
@@ -490,6 +490,30 @@ def _pad(rows: list, positions_local: np.ndarray, max_depth: int) -> ScenePaths:
                       offsets=offsets, length=length)
 
 
+def _cache_file(placement: Placement, dma: DMA, pts: np.ndarray, settings: TraceSettings, cache) -> Path | None:
+    if cache is False:
+        return None
+    folder = trace_cache_dir() if cache is True else Path(cache)
+    return folder / f"{_key(placement, dma, pts, settings)}.npz"
+
+
+def _points3(positions) -> np.ndarray:
+    pts = as_float_array("positions", positions)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] == 0:
+        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) with M >= 1 (got {pts.shape})")
+    if not np.isfinite(pts).all():
+        raise NfsimValueError("'positions' must be finite (got a non-finite entry)")
+    if pts.shape[1] == 2:
+        pts = np.hstack([pts, np.zeros((pts.shape[0], 1))])
+    return pts
+
+
+def is_traced(placement: Placement, dma: DMA, positions, settings: TraceSettings, *, cache=True) -> bool:
+    """Whether :func:`trace` of these arguments would be read from the cache (no Sionna needed to ask)."""
+    file = _cache_file(placement, dma, _points3(positions), settings, cache)
+    return file is not None and file.is_file()
+
+
 def _load(path: Path) -> ScenePaths | None:
     try:
         with np.load(path) as f:
@@ -539,21 +563,12 @@ def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSetti
     settings = TraceSettings() if settings is None else settings
     if not isinstance(settings, TraceSettings):
         raise NfsimTypeError(f"'settings' must be a TraceSettings (got {type(settings).__name__})")
-    pts = as_float_array("positions", positions)
-    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] == 0:
-        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) with M >= 1 (got {pts.shape})")
-    if not np.isfinite(pts).all():
-        raise NfsimValueError("'positions' must be finite (got a non-finite entry)")
-    if pts.shape[1] == 2:
-        pts = np.hstack([pts, np.zeros((pts.shape[0], 1))])
-    file = None
-    if cache is not False:
-        folder = trace_cache_dir() if cache is True else Path(cache)
-        file = folder / f"{_key(placement, dma, pts, settings)}.npz"
-        if file.is_file():
-            hit = _load(file)
-            if hit is not None:
-                return hit
+    pts = _points3(positions)
+    file = _cache_file(placement, dma, pts, settings, cache)
+    if file is not None and file.is_file():
+        hit = _load(file)
+        if hit is not None:
+            return hit
     if track:
         hit = crossing(placement, pts)
         if hit >= 0:

@@ -38,7 +38,7 @@ from .config import LinkConfig
 from .ldma import SinrRule, ldma_downlink
 from .mobility import Trajectory, bezier_control_box, bezier_trajectory, circle_trajectory, straight_trajectory
 from .results import RunResult, build_result, slot_sums
-from .scene_link import SceneChannel
+from .scene_link import SceneChannel, in_the_open
 from .size import check_run_size
 from .streams import run_streams, ue_seed, ue_streams
 from .ue import UE
@@ -70,6 +70,29 @@ def make_trajectory(config: LinkConfig, rng: np.random.Generator) -> Trajectory:
                                    heading=config.heading, phi0=config.phi0)
     return circle_trajectory(config.dma, config.r0, speed=config.speed, duration=config.track_duration,
                              phi0=config.phi0, direction=config.direction)
+
+
+_OPEN_DRAWS = 100
+
+
+def _drawn_in_the_open(config: LinkConfig, trajectory: Trajectory, rng: np.random.Generator) -> Trajectory:
+    """A drawn track that stays out of the scene's buildings: drawn again from the same stream until it does
+    (the scene's walkable area), refused in one line after a hundred draws."""
+    for _ in range(_OPEN_DRAWS):
+        duration = trajectory.duration if config.duration is None else min(config.duration, trajectory.duration)
+        if not math.isfinite(duration / config.tti):
+            return trajectory  # refused by the run's own checks
+        n = math.floor(duration / config.tti + 1e-9) + 1
+        if n < config.initial_gap_ttis + 2:
+            return trajectory
+        r, phi = trajectory.polar(np.arange(n) * config.tti)
+        if in_the_open(config, np.asarray(r, dtype=float), np.asarray(phi, dtype=float)):
+            return trajectory
+        trajectory = make_trajectory(config, rng)
+    env = config.environment
+    raise NfsimValueError(f"'environment' must leave room for the tracks: each of {_OPEN_DRAWS} drawn tracks passes "
+                          f"through {env.scene}'s geometry (place the BS in the open with x, y, yaw, or draw smaller "
+                          f"tracks: 'spread' = {config.spread!r} m, 'r0' = {config.r0!r} m)")
 
 
 def min_run_duration(config: LinkConfig) -> float:
@@ -354,6 +377,8 @@ def simulate(config: LinkConfig | dict | None = None, seed=0, *, trajectory: Tra
     custom = trajectory is not None
     if trajectory is None:
         trajectory = make_trajectory(config, streams["trajectory"])  # cheap whatever its length
+        if config.environment is not None:
+            trajectory = _drawn_in_the_open(config, trajectory, streams["trajectory"])
     elif not isinstance(trajectory, Trajectory):
         raise NfsimTypeError(f"'trajectory' must be an nfsim Trajectory (got {type(trajectory).__name__})")
 

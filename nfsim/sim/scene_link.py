@@ -27,12 +27,33 @@ import math
 import numpy as np
 
 from ..physics.channel import element_distances, focusing_vector, los_channel
-from ..physics.paths import mirror, path_channel
-from ..physics.phasor import phasors
+from ..physics.paths import image_waves_into, mirror, path_channel
 
-__all__ = ["SceneChannel"]
+__all__ = ["SceneChannel", "in_the_open"]
 
 _CHUNK = 64  # TTIs evaluated at once: ~(64 x paths x N) complex numbers in flight
+
+
+def _samples(spacing: float, r: np.ndarray, phi: np.ndarray):
+    """The track's arc length per TTI, the TTIs traced (``spacing`` apart along it, and the last) and their (x, y)."""
+    x, y = r * np.cos(phi), r * np.sin(phi)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    n_samples = int(math.floor(s[-1] / spacing + 1e-9)) + 1
+    at = np.minimum(np.searchsorted(s, np.arange(n_samples) * spacing), s.size - 1)
+    ttis = np.unique(np.concatenate([at, [s.size - 1]]))
+    return s, ttis, np.stack([x[ttis], y[ttis]], axis=1)
+
+
+def in_the_open(config, r: np.ndarray, phi: np.ndarray) -> bool:
+    """Whether a track (true polar positions per TTI) stays out of the scene's geometry (the check a run's trace
+    makes first; a drawn track that fails it is drawn again)."""
+    from ..scenes import crossing, is_traced
+
+    env = config.environment
+    _, _, points = _samples(env.spacing, np.asarray(r, dtype=float), np.asarray(phi, dtype=float))
+    if is_traced(env.placement, config.dma, points, env.settings):  # traced, so checked, before
+        return True
+    return crossing(env.placement, points) < 0
 
 
 class SceneChannel:
@@ -52,12 +73,7 @@ class SceneChannel:
         env = config.environment
         self.dma, self.env = config.dma, env
         self.r, self.phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
-        x, y = self.r * np.cos(self.phi), self.r * np.sin(self.phi)
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])  # arc length per TTI
-        n_samples = int(math.floor(s[-1] / env.spacing + 1e-9)) + 1
-        at = np.minimum(np.searchsorted(s, np.arange(n_samples) * env.spacing), s.size - 1)
-        ttis = np.unique(np.concatenate([at, [s.size - 1]]))
-        points = np.stack([x[ttis], y[ttis]], axis=1)
+        s, ttis, points = _samples(env.spacing, self.r, self.phi)
         self.paths = trace(env.placement, self.dma, points, env.settings, track=True)
         # TTI -> the traced position nearest along the track
         self.sample = np.clip(np.searchsorted(s[ttis], s, side="left"), 0, ttis.size - 1)
@@ -69,6 +85,7 @@ class SceneChannel:
         self._best = np.full(self.r.size, np.nan)  # the reference |.|^2 per TTI, filled on demand
         self._free = np.full(self.r.size, np.nan)
         self._weights = self.dma.amplitude_taper
+        self._positions = np.ascontiguousarray(self.dma.element_positions)
 
     # -- the channel --------------------------------------------------------------------------------
     def channel(self, k: int) -> np.ndarray:
@@ -92,10 +109,7 @@ class SceneChannel:
             h += np.sum(paths.gain[los]) * los_channel(self.dma, r, phi)
         refl = ~los
         if refl.any():
-            img = self._images(ttis, paths)  # (T, P', 3)
-            d = np.linalg.norm(self.dma.element_positions[None, None] - img[:, :, None], axis=-1)  # (T, P', N)
-            waves = self.dma.wavelength / (4 * np.pi * d) * phasors(d / self.dma.wavelength)
-            h += np.einsum("p,tpn->tn", paths.gain[refl], waves)
+            image_waves_into(self._images(ttis, paths), paths.gain[refl], self._positions, self.dma.wavelength, h)
         return h
 
     def _images(self, ttis: np.ndarray, paths) -> np.ndarray:

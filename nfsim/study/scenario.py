@@ -38,6 +38,10 @@ Layout (every table but [study] optional)::
     sites = 4                    # crossing a corridor of sites with handover; sweep "multi_bs.spacing",
     policy = "sensing"           # "multi_bs.policy" (genie, a3, sensing) or any [multi_bs] key
 
+    [environment]                # a ray-traced scene (nfsim.scenes.Environment; the ``rt`` extra): the
+    scene = "simple_street_canyon"  # tracks' multipath channel and LoS; x, y, yaw place the BS in it,
+    yaw = -1.5707963             # ue_height the UE plane; max_depth, spacing, samples_per_src the trace
+
 Schemes come from the registry (:mod:`nfsim.algorithms.tracking.registry`): a scheme registered
 in the process (or through the ``nfsim.schemes`` entry point) is a valid name. A scheme whose
 parameters are derived from another's slots takes its derivation from a table named after it
@@ -66,7 +70,7 @@ CELL_KEYS = ("users", "scheduler", "layout", "azimuth_span", "access", "beamform
 
 DERIVE = ("per_point", "pooled", "given")
 _STUDY_KEYS = {"name", "description", "kind", "seed", "trajectories", "batch", "schemes", "figure", "plugins"}
-_TABLES = {"study", "dma", "link", "sweep", "schemes", "cell", "multi_bs"}
+_TABLES = {"study", "dma", "link", "sweep", "schemes", "cell", "multi_bs", "environment"}
 
 
 def _multi_bs_keys() -> tuple[str, ...]:
@@ -108,6 +112,7 @@ class Scenario:
     also: tuple = ()  # more grids ([[sweep.also]]), each like ``sweep``
     cell: dict | None = None  # a many-user study's [cell] table (None: one UE per run)
     multi_bs: dict | None = None  # a several-BS study's [multi_bs] table (None: one BS)
+    environment: dict | None = None  # a ray-traced scene's [environment] table (None: the chapter's channel)
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -177,6 +182,8 @@ class Scenario:
                 options.setdefault(scheme, {})[key] = value
         link["scheme"] = scheme
         link["dma"] = dma
+        if self.environment is not None:
+            link["environment"] = dict(self.environment)
         if options:
             link["scheme_options"] = options
         return LinkConfig.from_dict(link)
@@ -218,6 +225,8 @@ class Scenario:
             body["cell"] = self.cell
         if self.multi_bs is not None:
             body["multi_bs"] = self.multi_bs
+        if self.environment is not None:
+            body["environment"] = self.environment
         return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def with_overrides(self, *, trajectories: int | None = None, seed: int | None = None) -> "Scenario":
@@ -249,6 +258,7 @@ class Scenario:
             **({"schemes": {k: dict(v) for k, v in self.scheme_options.items()}} if self.scheme_options else {}),
             **({"cell": dict(self.cell)} if self.cell is not None else {}),
             **({"multi_bs": dict(self.multi_bs)} if self.multi_bs is not None else {}),
+            **({"environment": dict(self.environment)} if self.environment is not None else {}),
         }
 
 
@@ -461,11 +471,19 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         multi_bs = {}  # a swept multi_bs key makes it a several-BS study
     if multi_bs is not None and cell is not None:
         raise ScenarioError(f"{source}: [cell] and [multi_bs] cannot be combined (one UE crosses the sites)")
+    environment = raw.get("environment")
+    if environment is not None:
+        if cell is not None or multi_bs is not None:
+            raise ScenarioError(f"{source}: [environment] is for one UE and one BS: it cannot be combined with "
+                                f"[{'cell' if cell is not None else 'multi_bs'}]")
+        if "environment" in link:
+            raise ScenarioError(f"{source}: 'link.environment' is not allowed here (use the [environment] table)")
+        environment = dict(environment)
 
     scenario = Scenario(name=name, description=description, seed=seed, trajectories=trajectories, batch=batch,
                         schemes=tuple(schemes), figure=figure, dma=dict(dma), link=dict(link), sweep=tuple(sweep),
                         derive=derive, source=source, scheme_options=scheme_options, plugins=tuple(plugins), also=also,
-                        cell=cell, multi_bs=multi_bs)
+                        cell=cell, multi_bs=multi_bs, environment=environment)
     # Validate the base point, then every point, before any work: fail with the key that broke.
     try:
         DMA.from_dict(dict(dma))
@@ -475,6 +493,11 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>") -> Scenario:
         LinkConfig.from_dict({**link, "dma": dict(dma), **({"scheme_options": scheme_options} if scheme_options else {})})
     except (NfsimValueError, NfsimTypeError) as exc:
         raise ScenarioError(f"{source}: [link] {exc}") from None
+    if environment is not None:
+        try:
+            scenario.link_config({}, schemes[0])
+        except (NfsimValueError, NfsimTypeError) as exc:
+            raise ScenarioError(f"{source}: [environment] {exc}") from None
     if cell is not None:
         try:
             scenario.cell_config({}, schemes[0])
