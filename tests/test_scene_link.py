@@ -127,3 +127,39 @@ def test_a_track_through_a_building_is_refused_in_one_line(tmp_path, monkeypatch
         simulate(LinkConfig(dma=SMALL, environment=CANYON), seed=1, trajectory=traj)
     assert "\n" not in str(info.value)
     assert not list(tmp_path.glob("*"))  # nothing traced, nothing written
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["simulate", "--scene-pose", "0,0,0"], "'--scene-pose' places the BS in a scene: give '--scene' too"),
+    (["simulate", "--scene", "atlantis"], "'scene' must be one of simple_street_canyon"),
+    (["simulate", "--scene", "simple_street_canyon", "--scheme", "nr"], "'scheme' must be one of the near-field"),
+    (["simulate", "--scene", "simple_street_canyon", "--scene-pose", "1,2"], "expected X,Y,YAW"),
+])
+def test_cli_scene_options_are_refused_in_one_line(argv, match, capsys):
+    from nfsim.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own refusals
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert match in err[-1] and err[-1].startswith("nfsim")  # the message is the last line (argparse prints its usage above)
+
+
+def test_scenario_environment_table_is_validated_before_any_work(tmp_path):
+    from nfsim.study.scenario import ScenarioError, load_scenario
+
+    good = load_scenario("scenarios/street_canyon.toml")
+    assert good.environment["scene"] == "simple_street_canyon"
+    assert good.link_config(good.points()[0], "adaptive").environment.spacing == 0.1
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[study]\nname = "x"\n[environment]\nscene = "atlantis"\n')
+    with pytest.raises(ScenarioError, match=r"\[environment\] 'scene' must be one of"):
+        load_scenario(bad)
+    bad.write_text('[study]\nname = "x"\n[environment]\nfloor = 1\n')
+    with pytest.raises(ScenarioError, match=r"\[environment\] unknown environment key 'floor'"):
+        load_scenario(bad)
+    bad.write_text('[study]\nname = "x"\n[cell]\nusers = 2\n[environment]\nscene = "simple_street_canyon"\n')
+    with pytest.raises(ScenarioError, match=r"\[environment\] is for one UE and one BS"):
+        load_scenario(bad)

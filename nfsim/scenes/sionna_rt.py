@@ -225,7 +225,8 @@ class Environment:
     Parameters
     ----------
     scene, x, y, yaw, ue_height
-        The scene and the BS's place in it (:class:`Placement`).
+        The scene and the BS's place in it (:class:`Placement`). The defaults stand the BS in the middle
+        of ``simple_street_canyon``'s main street, its boresight down the street (+x of the scene).
     max_depth : int
         Specular reflections per path (0: the line of sight only, still occluded by the scene).
     spacing : float
@@ -241,7 +242,7 @@ class Environment:
     scene: str = "simple_street_canyon"
     x: float = 0.0
     y: float = 0.0
-    yaw: float = 0.0
+    yaw: float = -math.pi / 2  # the default scene's main street runs along its x axis: look down it
     ue_height: float = 1.5
     max_depth: int = 2
     spacing: float = 0.1

@@ -45,6 +45,12 @@ def _link_args(p: argparse.ArgumentParser, *, duration: float | None) -> None:
     g.add_argument("--speed", type=float, default=10.0, help="mean (bezier) or constant speed [m/s]")
     g.add_argument("--duration", type=float, default=duration, help="simulated time [s] (default: the whole track)")
     g.add_argument("--tti", type=float, default=0.5e-3, help="TTI [s]")
+    g.add_argument("--scene", default=None, metavar="NAME|FILE.xml",
+                   help="a ray-traced scene as the environment (the rt extra: pip install -e '.[rt]'): a Sionna RT "
+                        "scene's name, e.g. simple_street_canyon, or a Mitsuba XML file")
+    g.add_argument("--scene-pose", type=_triple, default=None, metavar="X,Y,YAW",
+                   help="where the BS stands in the scene [m, m, rad] (default 0,0,-1.5708: the middle of "
+                        "simple_street_canyon's main street, its boresight down the street)")
 
 
 CELL_COLUMNS = ("share_users_ok", "worst_frac_below_kappa", "mean_gain", "p05_gain", "deadline_misses", "miss_rate",
@@ -76,8 +82,30 @@ _OWN_OPTIONS = {**{n: f"--{n}" for n in ("r0", "kappa", "delta", "pilots", "traj
                 "blockages": "--block"}
 
 
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, yaw = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,YAW in metres and radians (got {text!r})") from None
+    return x, y, yaw
+
+
+def _environment(args) -> dict | None:
+    if getattr(args, "scene", None) is None:
+        if getattr(args, "scene_pose", None) is not None:
+            raise NfsimValueError("'--scene-pose' places the BS in a scene: give '--scene' too")
+        return None
+    env = {"scene": args.scene}
+    if args.scene_pose is not None:
+        env.update(zip(("x", "y", "yaw"), args.scene_pose))
+    return env
+
+
 def _config(args, scheme: str) -> LinkConfig:
     extra = {}
+    environment = _environment(args)
+    if environment is not None:
+        extra["environment"] = environment
     if getattr(args, "block", None):
         extra["blockages"] = tuple(args.block)
     if getattr(args, "option", None):
@@ -264,7 +292,10 @@ def _compare(args) -> int:
 
 def _compare_link(args, start: float, clock: CompileClock) -> int:
     config = _config(args, "adaptive")
-    table = compare_schemes(config, seed=args.seed)
+    schemes = None
+    if config.environment is not None:  # the schemes a scene can host (nr and nr_near are refused in one)
+        schemes = [name for name in default_schemes() if name not in ("nr", "nr_near")]
+    table = compare_schemes(config, seed=args.seed, schemes=schemes)
     print(f"{len(table)} schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
           f"kappa = {config.kappa:g}, delta = {config.delta:g}, {table.n_tti.iloc[0]} TTIs of {config.tti * 1e3:g} ms "
           f"on the default DMA ({config.dma.n_microstrips} x {config.dma.n_elements} elements):")
