@@ -163,3 +163,15 @@ def test_scenario_environment_table_is_validated_before_any_work(tmp_path):
     bad.write_text('[study]\nname = "x"\n[cell]\nusers = 2\n[environment]\nscene = "simple_street_canyon"\n')
     with pytest.raises(ScenarioError, match=r"\[environment\] is for one UE and one BS"):
         load_scenario(bad)
+
+
+@needs_rt
+def test_the_scenes_page_example_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenes.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks
+    for block in blocks:
+        exec(compile(block, "docs/scenes.md", "exec"), {"__name__": "docs"})
