@@ -32,3 +32,17 @@ def brute_gain(dma, p, q, weights=None):
     a_q = np.exp(-1j * dma.wavenumber * dq)
     w = np.ones(dma.n_total) if weights is None else weights
     return abs(np.vdot(a_p, w * a_q)) ** 2 / np.sum(w) ** 2
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _trace_cache(tmp_path_factory):
+    """Ray-traced scenes' traces go to a folder of this session, not the user's cache (nfsim.scenes)."""
+    import os
+
+    old = os.environ.get("NFSIM_TRACE_CACHE")
+    os.environ["NFSIM_TRACE_CACHE"] = str(tmp_path_factory.mktemp("traces"))
+    yield
+    if old is None:
+        os.environ.pop("NFSIM_TRACE_CACHE", None)
+    else:
+        os.environ["NFSIM_TRACE_CACHE"] = old

@@ -36,8 +36,6 @@ def test_environment_config_is_validated_by_name():
         LinkConfig(environment="street")
     with pytest.raises(NfsimValueError, match="'blockage_rate' must be 0 and 'blockages' empty with an environment"):
         LinkConfig(environment=CANYON, blockage_rate=1.0)
-    with pytest.raises(NfsimValueError, match="'scheme' must be one of the near-field trackers in an environment"):
-        LinkConfig(environment=CANYON, scheme="nr")
 
 
 def test_environment_round_trips_and_leaves_free_space_dicts_alone():
@@ -108,6 +106,33 @@ def test_the_scene_blocks_the_los_and_the_gain_is_against_the_best_focused_beam(
 
 
 @needs_rt
+def test_nr_beams_are_measured_on_the_scenes_channel():
+    """Plane-wave beams' gains are their steering vectors' correlation with the traced channel; NR's sweeps and
+    beam-failure detection run on it (no blockage loss), and a beam vector equal to a focusing vector reads
+    the focused beam's gain."""
+    from nfsim.physics.channel import focusing_vector
+    from nfsim.physics.far_field import direction_cosines, plane_wave_vector
+
+    cfg = LinkConfig(dma=SMALL, scheme="genie", environment=CANYON)
+    traj = _corner_track()
+    r, phi = traj.polar(np.arange(0, 1000) * cfg.tti)
+    sc = SceneChannel(cfg, np.asarray(r), np.asarray(phi))
+    k = np.array([3, 400, 950])
+    a = focusing_vector(SMALL, r[k[0]] + 0.3, phi[k[0]] + 0.01)
+    assert sc.vector_gains(k[:1], a[None])[0, 0] == pytest.approx(
+        sc.gains(k[:1], np.array([r[k[0]] + 0.3]), np.array([phi[k[0]] + 0.01]))[0], rel=1e-12)
+    ux, uz = direction_cosines(SMALL, r[k], phi[k])
+    beams = plane_wave_vector(SMALL, ux, uz)
+    g = sc.vector_gains(k, beams)
+    assert g.shape == (3, 3) and np.all(g >= 0) and np.all(np.isfinite(g))
+    for scheme in ("nr", "nr_near"):
+        run = simulate(LinkConfig(scheme=scheme, environment=CANYON, duration=0.3), seed=2,
+                       trajectory=_corner_track(duration=0.6))
+        gain = run.tti["gain"].to_numpy()
+        assert np.isfinite(gain).all() and gain.max() < 1.05 and run.summary["n_estimations"] > 0
+
+
+@needs_rt
 def test_sweeping_schemes_lock_on_a_reflection_when_the_scene_blocks_the_los():
     cfg = LinkConfig(dma=SMALL, scheme="every_tti", environment=CANYON, pilots=60)
     run = simulate(cfg, seed=1, trajectory=_corner_track())
@@ -132,7 +157,6 @@ def test_a_track_through_a_building_is_refused_in_one_line(tmp_path, monkeypatch
 @pytest.mark.parametrize("argv, match", [
     (["simulate", "--scene-pose", "0,0,0"], "'--scene-pose' places the BS in a scene: give '--scene' too"),
     (["simulate", "--scene", "atlantis"], "'scene' must be one of simple_street_canyon"),
-    (["simulate", "--scene", "simple_street_canyon", "--scheme", "nr"], "'scheme' must be one of the near-field"),
     (["simulate", "--scene", "simple_street_canyon", "--scene-pose", "1,2"], "expected X,Y,YAW"),
 ])
 def test_cli_scene_options_are_refused_in_one_line(argv, match, capsys):

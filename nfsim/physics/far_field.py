@@ -32,7 +32,7 @@ from .dma import DMA, check_dma
 from .fmath import acos as _acos, vacos, vcos
 
 __all__ = ["array_centre_height", "direction_cosines", "plane_point", "plane_point_trusted", "aperture_mask", "far_field_vector",
-           "far_field_gain", "plane_wave_weights", "FarFieldGain", "PlaneWaveBank"]
+           "far_field_gain", "plane_wave_vector", "plane_wave_weights", "FarFieldGain", "PlaneWaveBank"]
 
 
 def array_centre_height(dma: DMA) -> float:
@@ -125,6 +125,15 @@ def far_field_vector(dma: DMA, ux, uz) -> np.ndarray:
     zc = array_centre_height(dma)
     phase = (ux[..., None] * pos[:, 0] + uz[..., None] * (pos[:, 2] - zc)) / dma.wavelength
     return np.exp(2j * np.pi * phase)
+
+
+def plane_wave_vector(dma: DMA, ux, uz, active: tuple[int, int] | None = None) -> np.ndarray:
+    """The far-field steering vector on a sub-aperture: a_ff(u_x, u_z) on the ``active`` elements, 0 elsewhere.
+
+    The vector b of the relative gain |sum_e w_e b_e^* h_e|^2 for a channel h; with h the LoS
+    focusing vector a(p) it is :func:`far_field_gain`'s numerator.
+    """
+    return far_field_vector(dma, ux, uz) * aperture_mask(dma, active)
 
 
 def plane_wave_weights(dma: DMA, ux, uz, active: tuple[int, int] | None = None) -> np.ndarray:

@@ -29,6 +29,7 @@ import simpy
 from ..algorithms import GridPlan, SweepPlan, sweep
 from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
+from ..physics.far_field import plane_wave_vector
 from ..physics.beam_gain import rsrp_kernel
 from ..physics.draws import standard_normals
 from ..physics.fmath import atan2 as _atan2, hypot as _hypot, pow as _pow, sincos as _sincos, vlog10
@@ -132,7 +133,12 @@ class Estimator:
             loss = None if los else _pow(10.0, -cfg.blockage_loss_db / 10.0)
             snr = _pow(10.0, float(self.snr_base_db[k]) / 10.0)
             normals, scale = self._normals((2, n)), math.sqrt(0.5 / plan.resource_elements)
-            if plan.focused:  # one compiled call: the UE's position against every focus
+            scene = getattr(self.ue, "scene", None)  # a stand-in UE (tests) has none
+            if scene is not None:  # a ray-traced scene: each beam on its channel, times the channel's power
+                g = self._scene_gains(scene, plan, k) * scene.power_at(k)
+                rsrp = np.empty(n)
+                best = int(rsrp_kernel(g, snr, 1.0, False, normals, scale, rsrp))
+            elif plan.focused:  # one compiled call: the UE's position against every focus
                 rp, pp, _, foci_ok = self._plane_points(plan)
                 if self._focused is None:
                     self._focused = MovingBeamGain(dma)
@@ -155,6 +161,16 @@ class Estimator:
             self.grids.append(points)
         return SlotOutcome(float(r_all[best]), float(phi_all[best]), n, n, 0, float(air), float("nan"), points,
                            (float("nan"), float("nan")), best, rsrp)
+
+    def _scene_gains(self, scene, plan: BeamSweep, k: int) -> np.ndarray:
+        """A sweep's beams' relative gains on a scene's channel of TTI k: focused beams at their UE-plane points,
+        plane waves by their steering vectors on the plan's active elements."""
+        ttis = np.array([k])
+        if plan.focused:
+            rp, pp, _, _ = self._plane_points(plan)
+            return np.array([scene.gains(ttis, rp[i:i + 1], pp[i:i + 1])[0] for i in range(plan.n_beams)])
+        beams = plane_wave_vector(self.config.dma, np.asarray(plan.ux), np.asarray(plan.uz), plan.active)
+        return scene.vector_gains(ttis, beams)[0]
 
     def _normals(self, shape) -> np.ndarray:
         """Standard normals from the noise stream (prefetched, or the Generator itself beside the public sweep)."""
@@ -226,7 +242,7 @@ class Estimator:
         scat = self._scatterer(plan, max(radius, 1e-9))
         # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
         # the UE's track is validated and the scatterer in front of the array: the burst's checks are skipped
-        if self.ue.scene is not None:  # a ray-traced scene: its multipath channel (the scatterer draw keeps the streams)
+        if getattr(self.ue, "scene", None) is not None:  # a ray-traced scene: its multipath channel (the scatterer draw keeps the streams)
             h = self.ue.scene.channel(k)
         else:
             h = self.burst.trusted(r_t, phi_t, scat[0], scat[1], self.rng_scatterer, 1.0 if los else self.blocked_amplitude)

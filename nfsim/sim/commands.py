@@ -292,10 +292,7 @@ def _compare(args) -> int:
 
 def _compare_link(args, start: float, clock: CompileClock) -> int:
     config = _config(args, "adaptive")
-    schemes = None
-    if config.environment is not None:  # the schemes a scene can host (nr and nr_near are refused in one)
-        schemes = [name for name in default_schemes() if name not in ("nr", "nr_near")]
-    table = compare_schemes(config, seed=args.seed, schemes=schemes)
+    table = compare_schemes(config, seed=args.seed)
     print(f"{len(table)} schemes, one seeded {config.trajectory} track (seed {args.seed}) at r0 = {config.r0:g} m, "
           f"kappa = {config.kappa:g}, delta = {config.delta:g}, {table.n_tti.iloc[0]} TTIs of {config.tti * 1e3:g} ms "
           f"on the default DMA ({config.dma.n_microstrips} x {config.dma.n_elements} elements):")

@@ -357,7 +357,7 @@ def _params(config: "LinkConfig", spec, options: tuple):
 def _environment(config: "LinkConfig"):
     """``environment``: None (the chapter's channel) or a ray-traced scene (:class:`nfsim.scenes.Environment`, or
     a mapping of its fields). A scene blocks the LoS by its geometry and is the only scatterer, so the drawn
-    blockages are refused with it; so are the schemes whose sweeps the scene does not model yet."""
+    blockages are refused with it."""
     value = config.environment
     if value is None:
         return None
@@ -369,13 +369,7 @@ def _environment(config: "LinkConfig"):
     if config.blockage_rate > 0 or config.blockages:
         raise NfsimValueError("'blockage_rate' must be 0 and 'blockages' empty with an environment: its geometry "
                               f"blocks the LoS (got blockage_rate={config.blockage_rate!r}, blockages={list(config.blockages)!r})")
-    if config.scheme in _SCENE_REFUSED:
-        raise NfsimValueError(f"'scheme' must be one of the near-field trackers in an environment: the SSB and CSI-RS "
-                              f"sweeps of '{config.scheme}' are not traced in scenes yet (got {config.scheme!r})")
     return env
-
-
-_SCENE_REFUSED = ("nr", "nr_near")
 
 
 def _blockages(value) -> tuple:

@@ -151,21 +151,45 @@ class SceneChannel:
             for start in range(0, part.size, _CHUNK):
                 yield part[start:start + _CHUNK]
 
+    def _referenced(self, ttis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The channels of TTIs sharing one traced position, with their references filled; and the references."""
+        h = self._channels(ttis)
+        todo = ~np.isfinite(self._best[ttis])
+        if todo.any():
+            self._reference(ttis[todo], h[todo])
+        return h, self._best[ttis]
+
+    @staticmethod
+    def _relative(g: np.ndarray, best: np.ndarray) -> np.ndarray:
+        return np.where(best > 0, g / np.where(best > 0, best, 1.0), 0.0)
+
     def gains(self, ttis: np.ndarray, r_hat: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
         """The relative gains of the beams focused at (r_hat, phi_hat)[i] in TTIs ``ttis[i]`` (module docstring)."""
         ttis = np.asarray(ttis, dtype=np.int64)
         r_hat, phi_hat = np.asarray(r_hat, dtype=float), np.asarray(phi_hat, dtype=float)
         out = np.empty(ttis.size)
         for part in self._groups(ttis):
-            k = ttis[part]
-            h = self._channels(k)
-            todo = ~np.isfinite(self._best[k])
-            if todo.any():
-                self._reference(k[todo], h[todo])
-            g = self._correlations(h, r_hat[part, None], phi_hat[part, None])[:, 0]
-            best = self._best[k]
-            out[part] = np.where(best > 0, g / np.where(best > 0, best, 1.0), 0.0)
+            h, best = self._referenced(ttis[part])
+            out[part] = self._relative(self._correlations(h, r_hat[part, None], phi_hat[part, None])[:, 0], best)
         return out
+
+    def vector_gains(self, ttis: np.ndarray, beams: np.ndarray) -> np.ndarray:
+        """The relative gains |sum_e w_e b_e^* h_e|^2 / reference of beam vectors ``beams`` (B, N) (e.g. NR's
+        plane waves: the far-field steering vector on the active elements), in every TTI of ``ttis``: (T, B)."""
+        ttis = np.asarray(ttis, dtype=np.int64)
+        conj = np.conj(np.atleast_2d(beams)) * self._weights
+        out = np.empty((ttis.size, conj.shape[0]))
+        for part in self._groups(ttis):
+            h, best = self._referenced(ttis[part])
+            out[part] = self._relative(np.abs(h @ conj.T) ** 2, best[:, None])
+        return out
+
+    def power_at(self, k: int) -> float:
+        """The channel's power of TTI k (:meth:`channel_power`'s entry)."""
+        if not math.isfinite(self._best[k]):
+            ttis = np.array([k])
+            self._reference(ttis, self._channels(ttis))
+        return float(self._best[k] / self._free[k])
 
     def channel_power(self) -> np.ndarray:
         """Per TTI, the best candidate beam's |.|^2 over the free-space LoS one's at the UE (module docstring)."""

@@ -28,6 +28,7 @@ import simpy
 from .._validate import NfsimTypeError
 from ..algorithms.tracking import BeamSchedule, FixedFocus, FollowTruth, LinearFocus, PlaneWave
 from ..physics import BeamGain, FarFieldGain, MovingBeamGain
+from ..physics.far_field import plane_wave_vector
 from ..physics.fmath import log10 as _log10, pow as _pow
 
 __all__ = ["UE", "Request"]
@@ -130,8 +131,8 @@ class UE:
         r, phi = self.r[idx], self.phi[idx]
         if self.scene is not None:  # the multipath channel of a scene, against its best focused beam
             ttis = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else np.asarray(idx)
-            if isinstance(beam, PlaneWave):
-                raise NfsimTypeError("'beam' must be focused in a scene (got a PlaneWave)")  # refused by the config
+            if isinstance(beam, PlaneWave):  # NR's far-field beams: their steering vectors on the active elements
+                return self.scene.vector_gains(ttis, plane_wave_vector(self.dma, beam.ux, beam.uz, beam.active))[:, 0]
             if isinstance(beam, FixedFocus):
                 r_hat, phi_hat = np.full(ttis.size, beam.r), np.full(ttis.size, beam.phi)
             else:
@@ -351,7 +352,10 @@ class UE:
                 continue
             if last is not None and k - last > timer:
                 counter = 0
-            g = self.gain_at(k) * (1.0 if self.los else blocked)
+            if self.scene is None:
+                g = self.gain_at(k) * (1.0 if self.los else blocked)
+            else:  # a scene: the channel's own power, no blockage loss
+                g = self.gain_at(k) * self.scene.power_at(k)
             if snr_base_db[k] + 10.0 * _log10(max(g, 1e-30)) < spec.q_out_snr_db:
                 counter, last = counter + 1, k
                 if counter >= spec.max_count:  # counting resumes from 0 once the recovery completes
