@@ -160,3 +160,22 @@ def test_the_sinr_timed_table_of_docs_ldma_is_the_published_pairs_and_pairs_only
     (row,) = ldma_sinr.paired(sinr, ldma)
     assert row["cells"] == 2 and row["gain_sum_se"] == 11.0 and row["sinr_sum_se"] == 13.0 and row["fdma_sum_se"] == 6.0
     assert row["diff_sum_se"] == 2.0 and row["diff_sum_se_stderr"] == pytest.approx(1.0)  # differences 1 and 3
+
+
+def test_the_sum_rate_pairs_take_only_cells_every_design_holds_and_difference_against_zero_forcing():
+    import ldma_sum_rate
+
+    base = {"scheme": "adaptive", "r0": "45", "cell.users": "8", "cell.layout": "same", "worst_spectral_efficiency": "1"}
+    ldma = [dict(base, **{"cell.access": a, "cell.beamformer": b, "trajectory_index": str(j), "sum_spectral_efficiency": str(se)})
+            for a, b, j, se in (("ldma", "focused_zf", 0, 1.0), ("ldma", "focused_zf", 1, 2.0),
+                                ("ldma", "focused_mf", 0, 3.0), ("ldma", "focused_mf", 1, 4.0),
+                                ("fdma", "focused_zf", 0, 10.0), ("fdma", "focused_zf", 1, 10.0),
+                                ("ldma", "focused_zf", 2, 5.0))]  # cell 2: no MF, no FDMA row
+    sr = [dict(base, trajectory_index=str(j), sum_spectral_efficiency=str(se), n_designs="10", design_time_s="0.5")
+          for j, se in ((0, 16.0), (1, 19.0), (2, 99.0))]
+    (row,) = ldma_sum_rate.paired(sr, ldma)
+    assert row["cells"] == 2 and row["zf_sum_se"] == 1.5 and row["mf_sum_se"] == 3.5 and row["fdma_sum_se"] == 10.0
+    assert row["sum_rate_sum_se"] == 17.5 and row["diff_sum_se"] == 16.0  # differences 15 and 17
+    assert row["diff_sum_se_stderr"] == pytest.approx(1.0)
+    (line,) = ldma_sum_rate.table([row])[2:]
+    assert line == "| adaptive | stacked | 45 |  |  | 10.0 / 1.5 / 17.5 (+16.0 +- 1.0) |  |"
