@@ -199,3 +199,46 @@ def test_the_scenes_page_example_runs():
     assert blocks
     for block in blocks:
         exec(compile(block, "docs/scenes.md", "exec"), {"__name__": "docs"})
+
+
+@needs_rt
+def test_the_summary_says_what_multipath_did():
+    cfg = LinkConfig(dma=SMALL, scheme="every_tti", environment=CANYON, pilots=60)
+    run = simulate(cfg, seed=1, trajectory=_corner_track())
+    s, tti, slots = run.summary, run.tti, run.slots
+    los = tti["los"].to_numpy()
+    assert s["los_fraction"] == los.mean() and s["n_blockages"] == 1
+    assert s["mean_gain_blocked"] == pytest.approx(tti["gain"].to_numpy()[~los].mean())
+    # planted: the estimate is the UE itself in LoS, a reflection's image behind the corner
+    est = slots[slots.trigger != "initial"]
+    assert 0.0 <= s["reflection_lock_share"] <= 1.0
+    blocked_slots = est[~los[est.tti.to_numpy()]]
+    assert s["reflection_lock_share"] >= 0.5 * len(blocked_slots) / len(est)
+    gain = tti["gain"].to_numpy()
+    start = int(np.argmin(los))
+    first = np.flatnonzero(gain[start:] >= cfg.kappa)
+    assert s["reacquired_share"] == (1.0 if first.size else 0.0)
+    if first.size:
+        assert s["mean_reacquire_s"] == pytest.approx(first[0] * cfg.tti)
+    assert list(s)[-1] == "wall_time_s"
+    genie = simulate(cfg.replace(scheme="genie"), seed=1, trajectory=_corner_track()).summary
+    assert math.isnan(genie["reflection_lock_share"])  # no estimations
+
+
+@needs_rt
+def test_a_reflection_lock_is_an_estimate_nearer_an_image_than_the_ue():
+    cfg = LinkConfig(dma=SMALL, scheme="genie", environment=CANYON)
+    r, phi = _corner_track().polar(np.arange(0, 1000) * cfg.tti)
+    sc = SceneChannel(cfg, np.asarray(r), np.asarray(phi))
+    k = 900  # behind the corner: reflections only
+    paths = sc.paths.at(int(sc.sample[k]))
+    ue = np.array([r[k] * math.cos(phi[k]), r[k] * math.sin(phi[k]), 0.0])
+    img = image_sources(ue, paths.normals, paths.offsets, paths.depth)
+    front = img[(img[:, 1] > 0) & (paths.depth > 0)]
+    assert front.size
+    planted = {"trigger": np.array(["initial", "outage", "outage"]), "tti": np.array([0, k, k]),
+               "r_hat_m": np.array([r[0], r[k] + 0.01, math.hypot(front[0, 0], front[0, 1])]),
+               "phi_hat_rad": np.array([phi[0], phi[k], math.atan2(front[0, 1], front[0, 0])])}
+    out = sc.summary(planted, np.ones(r.size), 0.5, cfg.tti)
+    assert out["reflection_lock_share"] == 0.5  # the second of the two estimations
+    assert out["reacquired_share"] == 1.0 and out["mean_reacquire_s"] == 0.0

@@ -239,6 +239,11 @@ def build_result(config, seed, trajectory, ue, tracker, front_end, grids, *, n_e
         mean_snr_db=float(snr.mean()), spectral_efficiency=float((1.0 - overhead) * rate.mean()),
         n_events=int(n_events), wall_time_s=time.perf_counter() - start_wall,
     )
+    scene = getattr(ue, "scene", None)
+    if scene is not None:  # a ray-traced scene: what its multipath did (nfsim.sim.scene_link)
+        wall = summary.pop("wall_time_s")
+        summary.update(scene.summary(slots, gain, config.kappa, tti_s))
+        summary["wall_time_s"] = wall
     return RunResult(config, seed, trajectory, tti, slots, requests, summary, tuple(grids or ()), int(n_events),
                      summary["wall_time_s"], derived)
 

@@ -191,6 +191,46 @@ class SceneChannel:
             self._reference(ttis, self._channels(ttis))
         return float(self._best[k] / self._free[k])
 
+    def summary(self, slots: dict, gain: np.ndarray, kappa: float, tti: float) -> dict:
+        """What multipath did to a run (the summary's scene columns).
+
+        ``los_fraction``: the share of TTIs with the LoS clear; ``mean_gain_blocked``: the mean gain
+        while it is blocked (NaN without blockage); ``reflection_lock_share``: of the estimation slots,
+        the share whose estimate lies nearer a reflection's image source (in the UE plane) than the UE
+        (NaN without estimations); ``n_blockages``; ``reacquired_share``: the share of blockages after
+        whose start the gain is back at kappa or above before the run ends (NaN without blockage);
+        ``mean_reacquire_s``: the mean time that took, over those (NaN without).
+        """
+        los = self.los
+        blocked = ~los
+        est = np.asarray(slots["trigger"]) != "initial"
+        locks = []
+        for k, r_hat, phi_hat in zip(np.asarray(slots["tti"])[est], np.asarray(slots["r_hat_m"])[est],
+                                     np.asarray(slots["phi_hat_rad"])[est]):
+            k = int(k)
+            paths = self._sets[int(self.sample[k])]
+            p_hat = np.array([r_hat * math.cos(phi_hat), r_hat * math.sin(phi_hat)])
+            ue = np.array([self.r[k] * math.cos(self.phi[k]), self.r[k] * math.sin(self.phi[k])])
+            lock = False
+            if np.any(paths.depth > 0):
+                img = self._images(np.array([k]), paths)[0]
+                front = img[:, 1] > 0
+                if front.any():
+                    lock = bool(np.min(np.hypot(*(img[front, :2] - p_hat).T)) < np.hypot(*(ue - p_hat)))
+            locks.append(lock)
+        waits = []
+        intervals = self.blockage_intervals()
+        for start, _ in intervals:
+            good = np.flatnonzero(gain[start:] >= kappa)
+            if good.size:
+                waits.append(good[0] * tti)
+        return {"los_fraction": float(los.mean()),
+                "mean_gain_blocked": float(gain[blocked].mean()) if blocked.any() else float("nan"),
+                "reflection_lock_share": float(np.mean(locks)) if locks else float("nan"),
+                "n_blockages": len(intervals),
+                "reacquired_share": len(waits) / len(intervals) if intervals else float("nan"),
+                "mean_reacquire_s": float(np.mean(waits)) if waits else float("nan")}
+
     def channel_power(self) -> np.ndarray:
         """Per TTI, the best candidate beam's |.|^2 over the free-space LoS one's at the UE (module docstring)."""
         missing = np.flatnonzero(~np.isfinite(self._best))
