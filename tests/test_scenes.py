@@ -187,3 +187,17 @@ def test_traces_are_cached_on_disk_and_a_damaged_file_is_traced_again(tmp_path, 
     healed = trace(CANYON, SMALL, local, TraceSettings(max_depth=1), cache=tmp_path)
     assert np.array_equal(healed.gain, first.gain)  # one thread: the same trace again
     assert not list(tmp_path.glob("*.tmp"))
+
+
+@needs_rt
+def test_a_position_no_path_reaches_has_an_empty_path_set_and_counts_as_inside():
+    from nfsim.scenes import crossing
+
+    inside = CANYON.to_local(np.array([[10.0, 30.0, 1.5], [11.0, 30.0, 1.5]]))  # in a building block
+    got = trace(CANYON, SMALL, inside, TraceSettings(max_depth=2), cache=False)
+    assert got.at(0).n_paths == 0 and not got.los.any()
+    assert crossing(CANYON, inside) == 0  # under the building's roof: inside, though no wall is crossed
+    street = CANYON.to_local(np.array([[5.0, 0.0, 1.5], [15.0, 2.0, 1.5], [25.0, -3.0, 1.5]]))
+    assert crossing(CANYON, street) == -1
+    across = CANYON.to_local(np.array([[5.0, 0.0, 1.5], [10.0, 5.0, 1.5], [10.0, 20.0, 1.5]]))
+    assert crossing(CANYON, across) == 1  # the segment through the wall

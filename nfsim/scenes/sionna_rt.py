@@ -285,33 +285,42 @@ class Environment:
 
 
 def crossing(placement: Placement, positions) -> int:
-    """The first segment of a polyline of UE positions (BS frame, (M, 2) or (M, 3)) that passes through the
-    scene's geometry: its index j (from position j to j + 1), or -1 when the whole track is in the open."""
+    """Where a polyline of UE positions (BS frame, (M, 2) or (M, 3)) enters the scene's geometry: the first j
+    such that position j lies under a building (the scene's geometry straight above it: inside a closed
+    building, or under a roof) or the segment from j to j + 1 passes through a face; -1 when the whole
+    track is in the open."""
     rt = _rt()
-    mi, dr = rt.mi, rt.dr
+    mi = rt.mi
     pts = as_float_array("positions", positions)
-    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
-        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) (got {pts.shape})")
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] == 0:
+        raise NfsimValueError(f"'positions' must have shape (M, 2) or (M, 3) with M >= 1 (got {pts.shape})")
     if pts.shape[1] == 2:
         pts = np.hstack([pts, np.zeros((pts.shape[0], 1))])
-    if pts.shape[0] < 2:
-        return -1
     world = placement.to_scene(pts)
-    step = np.diff(world, axis=0)
-    length = np.linalg.norm(step, axis=1)
-    keep = length > 0
-    direction = np.zeros_like(step)
-    direction[keep] = step[keep] / length[keep, None]
-    direction[~keep] = [1.0, 0.0, 0.0]
-    o = world[:-1].astype(np.float32)
-    d = direction.astype(np.float32)
-    ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
-    ray.maxt = mi.Float(np.where(keep, length, 0.0).astype(np.float32))
-    scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True) if placement not in _MI else _MI[placement]
-    _MI.clear()
-    _MI[placement] = scene
-    hit = np.asarray(scene.mi_scene.ray_test(ray)) & keep
-    return int(np.argmax(hit)) if hit.any() else -1
+    scene = _MI.get(placement)
+    if scene is None:
+        scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True)
+        _MI.clear()
+        _MI[placement] = scene
+
+    def hits(origins, directions, lengths):
+        o = origins.astype(np.float32)
+        d = directions.astype(np.float32)
+        ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
+        ray.maxt = mi.Float(lengths.astype(np.float32))
+        return np.asarray(scene.mi_scene.ray_test(ray))
+
+    up = np.tile([0.0, 0.0, 1.0], (world.shape[0], 1))
+    bad = hits(world, up, np.full(world.shape[0], 1e4))  # a roof above: inside a building
+    if world.shape[0] > 1:
+        step = np.diff(world, axis=0)
+        length = np.linalg.norm(step, axis=1)
+        keep = length > 0
+        direction = np.zeros_like(step)
+        direction[keep] = step[keep] / length[keep, None]
+        direction[~keep] = [1.0, 0.0, 0.0]
+        bad[:-1] |= hits(world[:-1], direction, np.where(keep, length, 0.0)) & keep
+    return int(np.argmax(bad)) if bad.any() else -1
 
 
 _MI: dict = {}
@@ -422,12 +431,15 @@ def _solve_chunk(rt, scene, solver, placement, centre, block, settings, waveleng
                    specular_reflection=settings.max_depth > 0, diffuse_reflection=False, refraction=False,
                    diffraction=False, seed=settings.seed)
     a_re, a_im = paths.a
-    a = (np.asarray(a_re, dtype=np.float64) + 1j * np.asarray(a_im, dtype=np.float64)).reshape(block.shape[0], -1)
-    tau = np.asarray(paths.tau, dtype=np.float64).reshape(block.shape[0], -1)
-    valid = np.asarray(paths.valid).reshape(block.shape[0], -1)
-    n_paths = a.shape[1]
-    inter = np.asarray(paths.interactions).reshape(-1, block.shape[0], n_paths)
-    verts = np.asarray(paths.vertices, dtype=np.float64).reshape(-1, block.shape[0], n_paths, 3)
+    m = block.shape[0]
+    n_paths = int(np.shape(np.asarray(a_re))[-1])  # 0 where no path reaches any receiver of the chunk
+    a = (np.asarray(a_re, dtype=np.float64) + 1j * np.asarray(a_im, dtype=np.float64)).reshape(m, n_paths)
+    tau = np.asarray(paths.tau, dtype=np.float64).reshape(m, n_paths)
+    valid = np.asarray(paths.valid).reshape(m, n_paths)
+    depth = max(settings.max_depth, 1)
+    inter = np.asarray(paths.interactions).reshape(-1, m, n_paths) if n_paths else np.zeros((depth, m, 0), np.int64)
+    verts = (np.asarray(paths.vertices, dtype=np.float64).reshape(-1, m, n_paths, 3) if n_paths
+             else np.zeros((depth, m, 0, 3)))
     rows = []
     for m in range(block.shape[0]):
         rows.append(_paths_of(placement, centre, block[m], a[m], tau[m], valid[m], inter[:, m], verts[:, m],
@@ -573,11 +585,11 @@ def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSetti
     if track:
         hit = crossing(placement, pts)
         if hit >= 0:
-            a, b = pts[hit], pts[hit + 1]
+            a = pts[hit]
             raise NfsimValueError(
-                f"'environment' must leave the UE's track in the open: it passes through {os.path.basename(placement.scene)}'s "
-                f"geometry between ({a[0]:.2f}, {a[1]:.2f}) m and ({b[0]:.2f}, {b[1]:.2f}) m of the BS frame, "
-                f"positions {hit} and {hit + 1} (move the BS or the track)")
+                f"'environment' must leave the UE's track in the open: it enters {os.path.basename(placement.scene)}'s "
+                f"geometry at ({a[0]:.2f}, {a[1]:.2f}) m of the BS frame, traced position {hit} of {pts.shape[0]} "
+                "(move the BS or the track)")
     rows = _solve(placement, dma, placement.to_scene(pts), settings)
     result = _pad(rows, pts, settings.max_depth)
     if file is not None:

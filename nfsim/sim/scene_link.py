@@ -196,7 +196,8 @@ class SceneChannel:
 
         ``los_fraction``: the share of TTIs with the LoS clear; ``mean_gain_blocked``: the mean gain
         while it is blocked (NaN without blockage); ``reflection_lock_share``: of the estimation slots,
-        the share whose estimate lies nearer a reflection's image source (in the UE plane) than the UE
+        the share whose estimate lies nearer a reflection's image source than the UE (in 3-D, so a ground
+        reflection's image, below the UE, locks nothing)
         (NaN without estimations); ``n_blockages``; ``reacquired_share``: the share of blockages after
         whose start the gain is back at kappa or above before the run ends (NaN without blockage);
         ``mean_reacquire_s``: the mean time that took, over those (NaN without).
@@ -209,14 +210,13 @@ class SceneChannel:
                                      np.asarray(slots["phi_hat_rad"])[est]):
             k = int(k)
             paths = self._sets[int(self.sample[k])]
-            p_hat = np.array([r_hat * math.cos(phi_hat), r_hat * math.sin(phi_hat)])
-            ue = np.array([self.r[k] * math.cos(self.phi[k]), self.r[k] * math.sin(self.phi[k])])
+            # in 3-D: a ground reflection's image lies below the UE, not beside it, and locks nothing
+            p_hat = np.array([r_hat * math.cos(phi_hat), r_hat * math.sin(phi_hat), 0.0])
+            ue = np.array([self.r[k] * math.cos(self.phi[k]), self.r[k] * math.sin(self.phi[k]), 0.0])
             lock = False
             if np.any(paths.depth > 0):
                 img = self._images(np.array([k]), paths)[0]
-                front = img[:, 1] > 0
-                if front.any():
-                    lock = bool(np.min(np.hypot(*(img[front, :2] - p_hat).T)) < np.hypot(*(ue - p_hat)))
+                lock = bool(np.min(np.linalg.norm(img - p_hat, axis=1)) < np.linalg.norm(ue - p_hat))
             locks.append(lock)
         waits = []
         intervals = self.blockage_intervals()

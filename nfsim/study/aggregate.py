@@ -73,8 +73,31 @@ def aggregate(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
             row[f"mean_{col}" if not col.startswith("mean_") else col] = float(grp[col].mean())
         # the share of tracks that spend more than 5 % of their TTIs below kappa (the trajectory-aware scheme's robustness target)
         row["share_tracks_below_kappa_5pct"] = float(np.mean(grp.frac_below_kappa > 0.05))
+        if "los_fraction" in grp:  # a ray-traced scene's columns (nfsim.sim.scene_link)
+            row.update(_scene_columns(grp))
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _weighted(values: pd.Series, weights: pd.Series) -> float:
+    """The weighted mean over the rows with a value (NaN: the run had none to give) and a positive weight."""
+    ok = values.notna() & (weights > 0)
+    return float(np.average(values[ok], weights=weights[ok])) if ok.any() else float("nan")
+
+
+def _scene_columns(grp: pd.DataFrame) -> dict:
+    """A scene study's columns over its runs: the LoS share of all TTIs, the gain while blocked (over blocked
+    TTIs), the share of estimations locked on a reflection, the share of blockages reacquired and the mean
+    time that took (over the blockages reacquired), and the mean SNR."""
+    blocked_ttis = (1.0 - grp.los_fraction) * grp.n_tti
+    reacquired = grp.reacquired_share.fillna(0.0) * grp.n_blockages
+    return {"los_fraction": float(np.average(grp.los_fraction, weights=grp.n_tti)),
+            "mean_gain_blocked": _weighted(grp.mean_gain_blocked, blocked_ttis),
+            "reflection_lock_share": _weighted(grp.reflection_lock_share, grp.n_estimations),
+            "n_blockages": int(grp.n_blockages.sum()),
+            "reacquired_share": _weighted(grp.reacquired_share, grp.n_blockages),
+            "mean_reacquire_s": _weighted(grp.mean_reacquire_s, reacquired),
+            "mean_snr_db": float(grp.mean_snr_db.mean())}
 
 
 def derive(frame: pd.DataFrame, scheme: str, how: str) -> dict[int, dict]:

@@ -186,7 +186,8 @@ def _row(scenario: Scenario, task: Task, j: int, run) -> dict:
     s = dict(run.summary)
     s["seed"] = scenario.seed  # with (point, trajectory_index) this names the run's SeedSequence
     wall = s.pop("wall_time_s", float("nan"))
-    counts, _ = np.histogram(run.tti_columns["gain"], bins=GAIN_BINS, range=(0.0, 1.0))
+    # a scene's gain may read slightly above 1 (nfsim.sim.scene_link): the top bin holds it
+    counts, _ = np.histogram(np.minimum(run.tti_columns["gain"], 1.0), bins=GAIN_BINS, range=(0.0, 1.0))
     row = {
         "point": task.point_index,
         **{k: task.point[k] for k in scenario.swept},
