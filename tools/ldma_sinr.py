@@ -35,6 +35,13 @@ def _mean(values: list[float]) -> float:
     return sum(values) / len(values)
 
 
+def mean_and_stderr(diff: list[float]) -> tuple[float, float]:
+    """The mean of paired differences and its standard error (NaN with one pair)."""
+    m = _mean(diff)
+    var = sum((d - m) ** 2 for d in diff) / (len(diff) - 1) if len(diff) > 1 else math.nan
+    return m, (math.sqrt(var / len(diff)) if var == var else math.nan)
+
+
 def paired(sinr_rows: list[dict], ldma_rows: list[dict]) -> list[dict]:
     """One row per point and scheme: the cells both studies hold, compared (module docstring)."""
     gain = {_key(r): r for r in ldma_rows if r["cell.access"] == "ldma" and r["cell.beamformer"] == "focused_zf"}
@@ -52,10 +59,7 @@ def paired(sinr_rows: list[dict], ldma_rows: list[dict]) -> list[dict]:
             row[f"gain_{SHORT[name]}"] = _mean([float(g[name]) for _, g, _ in cells])
             row[f"sinr_{SHORT[name]}"] = _mean([float(s[name]) for s, _, _ in cells])
         diff = [float(s["sum_spectral_efficiency"]) - float(g["sum_spectral_efficiency"]) for s, g, _ in cells]
-        m = _mean(diff)
-        var = sum((d - m) ** 2 for d in diff) / (len(diff) - 1) if len(diff) > 1 else math.nan
-        row["diff_sum_se"] = m
-        row["diff_sum_se_stderr"] = math.sqrt(var / len(diff)) if var == var else math.nan
+        row["diff_sum_se"], row["diff_sum_se_stderr"] = mean_and_stderr(diff)
         out.append(row)
     return out
 
@@ -90,24 +94,27 @@ def _read(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sinr", type=Path, help="scenarios/ldma_sinr.toml's summary.csv")
+def pair_main(argv, *, doc: str, flag: str, help_: str, pairs, table_of) -> int:
+    """The command line of a pairing tool: ``flag`` (the variant study's summary.csv), ``--ldma``, ``--out`` write
+    ``pairs(variant rows, ldma rows)``; ``--table`` prints ``table_of`` a paired CSV."""
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument(flag, type=Path, help=help_)
     p.add_argument("--ldma", type=Path, help="scenarios/ldma.toml's summary.csv")
     p.add_argument("--out", type=Path, help="write the paired rows here (CSV)")
     p.add_argument("--table", type=Path, help="print the markdown table of this paired CSV")
     args = p.parse_args(argv)
+    variant = getattr(args, flag.lstrip("-").replace("-", "_"))
     if args.table is not None:
         if not args.table.is_file():
             p.error(f"--table must be an existing paired CSV (got {str(args.table)!r})")
-        print("\n".join(table(_read(args.table))))
+        print("\n".join(table_of(_read(args.table))))
         return 0
-    if args.sinr is None or args.ldma is None or args.out is None:
-        p.error("--sinr, --ldma and --out are needed together (or --table alone)")
-    for name, path in (("--sinr", args.sinr), ("--ldma", args.ldma)):
+    if variant is None or args.ldma is None or args.out is None:
+        p.error(f"{flag}, --ldma and --out are needed together (or --table alone)")
+    for name, path in ((flag, variant), ("--ldma", args.ldma)):
         if not path.is_file():
             p.error(f"{name} must be an existing summary.csv (got {str(path)!r})")
-    rows = paired(_read(args.sinr), _read(args.ldma))
+    rows = pairs(_read(variant), _read(args.ldma))
     if not rows:
         p.error("the two studies share no cell (the same seed and points are needed)")
     tmp = args.out.with_suffix(args.out.suffix + ".tmp")
@@ -118,6 +125,11 @@ def main(argv=None) -> int:
     tmp.replace(args.out)
     print(f"{len(rows)} points, {sum(r['cells'] for r in rows)} paired cells -> {args.out}")
     return 0
+
+
+def main(argv=None) -> int:
+    return pair_main(argv, doc=__doc__, flag="--sinr", help_="scenarios/ldma_sinr.toml's summary.csv", pairs=paired,
+                     table_of=table)
 
 
 if __name__ == "__main__":

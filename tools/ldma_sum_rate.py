@@ -15,14 +15,11 @@ docs/ldma.md carries (tests/test_readme_tables.py checks that the two agree).
 
 from __future__ import annotations
 
-import argparse
-import csv
-import math
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ldma_sinr import _key, _mean, _read  # noqa: E402 - the pairing of the two LDMA tools is one
+from ldma_sinr import _key, _mean, mean_and_stderr, pair_main  # noqa: E402 - the pairing of the two LDMA tools is one
 
 DESIGNS = ("fdma", "zf", "mf", "sum_rate")
 
@@ -48,10 +45,7 @@ def paired(sum_rate_rows: list[dict], ldma_rows: list[dict]) -> list[dict]:
         row["sum_rate_designs"] = _mean([float(c["sum_rate"]["n_designs"]) for c in cells])
         row["sum_rate_design_s"] = _mean([float(c["sum_rate"]["design_time_s"]) for c in cells])
         diff = [float(c["sum_rate"]["sum_spectral_efficiency"]) - float(c["zf"]["sum_spectral_efficiency"]) for c in cells]
-        m = _mean(diff)
-        var = sum((d - m) ** 2 for d in diff) / (len(diff) - 1) if len(diff) > 1 else math.nan
-        row["diff_sum_se"] = m
-        row["diff_sum_se_stderr"] = math.sqrt(var / len(diff)) if var == var else math.nan
+        row["diff_sum_se"], row["diff_sum_se_stderr"] = mean_and_stderr(diff)
         out.append(row)
     return out
 
@@ -79,33 +73,8 @@ def table(rows: list[dict], users: tuple[int, ...] = (2, 4, 8, 10)) -> list[str]
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sum-rate", type=Path, help="scenarios/ldma_sum_rate.toml's summary.csv")
-    p.add_argument("--ldma", type=Path, help="scenarios/ldma.toml's summary.csv")
-    p.add_argument("--out", type=Path, help="write the paired rows here (CSV)")
-    p.add_argument("--table", type=Path, help="print the markdown table of this paired CSV")
-    args = p.parse_args(argv)
-    if args.table is not None:
-        if not args.table.is_file():
-            p.error(f"--table must be an existing paired CSV (got {str(args.table)!r})")
-        print("\n".join(table(_read(args.table))))
-        return 0
-    if args.sum_rate is None or args.ldma is None or args.out is None:
-        p.error("--sum-rate, --ldma and --out are needed together (or --table alone)")
-    for name, path in (("--sum-rate", args.sum_rate), ("--ldma", args.ldma)):
-        if not path.is_file():
-            p.error(f"{name} must be an existing summary.csv (got {str(path)!r})")
-    rows = paired(_read(args.sum_rate), _read(args.ldma))
-    if not rows:
-        p.error("the two studies share no cell (the same seed and points are needed)")
-    tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(args.out)
-    print(f"{len(rows)} points, {sum(r['cells'] for r in rows)} paired cells -> {args.out}")
-    return 0
+    return pair_main(argv, doc=__doc__, flag="--sum-rate", help_="scenarios/ldma_sum_rate.toml's summary.csv",
+                     pairs=paired, table_of=table)
 
 
 if __name__ == "__main__":
