@@ -78,8 +78,9 @@ def test_every_target_ran_and_was_set_up_as_intended(report):
 def test_every_case_agrees_across_targets(report):
     """(a) Every fingerprint case, the cells and the study give the same bits under every target."""
     cases = report["cases"]
+    scenes = {"scene_canyon"} if TOOL._scenes_available() else set()  # the rt extra (CI requires it)
     assert len(cases) >= 32 and {"cell_k3", "study_r0", "nr_200m", "nr_near_45m", "multi_bs_a3_coop",
-                                 "multi_bs_sensing_predictive"} <= set(cases)
+                                 "multi_bs_sensing_predictive"} | scenes <= set(cases)
     bad = [c for c in cases if c in report["differences"] or c in report["errors"]]
     assert not bad, f"{len(bad)} of {len(cases)} cases depend on the CPU:\n" + _listing(report, bad)
 

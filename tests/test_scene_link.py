@@ -242,3 +242,13 @@ def test_a_reflection_lock_is_an_estimate_nearer_an_image_than_the_ue():
     out = sc.summary(planted, np.ones(r.size), 0.5, cfg.tti)
     assert out["reflection_lock_share"] == 0.5  # the second of the two estimations
     assert out["reacquired_share"] == 1.0 and out["mean_reacquire_s"] == 0.0
+
+
+@needs_rt
+def test_a_carrier_the_scenes_materials_do_not_cover_is_refused_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("NFSIM_TRACE_CACHE", str(tmp_path))
+    cfg = LinkConfig(dma=DMA(n_microstrips=4, n_elements=64, wavelength=0.005), environment=CANYON, duration=0.1)
+    with pytest.raises(NfsimValueError, match=r"'dma.wavelength' must give a carrier the materials of "
+                                              r"simple_street_canyon are defined at \(got 0.005 m, 59.96 GHz") as info:
+        simulate(cfg, seed=1)
+    assert "\n" not in str(info.value)

@@ -40,7 +40,11 @@ honoured, so the comparison would prove nothing). ``tests/test_portability.py`` 
   from it, the small array) run serially by ``nfsim.study.run_study``, hashing its per-trajectory rows
   (``parts``: the parquet parts, exact), the aggregate table recomputed from them by
   ``nfsim.study.aggregate.aggregate`` (``aggregate``: what aggregate.csv is written from, exact) and
-  the written ``aggregate.csv`` / ``summary.csv`` (10 significant digits).
+  the written ``aggregate.csv`` / ``summary.csv`` (10 significant digits);
+- ``scene_canyon`` (where Sionna RT is installed): an adaptive link in ``simple_street_canyon`` on a
+  straight track across the main street, traced once in this process into a shared trace cache
+  (Sionna RT's float32 trace follows the CPU; nfsim's arithmetic on a given trace must not), hashed as
+  the fingerprints do.
 
 ``n_events`` and ``wall_time_s`` (and any ``*wall*`` column) are left out: they describe the machinery.
 
@@ -170,6 +174,15 @@ MULTI_BS_CASES = {
                                     42, 0.4),
 }
 
+SCENE_CASES = {
+    # name -> (LinkConfig fields, seed, --quick's duration): a link in simple_street_canyon (the rt extra), on a
+    # straight track across the main street; the trace is made once in the parent (prepare_scenes) and read
+    # from the shared cache by every target, so what is compared is nfsim's own arithmetic on it
+    "scene_canyon": (dict(scheme="adaptive", r0=12.0, trajectory="straight", heading=0.0, speed=5.0, duration=0.3,
+                          dma=dict(n_microstrips=4, n_elements=64),  # 30 GHz: the scene's ITU materials' range
+                          environment=dict(scene="simple_street_canyon", spacing=0.25)), 51, 0.1),
+}
+
 STUDY_CASES = {
     # name -> (scenario mapping, --quick's duration): adaptive and the fixed benchmark derived from it
     "study_r0": (dict(study=dict(name="portability", seed=11, trajectories=2, batch=1, schemes=["adaptive", "fixed"],
@@ -235,9 +248,46 @@ def _cap(fields: dict, cap: float | None) -> dict:
     return fields
 
 
+def _scenes_available() -> bool:
+    try:
+        from nfsim.scenes import sionna_available
+    except ImportError:  # pragma: no cover - an nfsim without scenes
+        return False
+    return sionna_available()
+
+
 def case_names() -> list[str]:
+    """Every case; the scene cases only where Sionna RT is installed (the rt extra)."""
     fp = _fingerprint_module()
-    return [*fp.CASES, *CELL_CASES, *MULTI_BS_CASES, *STUDY_CASES]
+    return [*fp.CASES, *CELL_CASES, *MULTI_BS_CASES, *STUDY_CASES, *(SCENE_CASES if _scenes_available() else ())]
+
+
+def _scene_config(name: str, quick: bool):
+    import nfsim
+
+    fields, seed, quick_duration = SCENE_CASES[name]
+    fields = dict(fields)
+    if quick:
+        fields["duration"] = quick_duration
+    return nfsim.LinkConfig.from_dict(fields), seed
+
+
+def prepare_scenes(cases: list[str], quick: bool) -> None:
+    """Trace the scene cases' tracks here, into ``$NFSIM_TRACE_CACHE`` (the targets inherit it): Sionna RT's own
+    float32 trace follows this CPU, and a target must not trace it again in its environment."""
+    import nfsim
+
+    for name in cases:
+        if name in SCENE_CASES:
+            config, seed = _scene_config(name, quick)
+            nfsim.simulate(config, seed=seed)
+
+
+def _run_scene(fp, name: str, quick: bool) -> dict:
+    import nfsim
+
+    config, seed = _scene_config(name, quick)
+    return fp.fingerprint(nfsim.simulate(config, seed=seed))
 
 
 def _run_fingerprints(fp, names: list[str], quick: bool) -> dict:
@@ -461,6 +511,7 @@ def worker(cases: list[str], quick: bool, plant: bool, out: Path) -> int:
     todo += [(n, "cell") for n in cases if n in CELL_CASES]
     todo += [(n, "multi_bs") for n in cases if n in MULTI_BS_CASES]
     todo += [(n, "study") for n in cases if n in STUDY_CASES]
+    todo += [(n, "scene") for n in cases if n in SCENE_CASES]
     if plant:
         todo.append((PLANT, "plant"))
     for name, kind in todo:
@@ -474,6 +525,8 @@ def worker(cases: list[str], quick: bool, plant: bool, out: Path) -> int:
                 result["cases"][name] = _run_multi_bs(fp, name, quick)
             elif kind == "study":
                 result["cases"][name] = _run_study(fp, name, quick)
+            elif kind == "scene":
+                result["cases"][name] = _run_scene(fp, name, quick)
             else:
                 result["cases"][name] = _run_plant()
         except Exception:  # a case that fails under a target is a difference, reported as such
@@ -805,6 +858,9 @@ def run(cases: list[str] | None = None, targets: list[str] | None = None, *, qui
         targets.insert(0, "host")  # everything is compared with host
     with tempfile.TemporaryDirectory(prefix="nfsim-portability-") as tmp:
         folder = Path(tmp)
+        if any(c in SCENE_CASES for c in cases):
+            os.environ.setdefault("NFSIM_TRACE_CACHE", str(folder / "traces"))
+            prepare_scenes(cases, quick)
         root, digest = snapshot_source(folder)
         log(f"source: a copy of {ROOT / 'nfsim'} (digest {digest}) for every target")
         envs, skipped = target_environments(targets, folder)

@@ -31,10 +31,11 @@ import numpy as np
 from .._validate import NfsimTypeError, NfsimValueError, as_float_array, check_real
 from .channel import los_channel
 from .dma import DMA, check_dma
+from .fmath import cos as _cos, sin as _sin
 from .phasor import cis2pi, reduce_cycles
 
 __all__ = ["PathSet", "mirror", "image_sources", "reflection_planes", "path_channel", "image_waves_into",
-           "LOS_FREE_SPACE"]
+           "weighted_correlations", "LOS_FREE_SPACE"]
 
 
 def mirror(points, normal, offset) -> np.ndarray:
@@ -45,7 +46,8 @@ def mirror(points, normal, offset) -> np.ndarray:
     p = np.asarray(points, dtype=float)
     n = np.asarray(normal, dtype=float)
     c = np.asarray(offset, dtype=float)
-    s = np.sum(p * n, axis=-1) - c
+    # the dot product written out: IEEE products and sums in one order on every machine
+    s = (p[..., 0] * n[..., 0] + p[..., 1] * n[..., 1] + p[..., 2] * n[..., 2]) - c
     return p - 2.0 * s[..., None] * n
 
 
@@ -100,13 +102,18 @@ def reflection_planes(start, vertices, end) -> tuple[np.ndarray, np.ndarray]:
     v = pts[1:-1]
     to_prev = pts[:-2] - v
     to_next = pts[2:] - v
-    n = to_prev / np.linalg.norm(to_prev, axis=-1, keepdims=True) + to_next / np.linalg.norm(to_next, axis=-1, keepdims=True)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = to_prev / _norms(to_prev) + to_next / _norms(to_next)
+    norm = _norms(n)
     if np.any(norm <= 1e-9):
         raise NfsimValueError("'vertices' must be specular reflection points (got a vertex on the straight "
                               "line between its neighbours: not a reflection)")
     n = n / norm
     return n, np.sum(n * v, axis=-1)
+
+
+def _norms(v: np.ndarray) -> np.ndarray:
+    """|v| along the last axis (of 3), written out: one order of IEEE operations on every machine."""
+    return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
 
 
 @dataclass(frozen=True)
@@ -195,7 +202,7 @@ def path_channel(dma: DMA, r: float, phi: float, paths: PathSet) -> np.ndarray:
         h += np.sum(paths.gain[los]) * los_channel(dma, r, phi)
     refl = ~los
     if refl.any():
-        ue = np.array([r * np.cos(phi), r * np.sin(phi), 0.0])
+        ue = np.array([r * float(_cos(phi)), r * float(_sin(phi)), 0.0])
         img = image_sources(ue, paths.normals[refl], paths.offsets[refl], paths.depth[refl])
         image_waves_into(img[None], paths.gain[refl], dma.element_positions, dma.wavelength, h[None])
     return h
@@ -234,3 +241,31 @@ def image_waves_into(img: np.ndarray, gain: np.ndarray, positions: np.ndarray, w
     _image_waves_kernel(np.ascontiguousarray(img, dtype=float), np.ascontiguousarray(gain.real),
                         np.ascontiguousarray(gain.imag), np.ascontiguousarray(positions, dtype=float), float(wavelength),
                         out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _correlations_kernel(h, b, w, out):  # pragma: no cover - compiled by numba
+    """out[t, c] = |sum_e w_e conj(b[t, c, e]) h[t, e]|^2, summed in element order (no fastmath)."""
+    for t in range(h.shape[0]):
+        for c in range(b.shape[1]):
+            acc_r = 0.0
+            acc_i = 0.0
+            for e in range(h.shape[1]):
+                br, bi = b[t, c, e].real, b[t, c, e].imag
+                hr, hi = h[t, e].real, h[t, e].imag
+                acc_r += w[e] * (br * hr + bi * hi)
+                acc_i += w[e] * (br * hi - bi * hr)
+            out[t, c] = acc_r * acc_r + acc_i * acc_i
+
+
+def weighted_correlations(h: np.ndarray, beams: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """|sum_e w_e b_e^* h_e|^2 of channels ``h`` (T, N) against beam vectors ``beams`` (T, C, N), or (C, N) shared
+    by every channel: the focused correlation of Sec. 3.1's relative gain, one sequential sum per pair, so the
+    same bits on every machine. Returns (T, C)."""
+    h = np.ascontiguousarray(h, dtype=complex)
+    beams = np.asarray(beams, dtype=complex)
+    if beams.ndim == 2:
+        beams = np.broadcast_to(beams, (h.shape[0],) + beams.shape)
+    out = np.empty(beams.shape[:2])
+    _correlations_kernel(h, np.ascontiguousarray(beams), np.ascontiguousarray(weights, dtype=float), out)
+    return out

@@ -390,7 +390,12 @@ def _scene(placement: Placement, dma: DMA):
     key = (placement, dma.wavelength, float(np.mean(dma.element_heights)))
     if key not in _SCENES:
         scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True)
-        scene.frequency = SPEED_OF_LIGHT / dma.wavelength
+        try:
+            scene.frequency = SPEED_OF_LIGHT / dma.wavelength
+        except ValueError as exc:  # e.g. an ITU material Sionna RT defines only below some frequency
+            raise NfsimValueError(f"'dma.wavelength' must give a carrier the materials of {os.path.basename(placement.scene)} "
+                                  f"are defined at (got {dma.wavelength!r} m, {SPEED_OF_LIGHT / dma.wavelength / 1e9:.4g} GHz: "
+                                  f"{short_repr(str(exc), 160)})") from None
         scene.tx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
         scene.rx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
         centre = placement.to_scene([0.0, 0.0, float(np.mean(dma.element_heights))])

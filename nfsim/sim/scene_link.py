@@ -27,7 +27,8 @@ import math
 import numpy as np
 
 from ..physics.channel import element_distances, focusing_vector, los_channel
-from ..physics.paths import image_waves_into, mirror, path_channel
+from ..physics.fmath import cos as _cos, sin as _sin, vatan2, vcos, vhypot, vsin
+from ..physics.paths import image_waves_into, mirror, path_channel, weighted_correlations
 
 __all__ = ["SceneChannel", "in_the_open"]
 
@@ -36,8 +37,8 @@ _CHUNK = 64  # TTIs evaluated at once: ~(64 x paths x N) complex numbers in flig
 
 def _samples(spacing: float, r: np.ndarray, phi: np.ndarray):
     """The track's arc length per TTI, the TTIs traced (``spacing`` apart along it, and the last) and their (x, y)."""
-    x, y = r * np.cos(phi), r * np.sin(phi)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    x, y = r * vcos(phi), r * vsin(phi)
+    s = np.concatenate([[0.0], np.cumsum(vhypot(np.diff(x), np.diff(y)))])
     n_samples = int(math.floor(s[-1] / spacing + 1e-9)) + 1
     at = np.minimum(np.searchsorted(s, np.arange(n_samples) * spacing), s.size - 1)
     ttis = np.unique(np.concatenate([at, [s.size - 1]]))
@@ -115,7 +116,7 @@ class SceneChannel:
     def _images(self, ttis: np.ndarray, paths) -> np.ndarray:
         """Each reflected path's image source for the UE at each TTI, (T, P', 3)."""
         refl = paths.depth > 0
-        ue = np.stack([self.r[ttis] * np.cos(self.phi[ttis]), self.r[ttis] * np.sin(self.phi[ttis]),
+        ue = np.stack([self.r[ttis] * vcos(self.phi[ttis]), self.r[ttis] * vsin(self.phi[ttis]),
                        np.zeros(ttis.size)], axis=1)
         normals, offsets, depth = paths.normals[refl], paths.offsets[refl], paths.depth[refl]
         img = np.repeat(ue[:, None, :], depth.size, axis=1)
@@ -127,8 +128,7 @@ class SceneChannel:
 
     def _correlations(self, h: np.ndarray, r_f: np.ndarray, phi_f: np.ndarray) -> np.ndarray:
         """|sum_e w_e a_e(f)^* h_e|^2 of channels (T, N) against foci (T, C) -> (T, C)."""
-        a = focusing_vector(self.dma, r_f, phi_f)  # (T, C, N)
-        return np.abs(np.einsum("tcn,tn->tc", np.conj(a) * self._weights, h)) ** 2
+        return weighted_correlations(h, focusing_vector(self.dma, r_f, phi_f), self._weights)  # (T, C)
 
     def _reference(self, ttis: np.ndarray, h: np.ndarray) -> None:
         """The best candidate's |.|^2 and the free-space LoS one's for TTIs sharing one traced position."""
@@ -138,11 +138,13 @@ class SceneChannel:
         if np.any(paths.depth > 0):
             img = self._images(ttis, paths)
             front = img[0, :, 1] > 0  # a path's image stays on its side of the array along a short stretch
-            rc = np.concatenate([rc, np.hypot(img[:, front, 0], img[:, front, 1])], axis=1)
-            pc = np.concatenate([pc, np.arctan2(img[:, front, 1], img[:, front, 0])], axis=1)
+            rc = np.concatenate([rc, vhypot(img[:, front, 0], img[:, front, 1])], axis=1)
+            pc = np.concatenate([pc, vatan2(img[:, front, 1], img[:, front, 0])], axis=1)
         self._best[ttis] = np.max(self._correlations(h, rc, pc), axis=1)
         d = element_distances(self.dma, r, phi)
-        self._free[ttis] = np.sum(self._weights * (self.dma.wavelength / (4 * np.pi * d)), axis=1) ** 2
+        # |sum_e w_e lambda / (4 pi d_e)|^2: the correlation of unit phasors with the free-space amplitudes
+        amp = (self.dma.wavelength / (4 * np.pi * d)).astype(complex)
+        self._free[ttis] = weighted_correlations(amp, np.ones((1, d.shape[1]), complex), self._weights)[:, 0]
 
     def _groups(self, ttis: np.ndarray):
         """``ttis`` split into runs that share one traced position, at most _CHUNK long."""
@@ -177,11 +179,11 @@ class SceneChannel:
         """The relative gains |sum_e w_e b_e^* h_e|^2 / reference of beam vectors ``beams`` (B, N) (e.g. NR's
         plane waves: the far-field steering vector on the active elements), in every TTI of ``ttis``: (T, B)."""
         ttis = np.asarray(ttis, dtype=np.int64)
-        conj = np.conj(np.atleast_2d(beams)) * self._weights
-        out = np.empty((ttis.size, conj.shape[0]))
+        beams = np.atleast_2d(beams)
+        out = np.empty((ttis.size, beams.shape[0]))
         for part in self._groups(ttis):
             h, best = self._referenced(ttis[part])
-            out[part] = self._relative(np.abs(h @ conj.T) ** 2, best[:, None])
+            out[part] = self._relative(weighted_correlations(h, beams, self._weights), best[:, None])
         return out
 
     def power_at(self, k: int) -> float:
@@ -211,12 +213,15 @@ class SceneChannel:
             k = int(k)
             paths = self._sets[int(self.sample[k])]
             # in 3-D: a ground reflection's image lies below the UE, not beside it, and locks nothing
-            p_hat = np.array([r_hat * math.cos(phi_hat), r_hat * math.sin(phi_hat), 0.0])
-            ue = np.array([self.r[k] * math.cos(self.phi[k]), self.r[k] * math.sin(self.phi[k]), 0.0])
+            p_hat = np.array([r_hat * float(_cos(phi_hat)), r_hat * float(_sin(phi_hat)), 0.0])
+            ue = np.array([self.r[k] * float(_cos(self.phi[k])), self.r[k] * float(_sin(self.phi[k])), 0.0])
             lock = False
             if np.any(paths.depth > 0):
                 img = self._images(np.array([k]), paths)[0]
-                lock = bool(np.min(np.linalg.norm(img - p_hat, axis=1)) < np.linalg.norm(ue - p_hat))
+                gap = img - p_hat
+                to_ue = ue - p_hat
+                lock = bool(np.min(gap[:, 0] ** 2 + gap[:, 1] ** 2 + gap[:, 2] ** 2)
+                            < to_ue[0] ** 2 + to_ue[1] ** 2 + to_ue[2] ** 2)
             locks.append(lock)
         waits = []
         intervals = self.blockage_intervals()
