@@ -31,7 +31,7 @@ SCENE_NAMES = ("simple_street_canyon", "simple_street_canyon_with_cars", "etoile
                "box_one_screen", "box_two_screens", "simple_wedge")
 
 SPEED_OF_LIGHT = 299_792_458.0  # m/s, Sionna RT's constant: the carrier is c / lambda
-_FORMAT = 1  # the cache files' layout: a new one is a new key
+_FORMAT = 2  # the cache files' layout and how nfsim derives them from the solver: a new one is a new key
 _LLVM_MIN = 16
 _LLVM_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib", "/usr/local/lib",
               "/opt/homebrew/opt/llvm/lib", "/usr/local/opt/llvm/lib")
