@@ -252,3 +252,14 @@ def test_a_carrier_the_scenes_materials_do_not_cover_is_refused_in_one_line(tmp_
                                               r"simple_street_canyon are defined at \(got 0.005 m, 59.96 GHz") as info:
         simulate(cfg, seed=1)
     assert "\n" not in str(info.value)
+
+
+@needs_rt
+def test_a_bs_inside_a_building_is_refused_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("NFSIM_TRACE_CACHE", str(tmp_path))
+    inside = dict(CANYON, x=10.0, y=30.0)  # in a building block
+    with pytest.raises(NfsimValueError, match=r"'environment' must stand the BS in the open: its array at scene "
+                                              r"\(10.00, 30.00, 2.50\) m is inside") as info:
+        simulate(LinkConfig(dma=SMALL, environment=inside, scheme="genie", duration=0.1), seed=1,
+                 trajectory=_corner_track())
+    assert "\n" not in str(info.value) and not list(tmp_path.glob("*"))

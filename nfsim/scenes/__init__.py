@@ -15,8 +15,10 @@ Dr.Jit's LLVM backend, which needs LLVM's shared library (16 or newer): :func:`f
 or says in one line how to install it.
 """
 
-from .sionna_rt import (SCENE_NAMES, Environment, Placement, ScenePaths, TraceSettings, crossing, find_llvm,
+from .sionna_rt import (SCENE_NAMES, Environment, Placement, ScenePaths, TraceSettings, check_placement, crossing,
+                        find_llvm,
                         is_traced, sionna_available, trace, trace_cache_dir)
 
-__all__ = ["Environment", "Placement", "ScenePaths", "TraceSettings", "SCENE_NAMES", "crossing", "find_llvm",
+__all__ = ["Environment", "Placement", "ScenePaths", "TraceSettings", "SCENE_NAMES", "check_placement", "crossing",
+           "find_llvm",
            "is_traced", "sionna_available", "trace", "trace_cache_dir"]

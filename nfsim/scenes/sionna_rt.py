@@ -23,7 +23,7 @@ from ..physics.dma import DMA, check_dma
 from ..physics.paths import PathSet, reflection_planes
 
 __all__ = ["Placement", "TraceSettings", "ScenePaths", "Environment", "SCENE_NAMES", "find_llvm", "sionna_available",
-           "trace", "trace_cache_dir", "crossing", "is_traced"]
+           "trace", "trace_cache_dir", "crossing", "is_traced", "check_placement"]
 
 # Sionna RT 2.x's built-in scenes (sionna.rt.scene.<name>); any Mitsuba XML file is accepted too
 SCENE_NAMES = ("simple_street_canyon", "simple_street_canyon_with_cars", "etoile", "munich", "florence",
@@ -304,14 +304,9 @@ def crossing(placement: Placement, positions) -> int:
         _MI[placement] = scene
 
     def hits(origins, directions, lengths):
-        o = origins.astype(np.float32)
-        d = directions.astype(np.float32)
-        ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
-        ray.maxt = mi.Float(lengths.astype(np.float32))
-        return np.asarray(scene.mi_scene.ray_test(ray))
+        return _ray_test(mi, scene, origins, directions, lengths)
 
-    up = np.tile([0.0, 0.0, 1.0], (world.shape[0], 1))
-    bad = hits(world, up, np.full(world.shape[0], 1e4))  # a roof above: inside a building
+    bad = _under_geometry(scene, world)  # a roof above: inside a building
     if world.shape[0] > 1:
         step = np.diff(world, axis=0)
         length = np.linalg.norm(step, axis=1)
@@ -324,6 +319,37 @@ def crossing(placement: Placement, positions) -> int:
 
 
 _MI: dict = {}
+
+
+def _ray_test(mi, scene, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Whether each ray (origin, unit direction, length) hits the scene's geometry."""
+    o = origins.astype(np.float32)
+    d = directions.astype(np.float32)
+    ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
+    ray.maxt = mi.Float(lengths.astype(np.float32))
+    return np.asarray(scene.mi_scene.ray_test(ray))
+
+
+def _under_geometry(scene, world: np.ndarray) -> np.ndarray:
+    """Whether each scene point has the scene's geometry straight above it (inside a building, or under a roof)."""
+    up = np.tile([0.0, 0.0, 1.0], (world.shape[0], 1))
+    return _ray_test(_rt().mi, scene, world, up, np.full(world.shape[0], 1e4))
+
+
+def check_placement(placement: Placement, dma: DMA) -> None:
+    """The BS's array must stand in the open: neither its lowest nor its highest element under the geometry."""
+    rt = _rt()
+    scene = _MI.get(placement)
+    if scene is None:
+        scene = rt.load_scene(str(_scene_file(placement.scene)), merge_shapes=True)
+        _MI.clear()
+        _MI[placement] = scene
+    ends = placement.to_scene([[0.0, 0.0, float(dma.element_heights[0])], [0.0, 0.0, float(dma.element_heights[-1])]])
+    inside = _under_geometry(scene, ends)
+    if inside.any():
+        p = ends[int(np.argmax(inside))]
+        raise NfsimValueError(f"'environment' must stand the BS in the open: its array at scene ({p[0]:.2f}, {p[1]:.2f}, "
+                              f"{p[2]:.2f}) m is inside {os.path.basename(placement.scene)}'s geometry (move x, y)")
 
 
 def trace_cache_dir() -> Path:
@@ -587,6 +613,7 @@ def trace(placement: Placement, dma: DMA | None, positions, settings: TraceSetti
         hit = _load(file)
         if hit is not None:
             return hit
+    check_placement(placement, dma)
     if track:
         hit = crossing(placement, pts)
         if hit >= 0:

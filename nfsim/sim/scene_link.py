@@ -48,12 +48,13 @@ def _samples(spacing: float, r: np.ndarray, phi: np.ndarray):
 def in_the_open(config, r: np.ndarray, phi: np.ndarray) -> bool:
     """Whether a track (true polar positions per TTI) stays out of the scene's geometry (the check a run's trace
     makes first; a drawn track that fails it is drawn again)."""
-    from ..scenes import crossing, is_traced
+    from ..scenes import check_placement, crossing, is_traced
 
     env = config.environment
     _, _, points = _samples(env.spacing, np.asarray(r, dtype=float), np.asarray(phi, dtype=float))
     if is_traced(env.placement, config.dma, points, env.settings):  # traced, so checked, before
         return True
+    check_placement(env.placement, config.dma)  # a BS inside a building: no track can help
     return crossing(env.placement, points) < 0
 
 
