@@ -239,8 +239,8 @@ def image_waves_into(img: np.ndarray, gain: np.ndarray, positions: np.ndarray, w
     """
     gain = np.asarray(gain, dtype=complex)
     _image_waves_kernel(np.ascontiguousarray(img, dtype=float), np.ascontiguousarray(gain.real),
-                        np.ascontiguousarray(gain.imag), np.ascontiguousarray(positions, dtype=float), float(wavelength),
-                        out)
+                        np.ascontiguousarray(gain.imag), np.ascontiguousarray(positions, dtype=float),
+                        float(wavelength), out)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

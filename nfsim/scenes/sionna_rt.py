@@ -126,7 +126,8 @@ class Placement:
 
     def __post_init__(self) -> None:
         if not isinstance(self.scene, (str, os.PathLike)):
-            raise NfsimTypeError(f"'scene' must be a built-in scene's name or an XML file's path (got {short_repr(self.scene)})")
+            raise NfsimTypeError("'scene' must be a built-in scene's name or an XML file's path "
+                                 f"(got {short_repr(self.scene)})")
         scene = os.fspath(self.scene)
         if scene not in SCENE_NAMES and not scene.endswith(".xml"):
             raise NfsimValueError(f"'scene' must be one of {', '.join(SCENE_NAMES)} or a Mitsuba .xml file "
@@ -348,8 +349,9 @@ def check_placement(placement: Placement, dma: DMA) -> None:
     inside = _under_geometry(scene, ends)
     if inside.any():
         p = ends[int(np.argmax(inside))]
-        raise NfsimValueError(f"'environment' must stand the BS in the open: its array at scene ({p[0]:.2f}, {p[1]:.2f}, "
-                              f"{p[2]:.2f}) m is inside {os.path.basename(placement.scene)}'s geometry (move x, y)")
+        raise NfsimValueError(f"'environment' must stand the BS in the open: its array at scene ({p[0]:.2f}, "
+                              f"{p[1]:.2f}, {p[2]:.2f}) m is inside {os.path.basename(placement.scene)}'s geometry "
+                              "(move x, y)")
 
 
 def trace_cache_dir() -> Path:
@@ -411,7 +413,7 @@ _SCENES: dict = {}
 
 
 def _scene(placement: Placement, dma: DMA):
-    """The loaded scene with its one-antenna arrays and the BS transmitter at the array's centre (cached per process)."""
+    """The loaded scene with its one-antenna arrays and the BS transmitter at the array's centre (one per process)."""
     rt = _rt()
     key = (placement, dma.wavelength, float(np.mean(dma.element_heights)))
     if key not in _SCENES:
@@ -419,9 +421,10 @@ def _scene(placement: Placement, dma: DMA):
         try:
             scene.frequency = SPEED_OF_LIGHT / dma.wavelength
         except ValueError as exc:  # e.g. an ITU material Sionna RT defines only below some frequency
-            raise NfsimValueError(f"'dma.wavelength' must give a carrier the materials of {os.path.basename(placement.scene)} "
-                                  f"are defined at (got {dma.wavelength!r} m, {SPEED_OF_LIGHT / dma.wavelength / 1e9:.4g} GHz: "
-                                  f"{short_repr(str(exc), 160)})") from None
+            name = os.path.basename(placement.scene)
+            ghz = SPEED_OF_LIGHT / dma.wavelength / 1e9
+            raise NfsimValueError(f"'dma.wavelength' must give a carrier the materials of {name} are defined at "
+                                  f"(got {dma.wavelength!r} m, {ghz:.4g} GHz: {short_repr(str(exc), 160)})") from None
         scene.tx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
         scene.rx_array = rt.PlanarArray(num_rows=1, num_cols=1, pattern="iso", polarization="V")
         centre = placement.to_scene([0.0, 0.0, float(np.mean(dma.element_heights))])

@@ -242,8 +242,8 @@ class Estimator:
         scat = self._scatterer(plan, max(radius, 1e-9))
         # channel(dma, r, phi, [scat]) or, LoS blocked, a h_LoS + scatterer_channel(...)
         # the UE's track is validated and the scatterer in front of the array: the burst's checks are skipped
-        if getattr(self.ue, "scene", None) is not None:  # a ray-traced scene: its multipath channel (the scatterer draw keeps the streams)
-            h = self.ue.scene.channel(k)
+        if getattr(self.ue, "scene", None) is not None:
+            h = self.ue.scene.channel(k)  # a ray-traced scene's multipath (the scatterer was drawn all the same)
         else:
             h = self.burst.trusted(r_t, phi_t, scat[0], scat[1], self.rng_scatterer, 1.0 if los else self.blocked_amplitude)
         refine = cfg.refine if plan.refine is None else plan.refine

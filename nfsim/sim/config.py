@@ -365,7 +365,8 @@ def _environment(config: "LinkConfig"):
 
     env = Environment.from_dict(value) if isinstance(value, dict) else value
     if not isinstance(env, Environment):
-        raise NfsimTypeError(f"'environment' must be an nfsim.scenes.Environment or a mapping (got {short_repr(value)})")
+        raise NfsimTypeError("'environment' must be an nfsim.scenes.Environment or a mapping "
+                             f"(got {short_repr(value)})")
     if config.blockage_rate > 0 or config.blockages:
         raise NfsimValueError("'blockage_rate' must be 0 and 'blockages' empty with an environment: its geometry "
                               f"blocks the LoS (got blockage_rate={config.blockage_rate!r}, blockages={list(config.blockages)!r})")
