@@ -179,3 +179,13 @@ def test_the_sum_rate_pairs_take_only_cells_every_design_holds_and_difference_ag
     assert row["diff_sum_se_stderr"] == pytest.approx(1.0)
     (line,) = ldma_sum_rate.table([row])[2:]
     assert line == "| adaptive | stacked | 45 |  |  | 10.0 / 1.5 / 17.5 (+16.0 +- 1.0) |  |"
+
+
+def test_the_sum_rate_table_of_docs_ldma_is_the_published_pairs():
+    import ldma_sum_rate
+
+    rows = readme_tables.read_rows(RESULTS / "ldma_sum_rate_paired.csv")
+    want = ldma_sum_rate.table(rows)
+    text = (ROOT / "docs" / "ldma.md").read_text().splitlines()
+    start = text.index(want[0])
+    assert text[start:start + len(want)] == want and len(want) == 14
