@@ -189,3 +189,21 @@ def test_the_sum_rate_table_of_docs_ldma_is_the_published_pairs():
     text = (ROOT / "docs" / "ldma.md").read_text().splitlines()
     start = text.index(want[0])
     assert text[start:start + len(want)] == want and len(want) == 14
+
+
+def test_the_street_table_pairs_each_point_with_the_chapters_channel_and_shows_missing_values_as_dashes():
+    import street_canyon
+
+    street = [{"r0": "28.0", "speed": "10.0", "scheme": "adaptive", "n_trajectories": "20", "mean_gain": "0.9",
+               "frac_below_kappa": "0.05", "mean_spectral_efficiency": "11.5", "los_fraction": "0.75",
+               "mean_gain_blocked": "0.5", "reflection_lock_share": "0.4", "reacquired_share": "1.0",
+               "mean_reacquire_s": "0.0015"},
+              {"r0": "5.0", "speed": "3.0", "scheme": "genie", "n_trajectories": "20", "mean_gain": "1.0",
+               "frac_below_kappa": "0.0", "mean_spectral_efficiency": "17.0", "los_fraction": "1.0",
+               "mean_gain_blocked": "", "reflection_lock_share": "", "reacquired_share": "", "mean_reacquire_s": ""}]
+    free = [{"r0": "28", "speed": "10", "scheme": "adaptive", "mean_gain": "0.95", "frac_below_kappa": "0.01",
+             "mean_spectral_efficiency": "12.0"}]
+    lines = street_canyon.table(street, free)
+    assert lines[2] == ("| 28 | 10 | adaptive | 20 | 0.900 / 0.950 | 5.0% / 1.0% | 11.50 / 12.00 | 75% | 0.50 | 40% | "
+                        "100% | 1.5 |")
+    assert lines[3] == "| 5 | 3 | genie | 20 | 1.000 / - | 0.0% / - | 17.00 / - | 100% | - | - | - | - |"
