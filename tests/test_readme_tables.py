@@ -207,3 +207,13 @@ def test_the_street_table_pairs_each_point_with_the_chapters_channel_and_shows_m
     assert lines[2] == ("| 28 | 10 | adaptive | 20 | 0.900 / 0.950 | 5.0% / 1.0% | 11.50 / 12.00 | 75% | 0.50 | 40% | "
                         "100% | 1.5 |")
     assert lines[3] == "| 5 | 3 | genie | 20 | 1.000 / - | 0.0% / - | 17.00 / - | 100% | - | - | - | - |"
+
+
+def test_the_street_table_of_docs_scenes_is_the_published_aggregates():
+    import street_canyon
+
+    want = street_canyon.table(readme_tables.read_rows(RESULTS / "street_canyon_aggregate.csv"),
+                               readme_tables.read_rows(RESULTS / "street_canyon_free_aggregate.csv"))
+    text = (ROOT / "docs" / "scenes.md").read_text().splitlines()
+    start = text.index(want[0])
+    assert text[start:start + len(want)] == want and len(want) == 26
