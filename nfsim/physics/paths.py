@@ -56,8 +56,8 @@ def image_sources(ue, normals, offsets, depth) -> np.ndarray:
 
     Parameters
     ----------
-    ue : array_like, shape (3,)
-        The UE's position in the BS frame [m].
+    ue : array_like, shape (..., 3)
+        The UE's position in the BS frame [m] (or several: one image set each).
     normals : array_like, shape (P, D, 3)
         Unit normals of each path's reflecting planes, in order from the BS (unused rows past ``depth``).
     offsets : array_like, shape (P, D)
@@ -67,17 +67,18 @@ def image_sources(ue, normals, offsets, depth) -> np.ndarray:
 
     Returns
     -------
-    ndarray, shape (P, 3)
+    ndarray, shape (..., P, 3)
         The image sources S: the length of path p from a point e is |e - S_p| (module docstring).
     """
     normals = np.asarray(normals, dtype=float)
     offsets = np.asarray(offsets, dtype=float)
     depth = np.asarray(depth, dtype=np.int64)
-    img = np.broadcast_to(np.asarray(ue, dtype=float), (depth.size, 3)).copy()
+    ue = np.asarray(ue, dtype=float)
+    img = np.broadcast_to(ue[..., None, :], ue.shape[:-1] + (depth.size, 3)).copy()
     for level in range(normals.shape[1] - 1, -1, -1):
         on = depth > level
         if on.any():
-            img[on] = mirror(img[on], normals[on, level], offsets[on, level])
+            img[..., on, :] = mirror(img[..., on, :], normals[on, level], offsets[on, level])
     return img
 
 

@@ -29,6 +29,7 @@ import simpy
 from ..algorithms import GridPlan, SweepPlan, sweep
 from ..algorithms.tracking import BeamSweep, Estimate, Fix, FixedFocus
 from ..physics import BurstChannel, MovingBeamGain, PlaneWaveBank, optimal_gain, plane_point, snr_db
+from ..physics.channel import focusing_vector
 from ..physics.far_field import plane_wave_vector
 from ..physics.beam_gain import rsrp_kernel
 from ..physics.draws import standard_normals
@@ -165,12 +166,13 @@ class Estimator:
     def _scene_gains(self, scene, plan: BeamSweep, k: int) -> np.ndarray:
         """A sweep's beams' relative gains on a scene's channel of TTI k: focused beams at their UE-plane points,
         plane waves by their steering vectors on the plan's active elements."""
-        ttis = np.array([k])
-        if plan.focused:
+        dma = self.config.dma
+        if plan.focused:  # the focusing vectors of the beams' UE-plane points
             rp, pp, _, _ = self._plane_points(plan)
-            return np.array([scene.gains(ttis, rp[i:i + 1], pp[i:i + 1])[0] for i in range(plan.n_beams)])
-        beams = plane_wave_vector(self.config.dma, np.asarray(plan.ux), np.asarray(plan.uz), plan.active)
-        return scene.vector_gains(ttis, beams)[0]
+            beams = focusing_vector(dma, rp, pp)
+        else:
+            beams = plane_wave_vector(dma, np.asarray(plan.ux), np.asarray(plan.uz), plan.active)
+        return scene.vector_gains(np.array([k]), beams)[0]  # one channel, every beam
 
     def _normals(self, shape) -> np.ndarray:
         """Standard normals from the noise stream (prefetched, or the Generator itself beside the public sweep)."""

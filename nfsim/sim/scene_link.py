@@ -28,7 +28,7 @@ import numpy as np
 
 from ..physics.channel import element_distances, focusing_vector, los_channel
 from ..physics.fmath import cos as _cos, sin as _sin, vatan2, vcos, vhypot, vsin
-from ..physics.paths import image_waves_into, mirror, path_channel, weighted_correlations
+from ..physics.paths import image_sources, image_waves_into, weighted_correlations
 
 __all__ = ["SceneChannel", "in_the_open"]
 
@@ -91,8 +91,8 @@ class SceneChannel:
 
     # -- the channel --------------------------------------------------------------------------------
     def channel(self, k: int) -> np.ndarray:
-        """The per-element channel of TTI k (the pilot bursts')."""
-        return path_channel(self.dma, float(self.r[k]), float(self.phi[k]), self._sets[int(self.sample[k])])
+        """The per-element channel of TTI k (the pilot bursts'): the very numbers the gains are computed on."""
+        return self._channels(np.array([k]))[0]
 
     def blockage_intervals(self) -> list[tuple[int, int]]:
         """The [start, end) TTIs in which the scene occludes the LoS, sorted."""
@@ -119,13 +119,7 @@ class SceneChannel:
         refl = paths.depth > 0
         ue = np.stack([self.r[ttis] * vcos(self.phi[ttis]), self.r[ttis] * vsin(self.phi[ttis]),
                        np.zeros(ttis.size)], axis=1)
-        normals, offsets, depth = paths.normals[refl], paths.offsets[refl], paths.depth[refl]
-        img = np.repeat(ue[:, None, :], depth.size, axis=1)
-        for level in range(normals.shape[1] - 1, -1, -1):
-            on = depth > level
-            if on.any():
-                img[:, on] = mirror(img[:, on], normals[on, level], offsets[on, level])
-        return img
+        return image_sources(ue, paths.normals[refl], paths.offsets[refl], paths.depth[refl])
 
     def _correlations(self, h: np.ndarray, r_f: np.ndarray, phi_f: np.ndarray) -> np.ndarray:
         """|sum_e w_e a_e(f)^* h_e|^2 of channels (T, N) against foci (T, C) -> (T, C)."""
